@@ -1,0 +1,5 @@
+import sys
+
+from flume.cli import main
+
+sys.exit(main())

@@ -1,0 +1,322 @@
+"""Lazy access to the frames of a recording: image folders, globs, multi-page TIFF and video files.
+
+A :class:`Recording` never loads the recording into memory: it knows how many frames there are and
+reads one (or a chunk) on demand, cropped to the region of interest and converted to one grey type,
+``uint8``. 16-bit frames are scaled by their bit depth (10, 12, 14 or 16 bits, read once per
+recording from the first frame) so that a 12-bit camera does not come out dark.
+
+Examples
+--------
+>>> rec = open_recording(exp)                              # doctest: +SKIP
+>>> len(rec), rec[0].shape                                 # doctest: +SKIP
+(20000, (500, 1024))
+>>> for index, frame in rec.iter_frames(step=10): ...     # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import threading
+from collections.abc import Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+__all__ = ["FrameReadError", "Recording", "open_recording"]
+
+log = logging.getLogger(__name__)
+
+IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".bmp", ".jpg", ".jpeg")
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".mpg", ".mpeg", ".wmv")
+_DIGITS = re.compile(r"(\d+)")
+
+
+class FrameReadError(OSError):
+    """A frame that is missing, unreadable or not of the recording's shape."""
+
+
+def _natural_key(name: str) -> list:
+    return [int(tok) if tok.isdigit() else tok.lower() for tok in _DIGITS.split(name)]
+
+
+class _FileList(Sequence):
+    """The frame files of a folder, stored compactly.
+
+    Hours of recording are ~10^6 files; when every name is ``prefix + number + suffix`` (the usual
+    camera output) only the numbers are kept, a few MB instead of ~100 MB of Python strings.
+    """
+
+    def __init__(self, folder: Path, names: list[str]):
+        self.folder = folder
+        names = sorted(names, key=_natural_key)
+        self._names: list[str] | None = names
+        self._numbers = None
+        parts = [re.fullmatch(r"(.*?)(\d+)(\D*)", n) for n in names]
+        if names and all(parts):
+            pre, suf = parts[0].group(1), parts[0].group(3)
+            widths = {len(p.group(2)) for p in parts}
+            if all(p.group(1) == pre and p.group(3) == suf for p in parts) and len(widths) == 1:
+                self._prefix, self._suffix, self._width = pre, suf, widths.pop()
+                self._numbers = np.array([int(p.group(2)) for p in parts], dtype=np.int64)
+                self._names = None
+
+    def __len__(self) -> int:
+        return len(self._numbers) if self._numbers is not None else len(self._names)
+
+    def __getitem__(self, i):
+        if self._numbers is not None:
+            return self.folder / f"{self._prefix}{self._numbers[i]:0{self._width}d}{self._suffix}"
+        return self.folder / self._names[i]
+
+
+class Recording:
+    """A recording opened for lazy, random and streamed frame access.
+
+    Parameters
+    ----------
+    source : str or Path
+        An image folder (PNG/TIFF/BMP/JPEG, natural sort of the names), a glob pattern
+        (``frames/img_*.png``), a multi-page TIFF or a video file (mp4/avi/... through OpenCV).
+    roi : sequence of 4 int, optional
+        ``x0, y0, x1, y1`` [px] of the full frame (x1, y1 exclusive); frames are cropped to it.
+
+    Attributes
+    ----------
+    kind : str
+        ``"images"``, ``"tiff"`` or ``"video"``.
+    frame_shape : tuple of int
+        (rows, columns) of a full frame, before cropping.
+    roi_offset : tuple of int
+        (x0, y0): add it to coordinates measured in a cropped frame to get full-frame pixels.
+    native_fps : float or None
+        The frame rate stored in a video file (the experiment file's ``fps`` is the authority).
+
+    Raises
+    ------
+    FileNotFoundError
+        If the source does not exist or holds no frame.
+    FrameReadError
+        If the first frame cannot be read, or the ROI does not fit in it.
+    """
+
+    def __init__(self, source: str | Path, roi: Sequence[int] | None = None):
+        self.source = Path(source).expanduser()
+        self._lock = threading.Lock()
+        self._cap = None
+        self._cap_next = 0
+        self.native_fps = None
+        self._files: Sequence[Path] | None = None
+        src = str(self.source)
+        if any(ch in src for ch in "*?["):
+            files = [p.name for p in self.source.parent.glob(self.source.name) if p.is_file()]
+            self._init_files(self.source.parent, files, f"glob {src}")
+        elif self.source.is_dir():
+            files = [p.name for p in self.source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES]
+            self._init_files(self.source, files, f"folder {src}")
+        elif not self.source.exists():
+            raise FileNotFoundError(f"recording source {src} does not exist")
+        elif self.source.suffix.lower() in (".tif", ".tiff"):
+            self.kind = "tiff"
+            n = cv2.imcount(src)
+            if n < 1:
+                raise FrameReadError(f"{src}: not a readable TIFF file")
+            self._n = int(n)
+        elif self.source.suffix.lower() in VIDEO_SUFFIXES:
+            self.kind = "video"
+            cap = cv2.VideoCapture(src)
+            if not cap.isOpened():
+                raise FrameReadError(f"{src}: OpenCV cannot open this video file")
+            self._n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+            fps = cap.get(cv2.CAP_PROP_FPS)
+            self.native_fps = float(fps) if fps > 0 else None
+            self._cap = cap
+            if self._n < 1:
+                raise FrameReadError(f"{src}: the video reports no frames")
+        elif self.source.suffix.lower() in IMAGE_SUFFIXES:
+            self._init_files(self.source.parent, [self.source.name], f"file {src}")
+        else:
+            raise FrameReadError(
+                f"{src}: unknown recording type; expected an image folder, a glob, a multi-page TIFF "
+                f"or a video ({', '.join(VIDEO_SUFFIXES)})"
+            )
+        first = self._read_raw(0)
+        self.frame_shape = first.shape[:2]
+        self._bit_shift = 0
+        if first.dtype == np.uint16:
+            bits = max(8, int(np.ceil(np.log2(int(first.max()) + 1))))
+            bits = min(16, bits + (bits % 2))  # cameras write 10, 12, 14 or 16 bits
+            self._bit_shift = bits - 8
+        elif first.dtype != np.uint8:
+            raise FrameReadError(f"{self._frame_name(0)}: unsupported pixel type {first.dtype}")
+        rows, cols = self.frame_shape
+        if roi is None:
+            roi = (0, 0, cols, rows)
+        x0, y0, x1, y1 = (int(v) for v in roi)
+        if not (0 <= x0 < x1 <= cols and 0 <= y0 < y1 <= rows):
+            raise FrameReadError(
+                f"{src}: ROI {list(roi)} [px] does not fit in the {cols}x{rows} frames; expected "
+                f"0 <= x0 < x1 <= {cols} and 0 <= y0 < y1 <= {rows}"
+            )
+        self.roi = (x0, y0, x1, y1)
+        self.roi_offset = (x0, y0)
+
+    def _init_files(self, folder: Path, names: list[str], what: str) -> None:
+        names = [n for n in names if Path(n).suffix.lower() in IMAGE_SUFFIXES]
+        if not names:
+            raise FileNotFoundError(
+                f"{what} holds no image file ({', '.join(IMAGE_SUFFIXES)}); expected the frames of a "
+                "recording"
+            )
+        self.kind = "images"
+        self._files = _FileList(folder, names)
+        self._n = len(self._files)
+
+    # -- basic access ------------------------------------------------------------------------------
+
+    def __len__(self) -> int:
+        return self._n
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows, columns) of a cropped frame."""
+        x0, y0, x1, y1 = self.roi
+        return (y1 - y0, x1 - x0)
+
+    def __getitem__(self, index: int) -> np.ndarray:
+        return self.read(index)
+
+    def read(self, index: int) -> np.ndarray:
+        """Frame ``index`` (negative counts from the end), grey ``uint8``, cropped to the ROI."""
+        index = int(index)
+        if index < 0:
+            index += self._n
+        if not 0 <= index < self._n:
+            raise IndexError(f"{self.source}: frame {index} out of range (0..{self._n - 1})")
+        return self._convert(self._read_raw(index), index)
+
+    def _frame_name(self, index: int) -> str:
+        if self.kind == "images":
+            return f"frame {index} ({self._files[index]})"
+        return f"frame {index} of {self.source}"
+
+    def _read_raw(self, index: int) -> np.ndarray:
+        if self.kind == "images":
+            path = self._files[index]
+            img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+            if img is None:
+                what = "is missing" if not path.exists() else "cannot be read as an image"
+                raise FrameReadError(f"{self._frame_name(index)} {what}")
+        elif self.kind == "tiff":
+            ok, pages = cv2.imreadmulti(str(self.source), index, 1, flags=cv2.IMREAD_UNCHANGED)
+            if not ok or not pages:
+                raise FrameReadError(f"{self._frame_name(index)} cannot be read")
+            img = pages[0]
+        else:
+            img = self._read_video(index)
+        return img
+
+    def _read_video(self, index: int) -> np.ndarray:
+        with self._lock:
+            if index != self._cap_next:
+                if 0 < index - self._cap_next <= 32:  # skipping by grab() is cheaper than seeking
+                    while self._cap_next < index:
+                        self._cap.grab()
+                        self._cap_next += 1
+                else:
+                    self._cap.set(cv2.CAP_PROP_POS_FRAMES, index)
+            ok, img = self._cap.read()
+            self._cap_next = index + 1
+        if not ok or img is None:
+            raise FrameReadError(f"{self._frame_name(index)} cannot be decoded")
+        return img
+
+    def _convert(self, img: np.ndarray, index: int) -> np.ndarray:
+        if img.ndim == 3:
+            code = cv2.COLOR_BGRA2GRAY if img.shape[2] == 4 else cv2.COLOR_BGR2GRAY
+            img = cv2.cvtColor(img, code)
+        if img.shape[:2] != tuple(self.frame_shape):
+            raise FrameReadError(
+                f"{self._frame_name(index)} is {img.shape[1]}x{img.shape[0]} px; expected "
+                f"{self.frame_shape[1]}x{self.frame_shape[0]} like the first frame"
+            )
+        x0, y0, x1, y1 = self.roi
+        img = img[y0:y1, x0:x1]
+        if img.dtype == np.uint16:
+            img = np.clip(img >> self._bit_shift, 0, 255).astype(np.uint8)
+        elif img.dtype != np.uint8:
+            raise FrameReadError(f"{self._frame_name(index)}: unsupported pixel type {img.dtype}")
+        return np.ascontiguousarray(img)
+
+    # -- streaming ---------------------------------------------------------------------------------
+
+    def indices(self, start: int = 0, stop: int | None = None, step: int = 1) -> range:
+        """The frame indices ``start:stop:step`` clipped to the recording."""
+        return range(*slice(start, stop, step).indices(self._n))
+
+    def iter_frames(
+        self, start: int = 0, stop: int | None = None, step: int = 1, *, prefetch: int = 4
+    ) -> Iterator[tuple[int, np.ndarray]]:
+        """Yield ``(index, frame)`` for ``start:stop:step``, reading ahead in a background thread.
+
+        Decoding (PNG, TIFF, video) releases the GIL, so reading the next frames while the caller
+        processes the current one uses the second core; ``prefetch=0`` reads in the caller's thread.
+        Memory stays bounded by ``prefetch`` frames.
+        """
+        idx = self.indices(start, stop, step)
+        if self.kind == "video":
+            prefetch = 0  # one capture handle: sequential reads already stream
+        if prefetch <= 0:
+            for i in idx:
+                yield i, self.read(i)
+            return
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            pending = []
+            it = iter(idx)
+            for i in it:
+                pending.append((i, pool.submit(self.read, i)))
+                if len(pending) > prefetch:
+                    break
+            while pending:
+                i, fut = pending.pop(0)
+                nxt = next(it, None)
+                if nxt is not None:
+                    pending.append((nxt, pool.submit(self.read, nxt)))
+                yield i, fut.result()
+
+    def iter_chunks(
+        self, chunk_size: int = 64, start: int = 0, stop: int | None = None, step: int = 1
+    ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """Yield ``(indices, frames)`` with ``frames`` of shape (n, rows, columns), n <= chunk_size."""
+        buf_idx, buf = [], []
+        for i, frame in self.iter_frames(start, stop, step):
+            buf_idx.append(i)
+            buf.append(frame)
+            if len(buf) == chunk_size:
+                yield np.asarray(buf_idx), np.stack(buf)
+                buf_idx, buf = [], []
+        if buf:
+            yield np.asarray(buf_idx), np.stack(buf)
+
+    def close(self) -> None:
+        if self._cap is not None:
+            self._cap.release()
+            self._cap = None
+
+    def __enter__(self) -> Recording:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return (
+            f"Recording({str(self.source)!r}, kind={self.kind!r}, frames={self._n}, roi={self.roi})"
+        )
+
+
+def open_recording(exp) -> Recording:
+    """Open the frames of an :class:`~flume.config.Experiment`, cropped to its ROI."""
+    return Recording(exp.source_path, roi=exp.recording.roi)

@@ -1,0 +1,233 @@
+"""The run directory: where one processing of one recording writes its results.
+
+Everything is written atomically (a temporary file in the same folder, then :func:`os.replace`), so an
+interrupted run never leaves a half-written file, and nothing is overwritten unless asked
+(``force=True``, the CLI's ``--force``). Each stage records its options in ``settings.json`` next to
+the resolved experiment settings and the package versions, so a figure can be traced back to the
+settings that made it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import platform
+import tempfile
+import threading
+from collections.abc import Iterable
+from datetime import datetime, timezone
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+__all__ = [
+    "OutputExistsError",
+    "RunDir",
+    "atomic_write",
+    "json_default",
+    "package_versions",
+    "read_json",
+    "write_csv",
+    "write_json",
+]
+
+_LOCK = threading.Lock()
+
+
+class OutputExistsError(FileExistsError):
+    """An output that exists already and would be overwritten without ``force``."""
+
+
+def json_default(obj: Any):
+    """JSON encoder for NumPy scalars and arrays, paths and dataclass-like objects."""
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating):
+        return None if not np.isfinite(obj) else float(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    if isinstance(obj, Path):
+        return str(obj)
+    if hasattr(obj, "to_dict"):
+        return obj.to_dict()
+    if hasattr(obj, "__dataclass_fields__"):
+        import dataclasses
+
+        return dataclasses.asdict(obj)
+    raise TypeError(f"cannot write {type(obj).__name__} to JSON")
+
+
+def _clean(value):
+    """NaN and infinities are not JSON: write them as null."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    return value
+
+
+@contextlib.contextmanager
+def atomic_write(path: str | Path, mode: str = "w", **kwargs):
+    """Open a temporary file next to ``path``; on success it replaces ``path`` in one step."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    try:
+        with os.fdopen(fd, mode, **kwargs) as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(path: str | Path, data: Any) -> Path:
+    """Write ``data`` as indented JSON, atomically; NaN becomes null."""
+    text = json.dumps(_clean(data), indent=2, default=json_default, allow_nan=False)
+    with atomic_write(path, "w", encoding="utf-8") as fh:
+        fh.write(text + "\n")
+    return Path(path)
+
+
+def read_json(path: str | Path) -> Any:
+    path = Path(path)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON: {exc}") from exc
+
+
+def write_csv(path: str | Path, df: pd.DataFrame, *, float_format: str = "%.10g") -> Path:
+    """Write a DataFrame as CSV without its index, atomically."""
+    with atomic_write(path, "w", encoding="utf-8", newline="") as fh:
+        df.to_csv(fh, index=False, float_format=float_format)
+    return Path(path)
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python, this toolkit and the libraries the numbers depend on."""
+    out = {"python": platform.python_version()}
+    for name in (
+        "flume-segregation",
+        "numpy",
+        "scipy",
+        "pandas",
+        "opencv-python-headless",
+        "scikit-image",
+        "trackpy",
+        "matplotlib",
+    ):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+class RunDir:
+    """One run directory (``RUN/``) and the rules for writing into it.
+
+    Parameters
+    ----------
+    path : str or Path
+        The folder; created if missing.
+    """
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path).expanduser().resolve()
+        self.path.mkdir(parents=True, exist_ok=True)
+
+    def __repr__(self) -> str:
+        return f"RunDir({str(self.path)!r})"
+
+    def __truediv__(self, name: str) -> Path:
+        return self.path / name
+
+    @property
+    def figures_dir(self) -> Path:
+        d = self.path / "figures"
+        d.mkdir(exist_ok=True)
+        return d
+
+    def exists(self, name: str) -> bool:
+        return (self.path / name).exists()
+
+    def check_writable(self, names: Iterable[str], force: bool = False) -> None:
+        """Refuse to go on when an output exists already and ``force`` is not set.
+
+        Raises
+        ------
+        OutputExistsError
+            Naming the files that exist and the way out (``--force``).
+        """
+        if force:
+            return
+        present = [n for n in names if (self.path / n).exists()]
+        if present:
+            raise OutputExistsError(
+                f"{self.path}: {', '.join(present)} exist(s) already; use --force (force=True) to "
+                "overwrite, or choose another --out folder"
+            )
+
+    def write_json(self, name: str, data: Any) -> Path:
+        return write_json(self.path / name, data)
+
+    def read_json(self, name: str) -> Any:
+        return read_json(self.path / name)
+
+    def write_csv(self, name: str, df: pd.DataFrame) -> Path:
+        return write_csv(self.path / name, df)
+
+    def read_csv(self, name: str) -> pd.DataFrame:
+        path = self.path / name
+        if not path.exists():
+            raise FileNotFoundError(f"{path} does not exist; run the stage that writes it first")
+        return pd.read_csv(path)
+
+    def update_summary(self, entries: dict[str, Any]) -> dict[str, Any]:
+        """Merge ``entries`` into ``summary.json`` (other stages' keys are kept)."""
+        return self._merge("summary.json", entries)
+
+    def record_stage(self, stage: str, options: dict[str, Any], exp=None) -> dict[str, Any]:
+        """Record a stage's options (and the resolved experiment) in ``settings.json``."""
+        stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        entries: dict[str, Any] = {"versions": package_versions()}
+        if exp is not None:
+            entries["experiment"] = exp.to_dict()
+            entries["experiment_file"] = str(exp.path) if exp.path is not None else None
+        with _LOCK:
+            current = self._load("settings.json")
+            stages = current.get("stages", {})
+            stages[stage] = {"options": options, "finished_at": stamp}
+            entries["stages"] = stages
+        return self._merge("settings.json", entries)
+
+    def _load(self, name: str) -> dict[str, Any]:
+        path = self.path / name
+        if not path.exists():
+            return {}
+        data = read_json(path)
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: expected a JSON object")
+        return data
+
+    def _merge(self, name: str, entries: dict[str, Any]) -> dict[str, Any]:
+        with _LOCK:
+            data = self._load(name)
+            data.update(entries)
+            write_json(self.path / name, data)
+        return data

@@ -1,0 +1,68 @@
+import json
+import os
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from flume.calibration import Calibration
+from flume.config import load_experiment
+from flume.rundir import OutputExistsError, RunDir, atomic_write
+
+
+def test_calibration_from_bottom_row_and_flow_direction(write_experiment):
+    exp = load_experiment(write_experiment(extra_recording="bottom_row = 480"))
+    cal = Calibration.from_experiment(exp, frame_width_px=1024, bed_row_px=280.0)
+    assert cal.z_mm(480.0) == pytest.approx(0.0)
+    assert cal.h_b_mm == pytest.approx(200 * 0.0625)
+    assert cal.depth_mm(300.0) == pytest.approx(20 * 0.0625)
+    assert cal.x_mm(16.0) == pytest.approx(1.0)
+    assert cal.u_m_s(2.0) == pytest.approx(2 * 0.0625e-3 * 260)
+    rtl = Calibration(0.1, 100.0, -1, 1000, 500.0, 300.0)
+    assert rtl.x_mm(999.0) == pytest.approx(0.0)  # upstream edge is the right one
+    assert rtl.u_m_s(-3.0) == pytest.approx(3 * 0.1e-3 * 100)  # moving left = downstream
+
+
+def test_calibration_from_bed_line(write_experiment):
+    exp = load_experiment(write_experiment())
+    with pytest.raises(ValueError, match="bottom_row"):
+        Calibration.from_experiment(exp, frame_width_px=100)
+    cal = Calibration.from_experiment(exp, frame_width_px=100, bed_row_px=250.0)
+    assert cal.h_b_mm == 0.0 and cal.z_mm(250.0) == 0.0
+    df = pd.DataFrame({"frame": [0, 26], "x_px": [0.0, 10.0], "y_px": [250.0, 266.0]})
+    out = cal.to_physical(df)
+    assert "z_mm" not in df  # the input is not modified
+    np.testing.assert_allclose(out["t_s"], [0.0, 0.1])
+    np.testing.assert_allclose(out["depth_mm"], [0.0, 1.0])
+
+
+def test_rundir_atomic_and_force(tmp_path):
+    run = RunDir(tmp_path / "run")
+    run.write_json("lines.json", {"h_w_mm": np.float64(8.9), "nan": float("nan")})
+    assert json.loads((run / "lines.json").read_text()) == {"h_w_mm": 8.9, "nan": None}
+    with pytest.raises(OutputExistsError, match="--force"):
+        run.check_writable(["lines.json", "tracks.csv"])
+    run.check_writable(["lines.json"], force=True)
+    with pytest.raises(RuntimeError), atomic_write(run / "lines.json") as fh:
+        fh.write("half")
+        raise RuntimeError("interrupted")
+    assert json.loads((run / "lines.json").read_text())["h_w_mm"] == 8.9  # untouched
+    assert not [p for p in os.listdir(run.path) if p.endswith(".part")]
+
+
+def test_summary_merge_and_settings(tmp_path, write_experiment):
+    exp = load_experiment(write_experiment())
+    run = RunDir(tmp_path / "run")
+    run.update_summary({"velocity_fit": {"lambda_mm": 1.5}})
+    run.update_summary({"t_end_s": 12.0})
+    assert run.read_json("summary.json") == {"velocity_fit": {"lambda_mm": 1.5}, "t_end_s": 12.0}
+    run.record_stage("track", {"mode": "intruder"}, exp)
+    run.record_stage("lines", {"n_frames": 10})
+    s = run.read_json("settings.json")
+    assert set(s["stages"]) == {"track", "lines"}
+    assert s["experiment"]["grains"]["d_l_mm"] == 5.0
+    assert s["versions"]["numpy"] == np.__version__
+    run.write_csv("t.csv", pd.DataFrame({"a_mm": [1.5]}))
+    assert run.read_csv("t.csv")["a_mm"].iloc[0] == 1.5
+    with pytest.raises(FileNotFoundError, match="run the stage"):
+        run.read_csv("missing.csv")

@@ -1,0 +1,141 @@
+"""The recording reader on every source type, made on the fly."""
+
+import cv2
+import numpy as np
+import pytest
+
+from flume.io import FrameReadError, Recording
+
+
+def _frames(n=7, shape=(40, 60), dtype=np.uint8, seed=0):
+    rng = np.random.default_rng(seed)
+    hi = 255 if dtype == np.uint8 else 4095
+    return [rng.integers(0, hi, size=shape).astype(dtype) for _ in range(n)]
+
+
+def _write_folder(folder, frames, ext="png"):
+    folder.mkdir()
+    for i, f in enumerate(frames):
+        # names that sort wrongly as plain strings (img_10 before img_2)
+        assert cv2.imwrite(str(folder / f"img_{i}.{ext}"), f)
+    return folder
+
+
+@pytest.mark.parametrize("ext", ["png", "tif", "bmp"])
+def test_folder_natural_sort_and_random_access(tmp_path, ext):
+    frames = _frames(12)
+    rec = Recording(_write_folder(tmp_path / "f", frames, ext))
+    assert len(rec) == 12
+    assert rec.kind == "images"
+    for i in (0, 2, 10, 11, -1):
+        np.testing.assert_array_equal(rec[i], frames[i])
+    np.testing.assert_array_equal(rec.read(10), frames[10])
+
+
+def test_jpeg_folder_reads_grey(tmp_path):
+    folder = tmp_path / "j"
+    folder.mkdir()
+    colour = np.dstack([np.full((30, 40), v, np.uint8) for v in (50, 100, 150)])
+    cv2.imwrite(str(folder / "a_1.jpg"), colour)
+    rec = Recording(folder)
+    assert rec[0].ndim == 2 and rec[0].dtype == np.uint8
+
+
+def test_glob_and_roi(tmp_path):
+    frames = _frames(5)
+    _write_folder(tmp_path / "g", frames)
+    (tmp_path / "g" / "notes.txt").write_text("not a frame")
+    rec = Recording(tmp_path / "g" / "img_*.png", roi=(10, 5, 30, 25))
+    assert len(rec) == 5 and rec.shape == (20, 20) and rec.roi_offset == (10, 5)
+    np.testing.assert_array_equal(rec[3], frames[3][5:25, 10:30])
+
+
+def test_multipage_tiff(tmp_path):
+    frames = _frames(6)
+    path = tmp_path / "stack.tif"
+    assert cv2.imwritemulti(str(path), frames)
+    rec = Recording(path)
+    assert rec.kind == "tiff" and len(rec) == 6
+    np.testing.assert_array_equal(rec[4], frames[4])
+
+
+def test_16_bit_frames_scaled_by_bit_depth(tmp_path):
+    frames = _frames(3, dtype=np.uint16)  # a 12-bit camera
+    frames[0][0, 0] = 4095
+    rec = Recording(_write_folder(tmp_path / "s", frames, "png"))
+    out = rec[1]
+    assert out.dtype == np.uint8
+    np.testing.assert_array_equal(out, (frames[1] >> 4).astype(np.uint8))
+
+
+def test_video(tmp_path):
+    path = tmp_path / "v.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 130.0, (64, 48), False)
+    assert writer.isOpened()
+    levels = [20 * i + 10 for i in range(10)]
+    for v in levels:
+        writer.write(np.full((48, 64), v, np.uint8))
+    writer.release()
+    rec = Recording(path)
+    assert rec.kind == "video" and len(rec) == 10 and rec.native_fps == pytest.approx(130.0)
+    assert abs(int(rec[7].mean()) - levels[7]) <= 3  # random access (lossy codec)
+    got = [abs(int(f.mean()) - levels[i]) <= 3 for i, f in rec.iter_frames(step=3)]
+    assert got == [True] * 4
+
+
+def test_iteration_matches_random_access(tmp_path):
+    frames = _frames(9)
+    rec = Recording(_write_folder(tmp_path / "i", frames))
+    seen = [(i, f) for i, f in rec.iter_frames(1, 9, 2)]
+    assert [i for i, _ in seen] == [1, 3, 5, 7]
+    for i, f in seen:
+        np.testing.assert_array_equal(f, frames[i])
+    chunks = list(rec.iter_chunks(chunk_size=4))
+    assert [len(ix) for ix, _ in chunks] == [4, 4, 1]
+    np.testing.assert_array_equal(chunks[1][1][2], frames[6])
+
+
+def test_missing_and_unreadable_frames_are_named(tmp_path):
+    frames = _frames(4)
+    folder = _write_folder(tmp_path / "m", frames)
+    rec = Recording(folder)
+    (folder / "img_2.png").unlink()
+    with pytest.raises(FrameReadError, match=r"frame 2 .*img_2\.png.* is missing"):
+        rec[2]
+    (folder / "img_3.png").write_bytes(b"garbage")
+    with pytest.raises(FrameReadError, match=r"frame 3 .*cannot be read"):
+        list(rec.iter_frames(start=3))
+
+
+def test_bad_sources(tmp_path):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        Recording(tmp_path / "nothing")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="holds no image"):
+        Recording(tmp_path / "empty")
+    folder = _write_folder(tmp_path / "r", _frames(2))
+    with pytest.raises(FrameReadError, match="ROI"):
+        Recording(folder, roi=(0, 0, 100, 10))
+    with pytest.raises(IndexError, match="out of range"):
+        Recording(folder)[5]
+
+
+def test_shape_mismatch_named(tmp_path):
+    folder = _write_folder(tmp_path / "x", _frames(2))
+    cv2.imwrite(str(folder / "img_2.png"), np.zeros((10, 10), np.uint8))
+    with pytest.raises(FrameReadError, match=r"frame 2 .* expected 60x40"):
+        Recording(folder)[2]
+
+
+def test_large_folder_is_stored_compactly(tmp_path):
+    from flume.io import _FileList
+
+    names = [f"cam_{i:07d}.png" for i in range(200_000)]
+    files = _FileList(tmp_path, names)
+    assert files._names is None and files._numbers.nbytes == 8 * 200_000
+    assert files[123_456].name == "cam_0123456.png"
+
+
+def test_real_frames(real_frame_glob):
+    rec = Recording(real_frame_glob)
+    assert len(rec) == 20 and rec.shape == (320, 1280) and rec[0].dtype == np.uint8
