@@ -174,6 +174,13 @@ class TrackSettings:
     min_visible_fraction: float = _opt(
         0.6, "below this visible disc fraction a centre is flagged unreliable", "1", 0.0, 1.0
     )
+    max_speed_m_s: float | None = _opt(
+        None,
+        "largest bead speed, sets the linking search range (None: one d_s per frame)",
+        "m/s",
+        0.0,
+        lo_open=True,
+    )
 
 
 @dataclass(frozen=True)
@@ -189,11 +196,29 @@ class LinesSettings:
         0,
         65535,
     )
+    bed_occupancy: float = _opt(
+        0.5,
+        "automatic bed grey level: time fraction of bead cover at the bed line",
+        "1",
+        0.0,
+        1.0,
+        lo_open=True,
+    )
+    n_blocks: int = _opt(8, "blocks of the frame sample for the bed line's row_std", "1", 1, 1000)
 
 
 @dataclass(frozen=True)
 class VelocitySettings:
-    pairs: int | None = _opt(None, "frame pairs sampled over the recording (None: all)", "pairs", 1)
+    pairs: int | None = _opt(
+        2000,
+        "frame pairs per gap, start frames spread over the recording (0 or None: every frame)",
+        "pairs",
+        0,
+    )
+    min_pairs_gap: int = _opt(8, "frame pairs a gap > 1 needs to measure a row", "pairs", 1)
+    fit_min_depth_ds: float = _opt(
+        0.5, "shallowest depth of the exponential fit, below the bed line", "d_s", 0.0
+    )
     win_size_px: int = _opt(16, "Lucas-Kanade window size", "px", 3, 256)
     pyramid_levels: int = _opt(3, "pyramid levels of the Lucas-Kanade tracker", "1", 0, 8)
     grid_step_px: float = _opt(2.0, "interpolation grid step", "px", 0.1, 1000, lo_open=True)
@@ -221,8 +246,11 @@ class VelocitySettings:
     deviation_tolerance: float = _opt(
         3.0, "reject vectors deviating from the local mean by more than this many std", "1", 0.0
     )
-    min_displacement_px: float | None = _opt(
-        None, "smallest trackable mean row displacement (None: from the LK noise)", "px", 0.0
+    min_displacement_px: float = _opt(
+        0.1, "smallest trusted mean row displacement over a frame gap", "px", 0.0
+    )
+    max_shear_px: float = _opt(
+        0.5, "largest displacement difference across an LK window + d_s over a gap", "px", 0.0
     )
     max_gap: int | None = _opt(
         None, "largest frame gap of multi-gap flow (None: from the length)", "frames", 1
@@ -252,6 +280,9 @@ class StatsSettings:
     )
     initial_window_s: float = _opt(
         2.0, "initial depth = median depth over this first part of the trajectory", "s", 0.0
+    )
+    bed_reach_tol_ds: float = _opt(
+        0.05, "the centre has reached the bed line when less than this below it", "d_s", 0.0
     )
     plateau_min_rise_ds: float = _opt(
         0.5, "a rise after the plateau is fitted only if z rises by at least this much", "d_s", 0.0

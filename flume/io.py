@@ -24,6 +24,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import tifffile
 
 __all__ = ["FrameReadError", "Recording", "open_recording"]
 
@@ -120,9 +121,15 @@ class Recording:
             raise FileNotFoundError(f"recording source {src} does not exist")
         elif self.source.suffix.lower() in (".tif", ".tiff"):
             self.kind = "tiff"
-            n = cv2.imcount(src)
+            # tifffile reads the page offsets once and seeks each page directly; OpenCV's
+            # imreadmulti walks the page chain from the start on every call (O(index) per frame).
+            try:
+                self._tif = tifffile.TiffFile(src)
+                n = len(self._tif.pages)
+            except (tifffile.TiffFileError, ValueError, OSError) as exc:
+                raise FrameReadError(f"{src}: not a readable TIFF file ({exc})") from exc
             if n < 1:
-                raise FrameReadError(f"{src}: not a readable TIFF file")
+                raise FrameReadError(f"{src}: the TIFF file holds no page")
             self._n = int(n)
         elif self.source.suffix.lower() in VIDEO_SUFFIXES:
             self.kind = "video"
@@ -210,12 +217,24 @@ class Recording:
                 what = "is missing" if not path.exists() else "cannot be read as an image"
                 raise FrameReadError(f"{self._frame_name(index)} {what}")
         elif self.kind == "tiff":
-            ok, pages = cv2.imreadmulti(str(self.source), index, 1, flags=cv2.IMREAD_UNCHANGED)
-            if not ok or not pages:
-                raise FrameReadError(f"{self._frame_name(index)} cannot be read")
-            img = pages[0]
+            img = self._read_tiff_page(index)
         else:
             img = self._read_video(index)
+        return img
+
+    def _read_tiff_page(self, index: int) -> np.ndarray:
+        try:
+            with self._lock:
+                img = self._tif.pages[index].asarray()
+        except Exception:  # a codec tifffile lacks (e.g. CCITT without imagecodecs): ask OpenCV
+            ok, pages = cv2.imreadmulti(str(self.source), index, 1, flags=cv2.IMREAD_UNCHANGED)
+            if not ok or not pages:
+                raise FrameReadError(f"{self._frame_name(index)} cannot be read") from None
+            img = pages[0]
+        if img.ndim == 3 and img.shape[2] in (3, 4):
+            img = cv2.cvtColor(img, cv2.COLOR_RGBA2BGRA if img.shape[2] == 4 else cv2.COLOR_RGB2BGR)
+        elif img.dtype == bool:
+            img = img.astype(np.uint8) * 255
         return img
 
     def _read_video(self, index: int) -> np.ndarray:
@@ -301,6 +320,9 @@ class Recording:
             yield np.asarray(buf_idx), np.stack(buf)
 
     def close(self) -> None:
+        if getattr(self, "_tif", None) is not None:
+            self._tif.close()
+            self._tif = None
         if self._cap is not None:
             self._cap.release()
             self._cap = None

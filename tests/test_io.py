@@ -139,3 +139,26 @@ def test_large_folder_is_stored_compactly(tmp_path):
 def test_real_frames(real_frame_glob):
     rec = Recording(real_frame_glob)
     assert len(rec) == 20 and rec.shape == (320, 1280) and rec[0].dtype == np.uint8
+
+
+def test_long_multipage_tiff_random_access_is_direct(tmp_path):
+    import time
+
+    import tifffile
+
+    stack = np.random.default_rng(1).integers(0, 255, size=(3000, 16, 24), dtype=np.uint8)
+    path = tmp_path / "long.tif"
+    tifffile.imwrite(path, stack)
+    rec = Recording(path)
+    assert len(rec) == 3000
+    rec[0]
+    t0 = time.perf_counter()
+    first = rec[1]
+    t_first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    last = rec[2999]
+    t_last = time.perf_counter() - t0
+    np.testing.assert_array_equal(first, stack[1])
+    np.testing.assert_array_equal(last, stack[2999])
+    # no walk over the page chain: a late page costs about what an early one does
+    assert t_last < 20 * t_first + 2e-3

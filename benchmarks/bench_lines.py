@@ -1,0 +1,87 @@
+"""Benchmark of the lines stage: 1,000 frames of 1024 x 500 against a raw read of the same frames.
+
+Renders a few distinct synthetic frames (preset Sh2W2r2.5), writes them cyclically as 1,000 PNG
+files in a temporary folder, then times, in the same process:
+
+- raw read: ``Recording.iter_frames`` over every frame (decoding only);
+- ``flume.lines.detect_lines`` with ``n_frames=1000`` (water line per frame, mean/variance images,
+  bed line);
+
+and prints both times and their ratio. Run: ``python benchmarks/bench_lines.py [N_FRAMES]``.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import tomllib
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+
+
+class _MemoryRecording:
+    """Frames held in memory, cycled: the part of ``Recording`` the lines stage uses."""
+
+    def __init__(self, frames, n):
+        self.frames, self._n = frames, n
+        self.source = "<memory>"
+        self.frame_shape = frames[0].shape
+        self.roi = (0, 0, frames[0].shape[1], frames[0].shape[0])
+        self.roi_offset = (0, 0)
+
+    def __len__(self):
+        return self._n
+
+    def __getitem__(self, i):
+        return self.frames[i % len(self.frames)]
+
+    def iter_frames(self, start=0, stop=None, step=1):
+        for i in range(*slice(start, stop, step).indices(self._n)):
+            yield i, self[i]
+
+
+def main(n_frames: int = 1000, n_distinct: int = 24) -> None:
+    import data_synthetic as ds
+    from data_synthetic.writer import experiment_toml
+    from flume.config import experiment_from_dict
+    from flume.io import Recording
+    from flume.lines import detect_lines
+
+    p = ds.preset("Sh2W2r2.5", n_frames=n_distinct, seed=0)
+    scene = ds.Scene(p)
+    distinct = [scene.frame(i) for i in range(n_distinct)]
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp) / "frames"
+        folder.mkdir()
+        for i in range(n_frames):
+            cv2.imwrite(str(folder / f"frame_{i:05d}.png"), distinct[i % n_distinct])
+        exp = experiment_from_dict(tomllib.loads(experiment_toml(p, str(folder))))
+        rec = Recording(folder)
+        t0 = time.perf_counter()
+        for _ in rec.iter_frames():
+            pass
+        t_read = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        res = detect_lines(rec, exp, n_frames=n_frames, progress=False)
+        t_lines = time.perf_counter() - t0
+    # the processing alone, frames already in memory (what a faster reader would approach)
+    mem = _MemoryRecording(distinct, n_frames)
+    t0 = time.perf_counter()
+    detect_lines(mem, exp, n_frames=n_frames, progress=False)
+    t_mem = time.perf_counter() - t0
+    print(f"frames: {n_frames} of {distinct[0].shape[1]}x{distinct[0].shape[0]} px")
+    print(
+        f"processing only (frames in memory): {t_mem:6.2f} s ({1e3 * t_mem / n_frames:.2f} ms/frame)"
+    )
+    print(f"raw read:      {t_read:6.2f} s ({1e3 * t_read / n_frames:.2f} ms/frame)")
+    print(f"detect_lines:  {t_lines:6.2f} s ({1e3 * t_lines / n_frames:.2f} ms/frame)")
+    print(f"ratio lines / raw read: {t_lines / t_read:.2f}")
+    print(f"h_w = {res['h_w_mm']:.3f} mm (truth {p.h_w_mm} mm)")
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 1000)

@@ -1,0 +1,211 @@
+"""Water-line detection on hand-made frames and on the real BeadTracking frames; the lines stage."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from flume.lines import (
+    bridge_gaps,
+    detect_bed_line,
+    detect_water_line,
+    estimate_surface_band,
+)
+
+H, W = 120, 400
+
+
+def surface_rows(x: np.ndarray, phase: float = 0.0) -> np.ndarray:
+    return 40.0 + 4.0 * np.sin(2 * np.pi * x / 150.0 + phase)
+
+
+def make_frame(rng, eta, *, beads=(), bed_row=None):
+    """Air (200) over water (215), a dark band darkest at ``eta`` (soft above, sharp below),
+    opaque discs ``(x, y, r)``, optional dark bed below ``bed_row``, noise."""
+    rows = np.arange(H, dtype=float)[:, None]
+    dy = rows - eta[None, :]
+    img = np.where(dy < 0, 200.0, 215.0)
+    sig = np.where(dy < 0, 3.0, 1.2)
+    img = img * (1 - 0.9 * np.exp(-((dy / sig) ** 2)))
+    if bed_row is not None:
+        img = np.where(rows > bed_row, 60.0, img)
+    yy, xx = np.mgrid[:H, :W]
+    for x, y, r in beads:
+        img[(xx - x) ** 2 + (yy - y) ** 2 <= r**2] = 5.0
+    img = cv2.GaussianBlur(img, (0, 0), 0.6) + rng.normal(0, 2.0, img.shape)
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def test_water_line_follows_the_darkest_row(rng):
+    eta = surface_rows(np.arange(W))
+    frame = make_frame(rng, eta, bed_row=100)
+    rows = detect_water_line(frame, band=(10, 80), grey_level=110)
+    assert np.isfinite(rows).all()
+    # the parabola through the crest of an asymmetric band leans towards its soft side by up to
+    # half a pixel: the tolerance of the synthetic-truth tests is 1 px
+    assert np.max(np.abs(rows - eta)) < 0.8
+    assert abs(np.mean(rows - eta)) < 0.6
+    assert np.std(rows - eta) < 0.15
+
+
+def test_water_line_default_grey_level_and_full_frame(rng):
+    eta = surface_rows(np.arange(W), 1.0)
+    rows = detect_water_line(make_frame(rng, eta))
+    assert np.nanmax(np.abs(rows - eta)) < 0.8
+
+
+def test_opaque_bead_touching_the_surface_is_masked_and_bridged(rng):
+    eta = np.full(W, 40.0)
+    # a 30 px bead whose top touches the surface band, one well below it
+    frame = make_frame(rng, eta, beads=[(200, 40 + 14, 15), (320, 75, 15)])
+    rows = detect_water_line(frame, band=(10, 95), grey_level=110, bead_diameter_px=30)
+    gap = np.flatnonzero(~np.isfinite(rows))
+    assert gap.size > 10
+    assert gap.min() > 170 and gap.max() < 230  # only around the touching bead
+    assert np.nanmax(np.abs(rows - 40.0)) < 0.8  # no column follows the bead outline
+    bridged = bridge_gaps(rows)
+    assert np.isfinite(bridged).all() and np.max(np.abs(bridged - 40.0)) < 0.8
+    # without the bead mask the line is pulled onto the bead outline (jumps > 3 px are dropped,
+    # the smaller deviations at its flanks stay): this is what the mask is for
+    unmasked = detect_water_line(frame, band=(10, 95), grey_level=110)
+    assert np.nanmax(np.abs(unmasked[170:230] - 40.0)) > 1.5
+
+
+def test_column_step_gives_the_same_line(rng):
+    eta = surface_rows(np.arange(W))
+    frame = make_frame(rng, eta)
+    full = detect_water_line(frame, band=(10, 80), grey_level=110)
+    coarse = detect_water_line(frame, band=(10, 80), grey_level=110, column_step=3)
+    assert coarse.shape == full.shape
+    assert np.nanmax(np.abs(coarse - full)) < 0.5
+
+
+def test_bridge_gaps():
+    r = np.array([np.nan, 1.0, np.nan, 3.0, np.nan])
+    assert bridge_gaps(r).tolist() == [1.0, 1.0, 2.0, 3.0, 3.0]
+    assert np.isnan(bridge_gaps(np.full(3, np.nan))).all()
+
+
+def test_frame_without_surface_is_an_error(rng):
+    flat = np.clip(rng.normal(210, 2, (H, W)), 0, 255).astype(np.uint8)
+    with pytest.raises(ValueError, match="frame 7: no water surface visible"):
+        detect_water_line(flat, grey_level=110, frame_label="frame 7")
+    with pytest.raises(ValueError, match=r"no contrast.*darker water surface"):
+        estimate_surface_band([flat])
+    bed_left = flat.copy()
+    bed_left[60:, :100] = 40  # a dark bed in a quarter of the columns, no surface anywhere
+    with pytest.raises(ValueError, match="ROI without water surface: 75 % of the columns"):
+        estimate_surface_band([bed_left])
+
+
+def test_roi_without_air_is_an_error(rng):
+    bed = np.clip(rng.normal(50, 2, (H, W)), 0, 255).astype(np.uint8)
+    bed[:, :5] = 220
+    with pytest.raises(ValueError, match="expected air above the water surface"):
+        detect_water_line(bed, grey_level=110)
+    dark_top = make_frame(rng, np.full(W, 40.0))
+    dark_top[:3] = 10
+    with pytest.raises(ValueError, match="top rows of the ROI are dark"):
+        estimate_surface_band([dark_top])
+
+
+def test_bed_line_on_a_mean_image():
+    rows = np.arange(H, dtype=float)[:, None]
+    bed = 80.0 + 3.0 * np.sin(np.arange(W) / 40.0)
+    mean = 215 - 150 / (1 + np.exp(-(rows - bed[None, :]) / 2.0))  # half-way at ``bed``
+    found = detect_bed_line(mean, grey_level=140.0, top_row=50, d_s_px=4)
+    assert np.nanmax(np.abs(found - bed)) < 0.6
+    with pytest.raises(ValueError, match="no bed line"):
+        detect_bed_line(np.full((H, W), 215.0), grey_level=140.0, top_row=50, d_s_px=4)
+
+
+# ---------------------------------------------------------------------------- real frames
+@pytest.fixture(scope="module")
+def real_frames(real_dir):
+    files = sorted(real_dir.glob("BaumerBim*.tif"))
+    return [cv2.imread(str(f), cv2.IMREAD_GRAYSCALE) for f in files]
+
+
+def test_real_frames_water_line_on_the_visible_surface(real_frames):
+    band = estimate_surface_band(real_frames, bead_diameter_px=6.0 / 0.2056)
+    for f in real_frames[:5]:
+        rows = detect_water_line(
+            f, grey_level=band.grey_level, band=(band.row0, band.row1), bead_diameter_px=29.2
+        )
+        ok = np.isfinite(rows)
+        assert ok.mean() > 0.95
+        cols = np.flatnonzero(ok)
+        r = np.rint(rows[cols]).astype(int)
+        # on the dark meniscus, which is the first dark thing from the top in every column
+        assert np.mean(f[r, cols] < band.grey_level) > 0.95
+        first_dark = np.argmax(cv2.GaussianBlur(f, (0, 0), 1.0) < band.grey_level, axis=0)
+        assert np.all(r[cols >= 0] >= first_dark[cols])
+        assert np.all(r - first_dark[cols] < 15)  # within the ~10 px band, not at a bead
+        assert 8 < np.mean(rows[cols]) < 35
+
+
+def test_real_frames_lines_stage(real_frame_glob, tmp_path):
+    from flume.config import experiment_from_dict
+    from flume.lines import ensure_lines, run
+    from flume.rundir import OutputExistsError, RunDir
+
+    exp = experiment_from_dict(
+        {
+            "name": "BaumerBimAmont20",
+            "recording": {"source": real_frame_glob, "fps": 130.0, "mm_per_px": 0.2056,
+                          "flow": "right-to-left", "bottom_row": 297.0},
+            "flume": {"width_mm": 6.5, "slope": 0.1},
+            "flow": {"water_discharge_l_s": 0.06},
+            "grains": {"d_s_mm": 4.0, "d_l_mm": 6.0},
+        }
+    )  # fmt: skip
+    run_dir = RunDir(tmp_path / "run")
+    res = run(exp, run_dir, progress=False)
+    data = json.loads((run_dir.path / "lines.json").read_text())
+    for key in ("water_line", "bed_line"):
+        line = data[key]
+        assert {"row_mean", "row_std", "rows", "z_mm_mean", "grey_level", "n_frames"} <= set(line)
+        assert len(line["rows"]) == 1280
+        assert line["n_frames"] == 20
+    assert 8 < data["water_line"]["row_mean"] < 35
+    # the bed line sits on the top of the packed black beads (rows ~90-125 on these frames)
+    assert 85 < data["bed_line"]["row_mean"] < 130
+    assert data["h_w_mm"] == pytest.approx(
+        (data["bed_line"]["row_mean"] - data["water_line"]["row_mean"]) * 0.2056
+    )
+    assert data["h_b_mm"] == pytest.approx((297 - data["bed_line"]["row_mean"]) * 0.2056)
+    assert data["h_w_std_mm"] > 0
+    assert (run_dir.figures_dir / "lines_overlay.png").stat().st_size > 10_000
+    with pytest.raises(OutputExistsError):
+        run(exp, run_dir, progress=False)
+    assert ensure_lines(exp, run_dir)["h_w_mm"] == pytest.approx(res["h_w_mm"])
+    # the numbers stage takes h_w from lines.json
+    from flume.hydraulics import run as numbers_run
+
+    nums = numbers_run(exp, run_dir)
+    assert nums["inputs"]["water_depth_m"] == pytest.approx(res["h_w_mm"] * 1e-3)
+    assert nums["Shields_std"] is not None
+    assert (run_dir.path / "numbers.json").exists()
+
+
+def test_numbers_cli_prints_json(real_frame_glob, tmp_path, capsys):
+    from flume.cli import main
+
+    toml = tmp_path / "exp.toml"
+    toml.write_text(
+        f'name = "x"\n[recording]\nsource = "{real_frame_glob}"\nfps = 130.0\nmm_per_px = 0.2\n'
+        "[flume]\nwidth_mm = 15.0\nslope = 0.1\n[flow]\nwater_discharge_l_s = 0.075\n"
+        "[grains]\nd_s_mm = 5.0\nd_l_mm = 6.0\n"
+    )
+    assert (
+        main(["numbers", str(toml), "--out", str(tmp_path / "run"), "--water-depth-mm", "11"]) == 0
+    )
+    out = json.loads(capsys.readouterr().out)
+    assert round(out["Re"]) == 8108 and round(out["Shields"], 2) == 0.13
+    assert json.loads((tmp_path / "run" / "numbers.json").read_text())["Re"] == out["Re"]
+    # a depth that makes the sidewall correction meaningless is a clear error, exit status 2
+    assert main(["numbers", str(toml), "--out", str(tmp_path / "r2"), "--water-depth-mm", "1"]) == 2
+    assert "R_hb" in capsys.readouterr().err

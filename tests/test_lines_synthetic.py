@@ -1,0 +1,78 @@
+"""Water line and bed line against the exact truth of the synthetic recordings, every preset."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import tomllib
+
+ds = pytest.importorskip("data_synthetic")
+from data_synthetic.writer import experiment_toml  # noqa: E402
+from flume.config import experiment_from_dict  # noqa: E402
+from flume.lines import detect_lines  # noqa: E402
+
+N_FRAMES = 16
+
+
+class SceneRecording:
+    """The part of ``flume.io.Recording`` the lines stage uses, rendering frames on demand."""
+
+    def __init__(self, scene, n: int):
+        self.scene, self._n = scene, n
+        self.source = f"<scene {scene.params.name}>"
+        self.frame_shape = (scene.H, scene.W)
+        self.roi = (0, 0, scene.W, scene.H)
+        self.roi_offset = (0, 0)
+        self._cache: dict[int, np.ndarray] = {}
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, i: int) -> np.ndarray:
+        if i not in self._cache:
+            self._cache[i] = self.scene.frame(i)
+        return self._cache[i]
+
+    def iter_frames(self, start=0, stop=None, step=1):
+        for i in range(*slice(start, stop, step).indices(self._n)):
+            yield i, self[i]
+
+
+def scene_and_experiment(name: str, n: int = N_FRAMES, **overrides):
+    p = ds.preset(name, n_frames=n, seed=0, **overrides)
+    scene = ds.Scene(p)
+    exp = experiment_from_dict(tomllib.loads(experiment_toml(p, "frames")))
+    return scene, SceneRecording(scene, n), exp
+
+
+@pytest.mark.parametrize("name", sorted(ds.list_presets()))
+def test_lines_match_truth(name):
+    scene, rec, exp = scene_and_experiment(name)
+    res = detect_lines(rec, exp, n_frames=N_FRAMES)
+    truth = scene.truth_lines()
+    water_truth = np.mean([scene.water_line_rows(i).mean() for i in range(N_FRAMES)])
+    d_s_px = scene.params.d_s_px
+    assert abs(res["water_line"]["row_mean"] - water_truth) < 1.0
+    assert abs(res["bed_line"]["row_mean"] - truth["bed_row"]) < 0.25 * d_s_px
+    # per column too: the time-averaged water line follows the time-averaged truth
+    per_col = np.mean([scene.water_line_rows(i) for i in range(N_FRAMES)], axis=0)
+    assert np.percentile(np.abs(np.asarray(res["water_line"]["rows"]) - per_col), 95) < 1.5
+    mm = scene.params.mm_per_px
+    assert res["h_w_mm"] == pytest.approx(truth["h_w_mm"], abs=(1.0 + 0.25 * d_s_px) * mm)
+    if truth["z_origin"] == "bottom":
+        assert res["h_b_mm"] == pytest.approx(truth["h_b_mm"], abs=0.25 * d_s_px * mm)
+    else:
+        assert res["h_b_mm"] == 0.0
+    assert res["water_line"]["n_frames"] == N_FRAMES
+    assert res["water_undetermined_fraction"] < 0.05
+
+
+def test_imposed_bed_grey_level_moves_the_line():
+    _, rec, exp = scene_and_experiment("Sh2W2r2.5", n=8)
+    auto = detect_lines(rec, exp, n_frames=8)
+    g = auto["bed_line"]["grey_level"]
+    darker = detect_lines(rec, exp, n_frames=8, bed_grey_level=g - 30)
+    assert darker["bed_line"]["grey_level"] == g - 30
+    assert darker["method"]["bed_grey_level_auto"] is False
+    # a darker level means "more surely in contact": deeper in the image (larger row)
+    assert darker["bed_line"]["row_mean"] > auto["bed_line"]["row_mean"]

@@ -1,0 +1,223 @@
+"""`python -m model predict|fit` on synthetic run directories, and the fit's recovery of beta."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from model import ExponentialProfile, MeasuredProfile, ModelParameters, predict
+from model.cli import main
+from model.fit import TrajectoryData, fit_trajectories
+
+GRAINS = {"d_s_m": 2e-3, "d_l_m": 5e-3, "rho_p": 2500.0, "rho_f": 1000.0, "phi_max": 0.61}
+Z_BED_MM = 30.0
+FPS = 20.0  # coarse on purpose: fast tests
+
+
+def _profile_table(u_b=0.05, lam_mm=1.5, rng=None):
+    z = np.arange(Z_BED_MM - 9.0, Z_BED_MM + 1.01, 0.25)
+    depth = Z_BED_MM - z
+    u = u_b * np.exp(-np.clip(depth, 0, None) / lam_mm)
+    if rng is not None:  # smooth multiplicative scatter keeps the profile monotonic
+        u = u * np.exp(0.01 * rng.standard_normal(u.size))
+        u = np.sort(u)[::-1][np.argsort(np.argsort(depth))]
+    u[-2] = np.nan  # a row without vectors
+    return pd.DataFrame({"z_mm": z, "depth_mm": depth, "u_m_s": u})
+
+
+def _synthetic_track(profile, *, beta, depth0_mm=6.0, x0_mm=12.0, S_r0=0.005, noise_mm=0.05, rng):
+    pred = predict(
+        profile,
+        depth0_m=depth0_mm * 1e-3,
+        beta=beta,
+        x0_m=x0_mm * 1e-3,
+        z_bed_m=Z_BED_MM * 1e-3,
+        params=ModelParameters(S_r0=S_r0),
+        **GRAINS,
+    )
+    tr = pred.trajectory
+    t = np.arange(0, tr["t_s"].iloc[-1] + 5.0, 1 / FPS)
+    x = np.interp(t, tr["t_s"], tr["x_mm"])
+    z = np.interp(t, tr["t_s"], tr["z_mm"])
+    after = t > tr["t_s"].iloc[-1]  # at the surface: carried downstream at the bed velocity
+    x[after] = tr["x_mm"].iloc[-1] + 40.0 * (t[after] - tr["t_s"].iloc[-1])
+    x = x + noise_mm * rng.standard_normal(t.size)
+    z = z + noise_mm * rng.standard_normal(t.size)
+    return pd.DataFrame(
+        {
+            "frame": np.arange(t.size),
+            "t_s": t + 2.0,
+            "particle": 0,
+            "x_mm": x,
+            "z_mm": z,
+            "depth_mm": Z_BED_MM - z,
+        }
+    )
+
+
+def _write_run(root: Path, exp_path: Path, *, beta=0.9, S_r0=0.005, seed=0, intruder=True):
+    rng = np.random.default_rng(seed)
+    root.mkdir(parents=True, exist_ok=True)
+    table = _profile_table(rng=rng)
+    table.to_csv(root / "velocity_profile.csv", index=False)
+    (root / "settings.json").write_text(json.dumps({"experiment_file": str(exp_path)}))
+    if intruder:
+        prof = MeasuredProfile.from_dataframe(table)
+        _synthetic_track(prof, beta=beta, S_r0=S_r0, rng=rng).to_csv(
+            root / "intruder.csv", index=False
+        )
+    return root
+
+
+@pytest.fixture
+def exp_path(write_experiment):
+    return write_experiment()
+
+
+def test_predict_cli_writes_outputs_and_refuses_overwrite(tmp_path, exp_path, capsys):
+    run = _write_run(tmp_path / "run", exp_path)
+    out = tmp_path / "pred"
+    assert (
+        main(["predict", str(run), "--closure", "rousseau", "--beta", "0.9", "--out", str(out)])
+        == 0
+    )
+    df = pd.read_csv(out / "prediction.csv")
+    for col in ("t_s", "x_mm", "z_mm", "u_m_s", "w_m_s", "St", "F_l", "extrapolated"):
+        assert col in df.columns
+    info = json.loads((out / "prediction.json").read_text())
+    assert info["parameters"]["beta"] == 0.9 and info["parameters"]["closure"] == "rousseau"
+    assert info["reached_bed_line"] and info["duration_s"] > 0
+    assert 0.25 < info["slope_dz_dx"] < 0.45
+    assert "nfev" in info["solver"]["full"]
+    assert info["inputs"]["mean_measured_slope_dz_dx"] == pytest.approx(
+        info["slope_dz_dx"], rel=0.1
+    )
+    assert df["z_mm"].iloc[-1] == pytest.approx(Z_BED_MM, abs=1e-6)
+    for name in ("model_z_x", "model_z_t"):
+        assert (out / "figures" / f"{name}.png").is_file()
+        assert (out / "figures" / f"{name}.pdf").is_file()
+    capsys.readouterr()
+    assert main(["predict", str(run), "--out", str(out)]) == 2
+    assert "--force" in capsys.readouterr().err
+    assert main(["predict", str(run), "--out", str(out), "--force", "--closure", "guillard"]) == 0
+
+
+def test_predict_cli_depth0_needs_only_the_profile(tmp_path, exp_path, capsys):
+    run = _write_run(tmp_path / "run", exp_path, intruder=False)
+    (run / "settings.json").unlink()
+    out = tmp_path / "pred"
+    assert (
+        main(
+            [
+                "predict",
+                str(run),
+                "--depth0-mm",
+                "8.5",
+                "--config",
+                str(exp_path),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    info = json.loads((out / "prediction.json").read_text())
+    assert info["parameters"]["start"]["depth0_m"] == pytest.approx(8.5e-3)
+    assert not info["extrapolated"]
+    assert (
+        main(
+            [
+                "predict",
+                str(run),
+                "--depth0-mm",
+                "12",
+                "--config",
+                str(exp_path),
+                "--out",
+                str(out),
+                "--force",
+            ]
+        )
+        == 0
+    )
+    info = json.loads((out / "prediction.json").read_text())
+    assert info["extrapolated"] and "extrapolated" in info["warnings"][0]
+    assert "warning" in capsys.readouterr().err
+    # an initial depth far outside the profile, an unknown closure: clear errors
+    assert (
+        main(
+            [
+                "predict",
+                str(run),
+                "--depth0-mm",
+                "40",
+                "--config",
+                str(exp_path),
+                "--out",
+                str(out),
+                "--force",
+            ]
+        )
+        == 2
+    )
+    assert "outside the profile" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["predict", str(run), "--closure", "savage"])
+
+
+def test_predict_cli_rejects_profile_increasing_into_bed(tmp_path, exp_path, capsys):
+    run = _write_run(tmp_path / "run", exp_path, intruder=False)
+    table = pd.read_csv(run / "velocity_profile.csv")
+    below = table["depth_mm"] > 0
+    table.loc[below, "u_m_s"] = table.loc[below, "u_m_s"].to_numpy()[::-1]
+    table.to_csv(run / "velocity_profile.csv", index=False)
+    assert main(["predict", str(run), "--depth0-mm", "5", "--out", str(tmp_path / "p")]) == 2
+    assert "does not decrease into the bed" in capsys.readouterr().err
+
+
+def test_fit_recovers_beta_on_one_run(tmp_path, exp_path, capsys):
+    run = _write_run(tmp_path / "run", exp_path, beta=0.85)
+    out = tmp_path / "fit"
+    assert main(["fit", str(run), "--out", str(out)]) == 0
+    info = json.loads((out / "fit.json").read_text())
+    beta, se = info["estimates"]["beta"], info["stderr"]["beta"]
+    print(f"one run: beta = {beta:.4f} +- {se:.2g} ({info['uncertainty_method']})")
+    assert beta == pytest.approx(0.85, abs=max(3 * se, 0.005))
+    assert info["uncertainty_method"] == "autocorrelation"
+    assert (out / "figures" / "fit_z_x.png").is_file()
+
+
+def test_fit_beta_and_sr0_with_bootstrap_over_repetitions(tmp_path, exp_path):
+    from model.fit import trajectory_data_from_run
+    from model.inputs import load_run
+
+    runs = [
+        trajectory_data_from_run(
+            load_run(_write_run(tmp_path / f"r{i}", exp_path, beta=0.8, S_r0=0.004, seed=i))
+        )
+        for i in range(3)
+    ]
+    res = fit_trajectories(runs, fit_sr0=True, n_bootstrap=8, seed=1)
+    print(f"3 runs: {res.estimates} +- {res.stderr} ({res.uncertainty_method})")
+    assert res.uncertainty_method == "bootstrap"
+    assert res.estimates["beta"] == pytest.approx(0.8, abs=0.01)
+    assert res.estimates["S_r0"] == pytest.approx(0.004, rel=0.02)
+    assert res.stderr["beta"] < 0.02
+
+
+def test_fit_on_exponential_trajectory_data():
+    rng = np.random.default_rng(3)
+    prof = ExponentialProfile(0.05, 1.5e-3)
+    track = _synthetic_track(prof, beta=0.9, rng=rng)
+    data = TrajectoryData(prof, track, Z_BED_MM, **GRAINS)
+    res = fit_trajectories([data], beta0=0.3)
+    assert res.success and res.estimates["beta"] == pytest.approx(0.9, abs=0.005)
+
+
+def test_help_lists_units():
+    with pytest.raises(SystemExit):
+        main(["predict", "--help"])
