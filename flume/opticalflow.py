@@ -1,0 +1,432 @@
+"""Sparse optical flow between two frames: Shi–Tomasi features, pyramidal Lucas–Kanade with a
+forward–backward check, and the two outlier filters of the thesis (appendix B, steps 1–3).
+
+Every function works on one frame pair in the coordinates of the arrays it is given (x = column,
+y = row, pixels); adding the ROI offset back is the caller's job (:mod:`flume.profile`).
+
+Compared with the reference toolbox (OpyFlow), features are detected on the *first* frame of the
+pair, the LK status is honoured, every vector passes a forward–backward limit and a physical
+maximum displacement, and the filters are vectorised over a KD-tree.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import pandas as pd
+from scipy.spatial import cKDTree
+
+__all__ = [
+    "VECTOR_COLUMNS",
+    "FlowParams",
+    "detect_features",
+    "filter_array",
+    "filter_deviation",
+    "filter_isolated",
+    "filter_vectors",
+    "lk_vectors",
+    "to_grey_u8",
+    "track_features",
+    "track_pair",
+]
+
+log = logging.getLogger(__name__)
+
+#: columns of a vector table
+VECTOR_COLUMNS = ["x_px", "y_px", "dx_px", "dy_px", "fb_error_px"]
+
+_LK_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01)
+
+
+@dataclass(frozen=True)
+class FlowParams:
+    """Resolved optical-flow parameters of one run, all in pixels.
+
+    Built from :class:`flume.config.VelocitySettings` and the experiment by
+    :func:`flume.profile.flow_params`; defaults are those of the thesis (16 px windows, 3 levels).
+
+    Parameters
+    ----------
+    max_corners : int
+        Shi–Tomasi features per frame.
+    quality_level : float
+        Shi–Tomasi quality level (fraction of the best corner response).
+    min_distance_px : float
+        Minimum distance between two features [px].
+    block_size_px : int
+        Shi–Tomasi averaging block [px].
+    win_size_px : int
+        Lucas–Kanade window [px].
+    pyramid_levels : int
+        Lucas–Kanade pyramid levels (0: no pyramid).
+    fb_max_px : float
+        Forward–backward error limit [px].
+    max_displacement_px : float or None
+        Physical maximum displacement per frame [px/frame]; a vector over a gap of g frames may move
+        at most g times this. None: no limit.
+    isolated_radius_px : float
+        Radius of the isolated-feature filter [px].
+    isolated_min_neighbours : int
+        A vector with fewer neighbours within the radius is rejected.
+    deviation_tolerance : float
+        A vector deviating from the mean of its neighbours by more than this many neighbour standard
+        deviations (plus ``fb_max_px``) is rejected.
+    """
+
+    max_corners: int = 20000
+    quality_level: float = 0.01
+    min_distance_px: float = 4.0
+    block_size_px: int = 7
+    win_size_px: int = 16
+    pyramid_levels: int = 3
+    fb_max_px: float = 0.3
+    max_displacement_px: float | None = None
+    isolated_radius_px: float = 20.0
+    isolated_min_neighbours: int = 3
+    deviation_tolerance: float = 3.0
+
+
+def to_grey_u8(frame: np.ndarray, *, name: str = "frame") -> np.ndarray:
+    """Return a 2-D uint8 view or copy of ``frame`` (grey; wider integer types are rescaled).
+
+    Raises
+    ------
+    ValueError
+        If the frame is not 2-D or 3-channel.
+    """
+    a = np.asarray(frame)
+    if a.ndim == 3 and a.shape[2] in (3, 4):
+        a = cv2.cvtColor(a[..., :3], cv2.COLOR_BGR2GRAY)
+    if a.ndim != 2:
+        raise ValueError(f"{name}: expected a 2-D grey image, got shape {a.shape}")
+    if a.dtype == np.uint8:
+        return a
+    # Only a range rescale: LK and Shi-Tomasi are invariant to it, 8 bits is what they run on.
+    a = a.astype(np.float32)
+    lo, hi = float(a.min()), float(a.max())
+    scale = 255.0 / (hi - lo) if hi > lo else 0.0
+    return np.ascontiguousarray((a - lo) * scale).astype(np.uint8)
+
+
+def detect_features(
+    frame: np.ndarray,
+    *,
+    max_corners: int = 20000,
+    quality_level: float = 0.01,
+    min_distance_px: float = 4.0,
+    block_size_px: int = 7,
+    mask: np.ndarray | None = None,
+) -> np.ndarray:
+    """Shi–Tomasi good features to track (``cv2.goodFeaturesToTrack``).
+
+    Parameters
+    ----------
+    frame : (H, W) uint8 ndarray
+        Grey frame.
+    max_corners, quality_level, min_distance_px, block_size_px
+        See :class:`FlowParams`.
+    mask : (H, W) ndarray, optional
+        Non-zero where features may be detected.
+
+    Returns
+    -------
+    (N, 2) float32 ndarray
+        Feature positions (x, y) [px]; N may be 0.
+    """
+    pts = cv2.goodFeaturesToTrack(
+        frame,
+        maxCorners=int(max_corners),
+        qualityLevel=float(quality_level),
+        minDistance=float(min_distance_px),
+        mask=None if mask is None else (np.asarray(mask) > 0).astype(np.uint8),
+        blockSize=int(block_size_px),
+    )
+    if pts is None:
+        return np.empty((0, 2), np.float32)
+    return pts.reshape(-1, 2)
+
+
+def track_features(
+    frame0: np.ndarray,
+    frame1: np.ndarray,
+    points0: np.ndarray,
+    *,
+    win_size_px: int = 16,
+    pyramid_levels: int = 3,
+    fb_max_px: float = 0.3,
+    max_displacement_px: float | None = None,
+) -> pd.DataFrame:
+    """Track ``points0`` from ``frame0`` to ``frame1`` with pyramidal Lucas–Kanade.
+
+    A vector is kept only if the forward LK status is 1, the backward tracking (from the found
+    position back to ``frame0``) converges within ``fb_max_px`` of the start, the end point lies in
+    the frame and ``|displacement| <= max_displacement_px``.
+
+    The backward pass starts from the original feature (``OPTFLOW_USE_INITIAL_FLOW``) on at most one
+    pyramid level: a correct match stays put, a wrong one drifts to where the patch really came
+    from. Measured on the real flume frames it gives the same error distribution as a full
+    pyramidal backward pass for about a third of the cost.
+
+    Parameters
+    ----------
+    frame0, frame1 : (H, W) uint8 ndarray
+        The two grey frames.
+    points0 : (N, 2) float32 ndarray
+        Start positions (x, y) [px] on ``frame0``.
+    win_size_px, pyramid_levels, fb_max_px, max_displacement_px
+        See :class:`FlowParams` (``max_displacement_px`` here is for this pair, gap included).
+
+    Returns
+    -------
+    DataFrame
+        Columns ``x_px, y_px`` (start on ``frame0``), ``dx_px, dy_px`` (displacement to ``frame1``),
+        ``fb_error_px``; one row per accepted vector.
+    """
+    arr = lk_vectors(
+        frame0,
+        frame1,
+        points0,
+        win_size_px=win_size_px,
+        pyramid_levels=pyramid_levels,
+        fb_max_px=fb_max_px,
+        max_displacement_px=max_displacement_px,
+    )
+    return _frame(arr)
+
+
+def _frame(arr: np.ndarray) -> pd.DataFrame:
+    return pd.DataFrame(arr, columns=VECTOR_COLUMNS)
+
+
+def lk_vectors(
+    frame0: np.ndarray,
+    frame1: np.ndarray,
+    points0: np.ndarray,
+    *,
+    win_size_px: int = 16,
+    pyramid_levels: int = 3,
+    fb_max_px: float = 0.3,
+    max_displacement_px: float | None = None,
+) -> np.ndarray:
+    """:func:`track_features` as an (N, 5) float array in :data:`VECTOR_COLUMNS` order.
+
+    The array form is what the streaming loop uses: a DataFrame per frame pair would cost as much
+    as the filters themselves.
+    """
+    p0 = np.ascontiguousarray(points0, dtype=np.float32).reshape(-1, 1, 2)
+    if len(p0) == 0:
+        return np.empty((0, 5))
+    win = (int(win_size_px), int(win_size_px))
+    p1, st, _ = cv2.calcOpticalFlowPyrLK(
+        frame0, frame1, p0, None, winSize=win, maxLevel=int(pyramid_levels), criteria=_LK_CRITERIA
+    )
+    ok = st.ravel() == 1
+    p0, p1 = p0[ok], p1[ok]
+    if len(p0) == 0:
+        return np.empty((0, 5))
+    pb, stb, _ = cv2.calcOpticalFlowPyrLK(
+        frame1,
+        frame0,
+        p1,
+        p0.copy(),
+        winSize=win,
+        maxLevel=min(1, int(pyramid_levels)),
+        criteria=_LK_CRITERIA,
+        flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+    )
+    p0, p1, pb = p0.reshape(-1, 2), p1.reshape(-1, 2), pb.reshape(-1, 2)
+    fb = np.hypot(*(pb - p0).T)
+    d = p1 - p0
+    h, w = frame1.shape[:2]
+    keep = (stb.ravel() == 1) & (fb <= fb_max_px)
+    keep &= (p1[:, 0] >= 0) & (p1[:, 0] <= w - 1) & (p1[:, 1] >= 0) & (p1[:, 1] <= h - 1)
+    if max_displacement_px is not None:
+        keep &= np.hypot(*d.T) <= max_displacement_px
+    return np.column_stack([p0[keep], d[keep], fb[keep]]).astype(float)
+
+
+def track_pair(
+    frame0: np.ndarray,
+    frame1: np.ndarray,
+    params: FlowParams | None = None,
+    *,
+    gap: int = 1,
+    mask: np.ndarray | None = None,
+    filters: bool = True,
+) -> pd.DataFrame:
+    """Optical-flow vectors of one frame pair: features on ``frame0``, LK, checks, filters.
+
+    Parameters
+    ----------
+    frame0, frame1 : (H, W) ndarray
+        The two frames (converted to grey uint8 if needed).
+    params : FlowParams, optional
+        Parameters (defaults: :class:`FlowParams`).
+    gap : int
+        Frames between ``frame0`` and ``frame1``; scales the physical displacement limit.
+    mask : (H, W) ndarray, optional
+        Where features may be detected.
+    filters : bool
+        Apply :func:`filter_vectors`.
+
+    Returns
+    -------
+    DataFrame
+        ``x_px, y_px, dx_px, dy_px, fb_error_px`` [px, displacement over the whole gap].
+
+    Raises
+    ------
+    ValueError
+        If the frames differ in shape or fewer than 3 features are found on ``frame0``.
+    """
+    params = params or FlowParams()
+    f0, f1 = to_grey_u8(frame0, name="frame0"), to_grey_u8(frame1, name="frame1")
+    if f0.shape != f1.shape:
+        raise ValueError(
+            f"frame0 has shape {f0.shape} but frame1 {f1.shape}; expected equal shapes"
+        )
+    pts = detect_features(
+        f0,
+        max_corners=params.max_corners,
+        quality_level=params.quality_level,
+        min_distance_px=params.min_distance_px,
+        block_size_px=params.block_size_px,
+        mask=mask,
+    )
+    if len(pts) < 3:
+        raise ValueError(
+            f"frame0: {len(pts)} good features to track found (quality_level="
+            f"{params.quality_level}); expected at least 3 - is the frame blank or the ROI wrong?"
+        )
+    vmax = None if params.max_displacement_px is None else params.max_displacement_px * gap
+    df = track_features(
+        f0,
+        f1,
+        pts,
+        win_size_px=params.win_size_px,
+        pyramid_levels=params.pyramid_levels,
+        fb_max_px=params.fb_max_px,
+        max_displacement_px=vmax,
+    )
+    return filter_vectors(df, params) if filters else df
+
+
+def _neighbour_pairs(xy: np.ndarray, radius_px: float) -> np.ndarray:
+    """(M, 2) int array of index pairs i < j closer than ``radius_px``."""
+    if len(xy) < 2:
+        return np.empty((0, 2), np.intp)
+    return cKDTree(xy).query_pairs(radius_px, output_type="ndarray")
+
+
+def _isolated_keep(n: int, pairs: np.ndarray, min_neighbours: int) -> np.ndarray:
+    return np.bincount(pairs.ravel(), minlength=n) >= min_neighbours
+
+
+def _deviation_keep(
+    v: np.ndarray, pairs: np.ndarray, tolerance: float, floor_px: float
+) -> np.ndarray:
+    n = len(v)
+    if len(pairs) == 0:
+        return np.ones(n, bool)
+    # Sums over neighbours in both directions of each pair (self excluded), vectorised by bincount.
+    idx = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    other = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    cnt = np.bincount(idx, minlength=n).astype(float)
+    vo = v[other]
+    s1 = np.stack([np.bincount(idx, vo[:, k], minlength=n) for k in range(2)], axis=1)
+    s2 = np.stack([np.bincount(idx, vo[:, k] ** 2, minlength=n) for k in range(2)], axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = s1 / cnt[:, None]
+        var = np.clip(s2 / cnt[:, None] - mean**2, 0.0, None).sum(axis=1)
+    dev = np.hypot(*(v - mean).T)
+    return (cnt == 0) | (dev <= tolerance * np.sqrt(var) + floor_px)
+
+
+def filter_isolated(df: pd.DataFrame, *, radius_px: float, min_neighbours: int) -> pd.DataFrame:
+    """Drop vectors with fewer than ``min_neighbours`` other vectors within ``radius_px``.
+
+    Parameters
+    ----------
+    df : DataFrame
+        Vector table (``x_px, y_px`` used).
+    radius_px : float
+        Neighbourhood radius [px].
+    min_neighbours : int
+        Neighbours required (the vector itself not counted).
+
+    Returns
+    -------
+    DataFrame
+        The kept rows (index reset).
+    """
+    xy = df[["x_px", "y_px"]].to_numpy(float)
+    keep = _isolated_keep(len(xy), _neighbour_pairs(xy, radius_px), min_neighbours)
+    return df[keep].reset_index(drop=True)
+
+
+def filter_deviation(
+    df: pd.DataFrame, *, radius_px: float, tolerance: float, floor_px: float = 0.0
+) -> pd.DataFrame:
+    """Drop vectors that deviate from the mean of their neighbours.
+
+    For each vector, the mean and standard deviation of the *other* vectors within ``radius_px``
+    are computed; the vector is rejected when ``|v - mean| > tolerance * std + floor_px``.
+    Vectors without neighbours are kept (that is the isolated filter's job).
+
+    Parameters
+    ----------
+    df : DataFrame
+        Vector table (``x_px, y_px, dx_px, dy_px``).
+    radius_px : float
+        Neighbourhood radius [px].
+    tolerance : float
+        Allowed deviation in neighbour standard deviations.
+    floor_px : float
+        Deviation always allowed [px] (the measurement noise, so a rigid motion is not filtered
+        against a zero spread).
+
+    Returns
+    -------
+    DataFrame
+        The kept rows (index reset).
+    """
+    xy = df[["x_px", "y_px"]].to_numpy(float)
+    v = df[["dx_px", "dy_px"]].to_numpy(float)
+    keep = _deviation_keep(v, _neighbour_pairs(xy, radius_px), tolerance, floor_px)
+    return df[keep].reset_index(drop=True)
+
+
+def filter_array(arr: np.ndarray, params: FlowParams | None = None) -> np.ndarray:
+    """:func:`filter_vectors` on an (N, 5) vector array; the neighbour pairs are found once."""
+    params = params or FlowParams()
+    pairs = _neighbour_pairs(arr[:, :2], params.isolated_radius_px)
+    keep = _isolated_keep(len(arr), pairs, params.isolated_min_neighbours)
+    # Renumber the pairs among the kept vectors instead of searching the tree again.
+    new_index = np.cumsum(keep) - 1
+    pairs = new_index[pairs[keep[pairs].all(axis=1)]]
+    arr = arr[keep]
+    keep = _deviation_keep(arr[:, 2:4], pairs, params.deviation_tolerance, params.fb_max_px)
+    return arr[keep]
+
+
+def filter_vectors(df: pd.DataFrame, params: FlowParams | None = None) -> pd.DataFrame:
+    """The two outlier filters in order: isolated features, then deviation from the local mean.
+
+    Parameters
+    ----------
+    df : DataFrame
+        Vector table.
+    params : FlowParams, optional
+        ``isolated_radius_px``, ``isolated_min_neighbours``, ``deviation_tolerance`` and
+        ``fb_max_px`` (the deviation floor) are used.
+
+    Returns
+    -------
+    DataFrame
+        The kept vectors.
+    """
+    arr = filter_array(df[VECTOR_COLUMNS].to_numpy(float), params)
+    return _frame(arr)

@@ -1,0 +1,1104 @@
+"""The granular velocity profile u^s(z) of the bed and what follows from it (the ``velocity`` stage).
+
+Method (thesis IV.5 and appendix B), each step a function:
+
+1. :func:`flume.opticalflow.track_pair`: Shi–Tomasi features on the first frame of a pair, pyramidal
+   Lucas–Kanade, forward–backward check, physical displacement limit, outlier filters;
+2. :func:`accumulate_vectors`: the vectors of the whole recording (the flow is stationary) streamed
+   into per-gap grid sums, each frame read once;
+3. :func:`gap_profiles`: Gaussian-kernel interpolation (:mod:`flume.interpolate`) and row means, one
+   profile per frame gap;
+4. :func:`merge_gaps` / :func:`velocity_profile`: for each depth the smallest gap whose mean
+   displacement is trackable (deep grains move a fraction of a pixel per frame, so the thesis' single
+   gap lost them below ~1e-5 m/s);
+5. :func:`fit_exponential`: ``u = u_b exp(-(h_b - z) / lambda)`` near the bed surface;
+6. :func:`derived_profiles`: shear rate, granular pressure, inertial numbers, mu(I), viscosity;
+   :func:`inertial_band`: the depths where I_s = 0.01 and 0.001.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+import pandas as pd
+
+from flume import rheology
+from flume.calibration import Calibration
+from flume.config import Experiment, VelocitySettings
+from flume.interpolate import GridBinner, RowHistogram
+from flume.opticalflow import FlowParams, detect_features, filter_array, lk_vectors, to_grey_u8
+
+__all__ = [
+    "PROFILE_COLUMNS",
+    "ExponentialFit",
+    "FlowAccumulation",
+    "accumulate_vectors",
+    "add_cli",
+    "default_fit_range",
+    "default_gaps",
+    "derived_profiles",
+    "fit_exponential",
+    "flow_params",
+    "gap_profiles",
+    "inertial_band",
+    "kernel_sigma_px",
+    "merge_gaps",
+    "plan_pairs",
+    "run",
+    "velocity_profile",
+]
+
+log = logging.getLogger(__name__)
+
+#: columns of velocity_profile.csv (docs/architecture.md)
+PROFILE_COLUMNS = [
+    "z_mm",
+    "depth_mm",
+    "u_m_s",
+    "u_std_m_s",
+    "n_vectors",
+    "gap_frames",
+    "shear_rate_1_s",
+    "pressure_pa",
+    "I_s",
+    "I_l",
+    "mu",
+    "eta_pa_s",
+]
+
+#: inertial numbers bounding the quasi-static to liquid transition band (thesis figure IV.5)
+BAND_LEVELS = (0.01, 0.001)
+
+
+# --------------------------------------------------------------------------------------------------
+# Parameters
+# --------------------------------------------------------------------------------------------------
+
+
+def flow_params(exp: Experiment, settings: VelocitySettings | None = None) -> FlowParams:
+    """Optical-flow parameters in pixels from the experiment and its velocity settings.
+
+    Defaults derived from the experiment: the isolated-feature radius is one bed-grain diameter,
+    the physical displacement limit is ``max_velocity_m_s`` or one bed-grain diameter per frame
+    (the thesis' acquisition criterion, IV.5).
+    """
+    s = settings or exp.processing.velocity
+    d_s_px = exp.d_s_px
+    if s.max_velocity_m_s is not None:
+        vmax_px = s.max_velocity_m_s * 1e3 / exp.recording.mm_per_px / exp.recording.fps
+    else:
+        vmax_px = d_s_px
+    return FlowParams(
+        max_corners=s.max_corners,
+        quality_level=s.quality_level,
+        min_distance_px=s.min_distance_px,
+        win_size_px=s.win_size_px,
+        pyramid_levels=s.pyramid_levels,
+        fb_max_px=s.fb_max_px,
+        max_displacement_px=vmax_px,
+        isolated_radius_px=s.isolated_radius_px or d_s_px,
+        isolated_min_neighbours=s.isolated_min_neighbours,
+        deviation_tolerance=s.deviation_tolerance,
+    )
+
+
+def kernel_sigma_px(exp: Experiment, settings: VelocitySettings | None = None) -> float:
+    """Gaussian kernel width [px]: the setting, or d_s / 8 (but at least half a grid step)."""
+    s = settings or exp.processing.velocity
+    if s.kernel_sigma_px is not None:
+        return float(s.kernel_sigma_px)
+    return max(exp.d_s_px / 8.0, 0.5 * s.grid_step_px)
+
+
+def default_gaps(n_frames: int, max_gap: int | None = None) -> list[int]:
+    """Gaps 1, 2, 4, ... up to ``max_gap`` (default: a quarter of the recording, so that even the
+    largest gap has four independent pairs).
+
+    Raises
+    ------
+    ValueError
+        If the recording has fewer than 2 frames.
+    """
+    if n_frames < 2:
+        raise ValueError(f"recording has {n_frames} frame(s); the optical flow needs at least 2")
+    top = max(1, (n_frames - 1) // 4) if max_gap is None else min(int(max_gap), n_frames - 1)
+    gaps = [1]
+    while gaps[-1] * 2 <= top:
+        gaps.append(gaps[-1] * 2)
+    return gaps
+
+
+def plan_pairs(
+    n_frames: int, gaps: Sequence[int], pairs: int | None = None
+) -> list[tuple[int, int]]:
+    """The frame pairs (i0, i1) to process, sorted by their second frame.
+
+    Gap g uses the non-overlapping pairs (0, g), (g, 2g), ...: every frame is used and the cost of
+    all gaps together is below twice that of gap 1 alone. With ``pairs = N`` (> 0), a gap with more
+    than N such pairs uses N start frames spread evenly over the recording instead: the cost is
+    then bounded by N pairs per gap whatever the duration (an hour at 260 frames/s holds 940,000
+    frames), while short recordings keep every frame. ``pairs`` None or 0: every frame.
+
+    Raises
+    ------
+    ValueError
+        If a gap is not in 1 .. n_frames - 1, or ``pairs`` < 0.
+    """
+    gaps = sorted({int(g) for g in gaps})
+    if not gaps or gaps[0] < 1 or gaps[-1] > n_frames - 1:
+        raise ValueError(
+            f"gaps = {gaps}; expected frame gaps in 1 .. {n_frames - 1} for a recording of "
+            f"{n_frames} frames"
+        )
+    if pairs is not None and pairs < 0:
+        raise ValueError(f"pairs = {pairs}; expected at least 1 frame pair per gap, or 0 for all")
+    plan = []
+    for g in gaps:
+        starts = range(0, n_frames - g, g)
+        if pairs and len(starts) > pairs:
+            starts = np.unique(np.linspace(0, n_frames - 1 - g, int(pairs)).astype(int))
+        plan += [(int(a), int(a) + g) for a in starts]
+    return sorted(set(plan), key=lambda p: (p[1], p[0]))
+
+
+# --------------------------------------------------------------------------------------------------
+# Accumulation over the recording
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class FlowAccumulation:
+    """Vectors of a recording, summed on a grid per frame gap (the state of a streaming pass).
+
+    Attributes
+    ----------
+    binners : dict of int to GridBinner
+        Per gap: sums of (dx, dy) *per frame* [px/frame] on the grid (full-frame coordinates).
+    n_pairs : dict of int to int
+        Frame pairs processed per gap.
+    fb_median_px : dict of int to float
+        Median forward–backward error of the accepted vectors per gap [px].
+    n_features_mean : float
+        Mean number of features detected per first frame.
+    frame_shape : (rows, cols)
+        Shape of the (cropped) frames.
+    roi_offset : (x0, y0)
+        Offset of the cropped frames in the full frame [px].
+    mean_image : ndarray or None
+        Mean of the frames read (cropped), for the figures.
+    row_hists : dict of int to RowHistogram
+        Per gap: histograms of the streamwise displacement *over the gap* [px] per grid row, for
+        the robust row medians.
+    vectors : DataFrame or None
+        Every accepted vector (``frame, gap_frames, x_px, y_px, dx_px, dy_px, fb_error_px``; full
+        frame, displacement over the gap) when asked for with ``keep_vectors``.
+    """
+
+    binners: dict[int, GridBinner]
+    n_pairs: dict[int, int]
+    fb_median_px: dict[int, float]
+    n_features_mean: float
+    frame_shape: tuple[int, int]
+    roi_offset: tuple[int, int]
+    mean_image: np.ndarray | None = None
+    vectors: pd.DataFrame | None = None
+    skipped_pairs: list[tuple[int, int]] = field(default_factory=list)
+    row_hists: dict[int, RowHistogram] = field(default_factory=dict)
+
+    @property
+    def gaps(self) -> list[int]:
+        return sorted(self.binners)
+
+
+def accumulate_vectors(
+    recording,
+    params: FlowParams | None = None,
+    *,
+    gaps: Sequence[int] = (1,),
+    pairs: int | None = None,
+    step_px: float = 2.0,
+    mask: np.ndarray | None = None,
+    keep_vectors: bool = False,
+    mean_image: bool = True,
+    progress: bool = False,
+) -> FlowAccumulation:
+    """Stream a recording once and sum its optical-flow vectors on a grid, one sum per frame gap.
+
+    Each needed frame is read once (grey); features are detected on the first frame of each pair
+    and kept, with the frame, only until the frame's last pair is done.
+
+    Parameters
+    ----------
+    recording : Recording or sequence of 2-D arrays
+        ``len(recording)`` frames, ``recording[i]`` a grey frame; ``roi_offset`` (x0, y0) is added
+        to the positions if present.
+    params : FlowParams, optional
+        Optical-flow parameters (:func:`flow_params`).
+    gaps : sequence of int
+        Frame gaps (1: consecutive frames).
+    pairs : int, optional
+        At most this many pairs per gap, spread over the recording (:func:`plan_pairs`; None or
+        0: every frame).
+    step_px : float
+        Grid step [px].
+    mask : (H, W) ndarray, optional
+        Where features may be detected (cropped-frame coordinates).
+    keep_vectors : bool
+        Also return every vector as a DataFrame (memory grows with the recording; for tests).
+    mean_image : bool
+        Also average the frames read (for the figure).
+    progress : bool
+        Show a tqdm progress bar.
+
+    Returns
+    -------
+    FlowAccumulation
+
+    Raises
+    ------
+    ValueError
+        If the recording is too short, the frames have too few features, or no vector survives.
+    """
+    params = params or FlowParams()
+    n = len(recording)
+    plan = plan_pairs(n, gaps, pairs)
+    gaps = sorted({g for _, g in ((a, b - a) for a, b in plan)})
+    first = to_grey_u8(recording[0], name="frame 0")
+    h, w = first.shape
+    x0, y0 = getattr(recording, "roi_offset", (0, 0))
+    extent = (x0, y0, x0 + w - 1, y0 + h - 1)
+    binners = {g: GridBinner(extent, step_px, n_values=2) for g in gaps}
+    # the largest displacement a vector may have over gap g bounds the histogram
+    vlim = params.max_displacement_px or float(max(h, w))
+    row_hists = {g: RowHistogram(binners[g].grid_y, limit_px=vlim * g) for g in gaps}
+    n_pairs = dict.fromkeys(gaps, 0)
+    fb_hist = {g: np.zeros(200) for g in gaps}
+    fb_edges = np.linspace(0.0, params.fb_max_px, 201)
+
+    by_second: dict[int, list[int]] = {}
+    last_use: dict[int, int] = {}
+    starts = set()
+    for a, b in plan:
+        by_second.setdefault(b, []).append(a)
+        last_use[a] = max(last_use.get(a, -1), b)
+        last_use[b] = max(last_use.get(b, -1), b)
+        starts.add(a)
+    needed = sorted(last_use)
+
+    cache: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}
+    kept: list[pd.DataFrame] = []
+    skipped: list[tuple[int, int]] = []
+    n_feat: list[int] = []
+    acc_img = np.zeros((h, w), np.float64) if mean_image else None
+    n_img = 0
+
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(plan), desc="velocity", unit="pair")
+    try:
+        for i, frame in _read_frames(recording, needed):
+            img = first if i == 0 else to_grey_u8(frame, name=f"frame {i}")
+            if img.shape != (h, w):
+                raise ValueError(f"frame {i} has shape {img.shape}; expected {(h, w)} like frame 0")
+            if acc_img is not None:
+                acc_img += img
+                n_img += 1
+            pts = None
+            if i in starts:
+                pts = detect_features(
+                    img,
+                    max_corners=params.max_corners,
+                    quality_level=params.quality_level,
+                    min_distance_px=params.min_distance_px,
+                    block_size_px=params.block_size_px,
+                    mask=mask,
+                )
+                n_feat.append(len(pts))
+            cache[i] = (img, pts)
+            for a in by_second.get(i, ()):
+                g = i - a
+                img0, pts0 = cache[a]
+                if pts0 is None or len(pts0) < 3:
+                    skipped.append((a, i))
+                    log.warning(
+                        "frames %d-%d skipped: %d features on frame %d (expected at least 3)",
+                        a,
+                        i,
+                        0 if pts0 is None else len(pts0),
+                        a,
+                    )
+                    continue
+                vmax = (
+                    None if params.max_displacement_px is None else params.max_displacement_px * g
+                )
+                arr = lk_vectors(
+                    img0,
+                    img,
+                    pts0,
+                    win_size_px=params.win_size_px,
+                    pyramid_levels=params.pyramid_levels,
+                    fb_max_px=params.fb_max_px,
+                    max_displacement_px=vmax,
+                )
+                arr = filter_array(arr, params)
+                n_pairs[g] += 1
+                if bar is not None:
+                    bar.update(1)
+                if len(arr) == 0:
+                    continue
+                arr[:, 0] += x0
+                arr[:, 1] += y0
+                binners[g].add(arr[:, 0], arr[:, 1], arr[:, 2:4] / g)
+                row_hists[g].add(arr[:, 1], arr[:, 2])
+                fb_hist[g] += np.histogram(arr[:, 4], bins=fb_edges)[0]
+                if keep_vectors:
+                    kept.append(np.column_stack([np.full(len(arr), a), np.full(len(arr), g), arr]))
+            for j in [j for j in cache if last_use[j] <= i]:
+                del cache[j]
+    finally:
+        if bar is not None:
+            bar.close()
+
+    total = sum(b.n_added for b in binners.values())
+    if skipped and len(skipped) == len(plan):
+        raise ValueError(
+            f"{_name(recording)}: every frame pair had fewer than 3 good features to track "
+            f"(quality_level={params.quality_level}); is the recording blank or the ROI wrong?"
+        )
+    if total == 0:
+        raise ValueError(
+            f"{_name(recording)}: no optical-flow vector passed the checks over {len(plan)} frame "
+            f"pairs (fb_max_px={params.fb_max_px}, max displacement {params.max_displacement_px} "
+            "px/frame); the frames may be unrelated or the texture too poor"
+        )
+    vectors = None
+    if keep_vectors:
+        cols = ["frame", "gap_frames", "x_px", "y_px", "dx_px", "dy_px", "fb_error_px"]
+        vectors = pd.DataFrame(np.concatenate(kept) if kept else np.empty((0, 7)), columns=cols)
+        vectors[["frame", "gap_frames"]] = vectors[["frame", "gap_frames"]].astype(np.int64)
+    return FlowAccumulation(
+        binners=binners,
+        n_pairs=n_pairs,
+        fb_median_px={g: _hist_median(fb_hist[g], fb_edges) for g in gaps},
+        n_features_mean=float(np.mean(n_feat)) if n_feat else 0.0,
+        frame_shape=(h, w),
+        roi_offset=(int(x0), int(y0)),
+        mean_image=None if acc_img is None else (acc_img / max(n_img, 1)).astype(np.float32),
+        vectors=vectors,
+        skipped_pairs=skipped,
+        row_hists=row_hists,
+    )
+
+
+def _name(recording) -> str:
+    return str(getattr(recording, "source", "recording"))
+
+
+def _read_frames(recording, needed: list[int]) -> Iterable[tuple[int, np.ndarray]]:
+    """Yield (index, frame) for the sorted ``needed`` indices, each read once."""
+    contiguous = needed == list(range(needed[0], needed[-1] + 1))
+    if contiguous and hasattr(recording, "iter_frames"):
+        yield from recording.iter_frames(needed[0], needed[-1] + 1)
+    else:
+        for i in needed:
+            yield i, recording[i]
+
+
+def _hist_median(hist: np.ndarray, edges: np.ndarray) -> float:
+    c = np.cumsum(hist)
+    if c[-1] == 0:
+        return float("nan")
+    k = int(np.searchsorted(c, 0.5 * c[-1]))
+    return float(0.5 * (edges[k] + edges[k + 1]))
+
+
+# --------------------------------------------------------------------------------------------------
+# Profiles
+# --------------------------------------------------------------------------------------------------
+
+
+def gap_profiles(
+    acc: FlowAccumulation, calibration: Calibration, *, sigma_px: float
+) -> pd.DataFrame:
+    """Row velocity profile of each frame gap.
+
+    ``u_m_s`` is the median of the vectors binned on the row (:class:`flume.interpolate.RowHistogram`)
+    when the accumulation holds row histograms; ``u_mean_m_s`` is the thesis' estimate: the vectors
+    interpolated on the grid with a Gaussian kernel, then the row mean ignoring empty (NaN) cells
+    (eq. B.3 without the zero bias). The mean is biased by rare LK mismatches (10-15 px jumps that
+    pass the forward-backward check), strongly so for large gaps with few pairs.
+
+    Parameters
+    ----------
+    acc : FlowAccumulation
+    calibration : Calibration
+        Scale, frame rate, flow direction and origin of z.
+    sigma_px : float
+        Kernel width [px].
+
+    Returns
+    -------
+    DataFrame
+        Long table: ``gap_frames, y_px, z_mm, u_px_frame`` (signed, downstream positive),
+        ``disp_px`` (streamwise displacement over the gap, magnitude of the row estimate),
+        ``u_m_s, u_mean_m_s, u_std_m_s, n_vectors, n_pairs``.
+    """
+    rows = []
+    for g in acc.gaps:
+        b = acc.binners[g]
+        y = b.grid_y
+        if b.n_added == 0:
+            u_pf = np.full(len(y), np.nan)
+        else:
+            fx = b.interpolate(sigma_px)[0]
+            with np.errstate(invalid="ignore"), _quiet_nanmean():
+                u_pf = np.nanmean(fx, axis=1)
+        std_pf = b.row_std()[0]
+        u_mean_pf = u_pf
+        if g in acc.row_hists:
+            # the row median of the vectors: robust to the rare LK mismatches that bias the mean
+            # of slow rows measured over few pairs (see flume.interpolate)
+            u_pf = acc.row_hists[g].quantile(0.5) / g
+        sign = calibration.flow_sign
+        rows.append(
+            pd.DataFrame(
+                {
+                    "gap_frames": g,
+                    "y_px": y,
+                    "z_mm": calibration.z_mm(y),
+                    "u_px_frame": sign * u_pf,
+                    "disp_px": np.abs(u_pf) * g,
+                    "u_m_s": calibration.u_m_s(u_pf),
+                    "u_mean_m_s": calibration.u_m_s(u_mean_pf),
+                    "u_std_m_s": np.abs(calibration.u_m_s(std_pf)),
+                    "n_vectors": b.row_counts().astype(np.int64),
+                    "n_pairs": int(acc.n_pairs.get(g, 0)),
+                }
+            )
+        )
+    return pd.concat(rows, ignore_index=True)
+
+
+class _quiet_nanmean:
+    """Silence 'Mean of empty slice' for all-NaN rows (they are meant to give NaN)."""
+
+    def __enter__(self):
+        import warnings
+
+        self._cm = warnings.catch_warnings()
+        self._cm.__enter__()
+        warnings.simplefilter("ignore", RuntimeWarning)
+
+    def __exit__(self, *exc):
+        return self._cm.__exit__(*exc)
+
+
+def merge_gaps(
+    per_gap: pd.DataFrame,
+    *,
+    min_displacement_px: float = 0.1,
+    max_shear_px: float = 0.5,
+    support_px: float = 36.0,
+    min_vectors_row: int = 20,
+    min_pairs: int = 8,
+    smooth_rows: int = 1,
+) -> pd.DataFrame:
+    """One profile from per-gap profiles: per row, the smallest trackable gap.
+
+    Three limits decide which gaps may measure a row:
+
+    - *enough pairs*: a gap other than the smallest needs ``min_pairs`` frame pairs (column
+      ``n_pairs``; a mean of fewer independent pairs is not reliable);
+    - *trackable*: the row's displacement over the gap ``disp_px`` is at least
+      ``min_displacement_px`` (below it the sub-pixel bias of LK on real frames dominates);
+    - *not sheared*: over the gap, the displacement must not change by more than ``max_shear_px``
+      across ``support_px`` (the LK window plus one grain, the height a vector averages over):
+      LK assumes one translation per window, and a larger gap shears the window's texture until
+      the match is biased towards the faster grains. Gap 1 is always allowed (nothing smaller).
+
+    Per row the smallest allowed gap reaching ``min_displacement_px`` is chosen; if none does, the
+    largest allowed gap is kept when it reaches ``min_displacement_px / 2``, otherwise the row has
+    ``u_m_s = NaN`` (reported with the largest allowed gap). The choice is then smoothed: each row
+    takes the median (in log2) of the choices over ``smooth_rows`` rows (about one d_s), when that
+    gap is allowed there, so that no isolated row jumps to a gap its neighbours do not use.
+
+    Parameters
+    ----------
+    per_gap : DataFrame
+        Output of :func:`gap_profiles`.
+    min_displacement_px : float
+        Smallest trusted displacement over a gap [px].
+    max_shear_px : float
+        Largest displacement difference across ``support_px`` over a gap [px].
+    support_px : float
+        Height a vector averages over [px] (LK window + d_s).
+    min_vectors_row : int
+        Vectors a row needs.
+    min_pairs : int
+        Frame pairs a gap (other than the smallest) needs.
+    smooth_rows : int
+        Window of the gap-choice median [rows] (1: no smoothing).
+
+    Returns
+    -------
+    DataFrame
+        ``y_px, z_mm, u_m_s, u_std_m_s, n_vectors, gap_frames, disp_px, shear_px, reliable``, one
+        row per grid row; ``reliable`` marks the rows measured by a gap passing every limit with at
+        least ``min_displacement_px`` (the weak fallback and NaN rows are not reliable).
+    """
+    parts = []
+    for _, sub in per_gap.groupby("gap_frames"):
+        sub = sub.sort_values("y_px")
+        disp = sub["disp_px"].where(sub["n_vectors"] >= min_vectors_row)
+        smooth = disp.rolling(5, center=True, min_periods=2).mean().to_numpy()
+        y = sub["y_px"].to_numpy(float)
+        grad = np.gradient(smooth, y) if len(y) > 1 else np.zeros(len(y))
+        parts.append(sub.assign(shear_px=np.abs(grad) * support_px))
+    pg = pd.concat(parts).sort_values(["y_px", "gap_frames"]).reset_index(drop=True)
+    g_min = pg["gap_frames"].min()
+    usable = (pg["n_vectors"] >= min_vectors_row) & np.isfinite(pg["u_m_s"])
+    if "n_pairs" in pg:
+        usable &= (pg["gap_frames"] == g_min) | (pg["n_pairs"] >= min_pairs)
+    allowed = usable & ((pg["gap_frames"] == g_min) | (pg["shear_px"] <= max_shear_px))
+    allowed &= ~((pg["gap_frames"] > g_min) & ~np.isfinite(pg["shear_px"]))
+    pg["allowed"] = allowed
+    pg["good"] = allowed & (pg["disp_px"] >= min_displacement_px)
+    pg["weak"] = allowed & (pg["disp_px"] >= 0.5 * min_displacement_px)
+
+    good = pg[pg["good"]].drop_duplicates("y_px")
+    rest = pg[~pg["y_px"].isin(good["y_px"])]
+    weak = rest[rest["allowed"]].drop_duplicates("y_px", keep="last")
+    weak = weak[weak["weak"]]
+    chosen = pd.concat([good, weak]).set_index("y_px")["gap_frames"]
+    ys = np.sort(pg["y_px"].unique())
+    choice = chosen.reindex(ys)
+    if smooth_rows > 1 and choice.notna().any():
+        gaps = np.sort(pg["gap_frames"].unique())
+        med = np.log2(choice).rolling(int(smooth_rows), center=True, min_periods=1).median()
+        snapped = gaps[np.abs(np.log2(gaps)[None, :] - med.to_numpy()[:, None]).argmin(axis=1)]
+        cand = pd.Series(snapped, index=ys).where(choice.notna())
+        key = pd.MultiIndex.from_arrays([ys, cand.fillna(-1).astype(int).to_numpy()])
+        tab = pg.set_index(["y_px", "gap_frames"])
+        # a row measured by a good gap only takes a good one: smoothing never lowers reliability
+        was_good = pd.Series(ys).isin(good["y_px"]).to_numpy()
+        ok_good = tab["good"].reindex(key).fillna(False).to_numpy(bool)
+        ok_weak = tab["weak"].reindex(key).fillna(False).to_numpy(bool)
+        ok = np.where(was_good, ok_good, ok_weak)
+        choice = choice.where(~ok, cand.where(ok))
+    cols = ["y_px", "z_mm", "u_m_s", "u_std_m_s", "n_vectors", "gap_frames", "disp_px", "shear_px"]
+    sel = pd.MultiIndex.from_arrays(
+        [choice.dropna().index.to_numpy(), choice.dropna().astype(int).to_numpy()]
+    )
+    ind = pg.set_index(["y_px", "gap_frames"], drop=False)
+    picked = ind.loc[sel].reset_index(drop=True)
+    picked["reliable"] = picked["good"].to_numpy(bool)
+    nan_rows = pg[~pg["y_px"].isin(picked["y_px"])]
+    nan_rows = nan_rows[nan_rows["allowed"] | ~nan_rows["y_px"].isin(pg.loc[allowed, "y_px"])]
+    nan_rows = nan_rows.drop_duplicates("y_px", keep="last").copy()
+    nan_rows[["u_m_s", "u_std_m_s"]] = np.nan
+    nan_rows["reliable"] = False
+    out = pd.concat([picked[[*cols, "reliable"]], nan_rows[[*cols, "reliable"]]])
+    return out.sort_values("y_px").reset_index(drop=True)
+
+
+def velocity_profile(
+    acc: FlowAccumulation,
+    calibration: Calibration,
+    *,
+    sigma_px: float,
+    min_displacement_px: float = 0.1,
+    max_shear_px: float = 0.5,
+    support_px: float = 36.0,
+    min_vectors_row: int = 20,
+    min_pairs: int = 8,
+    smooth_rows: int = 1,
+) -> pd.DataFrame:
+    """The merged streamwise velocity profile u^s(z), one row per grid row.
+
+    :func:`gap_profiles` then :func:`merge_gaps` (see there for the parameters).
+
+    Returns
+    -------
+    DataFrame
+        ``z_mm, depth_mm, u_m_s, u_std_m_s, n_vectors, gap_frames`` (plus ``y_px``, the image row,
+        and ``reliable``, see :func:`merge_gaps`).
+
+    Raises
+    ------
+    ValueError
+        If no row shows a trackable motion (the bed did not move, or the recording is too short).
+    """
+    per_gap = gap_profiles(acc, calibration, sigma_px=sigma_px)
+    prof = merge_gaps(
+        per_gap,
+        min_displacement_px=min_displacement_px,
+        max_shear_px=max_shear_px,
+        support_px=support_px,
+        min_vectors_row=min_vectors_row,
+        min_pairs=min_pairs,
+        smooth_rows=smooth_rows,
+    )
+    if not np.isfinite(prof["u_m_s"]).any():
+        enough = per_gap[per_gap["n_vectors"] >= min_vectors_row]
+        best = enough["disp_px"].max() if len(enough) else float("nan")
+        raise ValueError(
+            f"no motion: the largest mean row displacement is {best:.3g} px over gaps "
+            f"{acc.gaps} (rows with >= {min_vectors_row} vectors), below the trackable "
+            f"{min_displacement_px:.3g} px; is the bed moving, or is the recording long enough?"
+        )
+    prof["depth_mm"] = calibration.h_b_mm - prof["z_mm"]
+    prof.attrs["per_gap"] = per_gap
+    cols = ["z_mm", "depth_mm", "u_m_s", "u_std_m_s", "n_vectors", "gap_frames", "y_px"]
+    return prof[[*cols, "reliable"]]
+
+
+def default_fit_range(
+    profile: pd.DataFrame, d_s_mm: float, fit_min_depth_ds: float = 0.5
+) -> tuple[float, float]:
+    """Depths [mm] of the exponential fit: from ``fit_min_depth_ds`` grain diameters below the bed
+    line to the deepest reliable row.
+
+    Within about half a grain of the bed line a row sees only the lower rims of grains whose centres
+    lie below it (there are no grains above), so it moves slower than the grain-centre velocity the
+    exponential law describes; those rows are reported as measured but kept out of the fit.
+
+    Parameters
+    ----------
+    profile : DataFrame
+        ``depth_mm, u_m_s`` and optionally ``reliable`` (:func:`velocity_profile`).
+    d_s_mm : float
+        Bed-grain diameter [mm].
+    fit_min_depth_ds : float
+        Shallowest fitted depth [d_s].
+
+    Raises
+    ------
+    ValueError
+        If no reliable row lies below the shallowest fitted depth.
+    """
+    lo = float(fit_min_depth_ds) * float(d_s_mm)
+    ok = np.isfinite(profile["u_m_s"].to_numpy(float)) & (profile["depth_mm"].to_numpy() >= lo)
+    if "reliable" in profile:
+        ok &= profile["reliable"].to_numpy(bool)
+    if not ok.any():
+        raise ValueError(
+            f"default_fit_range: no reliable profile row deeper than {lo:g} mm "
+            f"({fit_min_depth_ds:g} d_s below the bed line); the profile has "
+            f"{int(np.isfinite(profile['u_m_s']).sum())} finite rows"
+        )
+    return lo, float(profile["depth_mm"].to_numpy()[ok].max())
+
+
+# --------------------------------------------------------------------------------------------------
+# Exponential fit
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ExponentialFit:
+    """``u = u_b exp(-(h_b - z) / lambda)`` fitted near the bed surface.
+
+    Attributes
+    ----------
+    u_b_m_s : float
+        Velocity at the bed line [m/s].
+    lambda_mm : float
+        e-folding depth [mm].
+    depth_range_mm : (float, float)
+        Depths of the shallowest and deepest rows used [mm].
+    r2 : float
+        Coefficient of determination of the fit of ln u.
+    n_rows : int
+        Rows used.
+    """
+
+    u_b_m_s: float
+    lambda_mm: float
+    depth_range_mm: tuple[float, float]
+    r2: float
+    n_rows: int
+
+    def u_m_s(self, depth_mm: np.ndarray) -> np.ndarray:
+        """The fitted velocity at ``depth_mm`` [m/s]."""
+        return self.u_b_m_s * np.exp(-np.asarray(depth_mm, dtype=float) / self.lambda_mm)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["depth_range_mm"] = [float(v) for v in self.depth_range_mm]
+        return d
+
+
+def fit_exponential(
+    profile: pd.DataFrame,
+    *,
+    depth_range_mm: tuple[float, float] | None = None,
+    min_vectors_row: int = 1,
+) -> ExponentialFit:
+    """Least-squares fit of ln u = ln u_b - depth / lambda.
+
+    Parameters
+    ----------
+    profile : DataFrame
+        ``depth_mm, u_m_s`` (and ``n_vectors``), e.g. :func:`velocity_profile`.
+    depth_range_mm : (float, float), optional
+        Depths to use [mm]; default from the bed line (depth 0) to the deepest usable row (the
+        ``velocity`` stage passes :func:`default_fit_range`). Rows marked ``reliable = False``
+        are never used.
+    min_vectors_row : int
+        Rows with fewer vectors are not used.
+
+    Returns
+    -------
+    ExponentialFit
+
+    Raises
+    ------
+    ValueError
+        If fewer than 3 usable rows (positive, finite u) lie in the range, or the fitted profile
+        does not decrease into the bed.
+    """
+    d = profile["depth_mm"].to_numpy(float)
+    u = profile["u_m_s"].to_numpy(float)
+    use = np.isfinite(u) & (u > 0) & np.isfinite(d)
+    if "reliable" in profile:
+        use &= profile["reliable"].to_numpy(bool)
+    if "n_vectors" in profile:
+        use &= profile["n_vectors"].to_numpy() >= min_vectors_row
+    lo, hi = (0.0, np.inf) if depth_range_mm is None else depth_range_mm
+    use &= (d >= lo) & (d <= hi)
+    if use.sum() < 3:
+        raise ValueError(
+            f"fit_exponential: {int(use.sum())} usable profile row(s) with depth in "
+            f"[{lo:g}, {hi:g}] mm (finite u > 0, >= {min_vectors_row} vectors); expected at least 3"
+        )
+    slope, intercept = np.polyfit(d[use], np.log(u[use]), 1)
+    if slope >= 0:
+        raise ValueError(
+            f"fit_exponential: ln u grows with depth (slope {slope:.3g} 1/mm over "
+            f"{int(use.sum())} rows); expected a profile decreasing into the bed"
+        )
+    resid = np.log(u[use]) - (intercept + slope * d[use])
+    ss_tot = np.sum((np.log(u[use]) - np.log(u[use]).mean()) ** 2)
+    r2 = 1.0 - np.sum(resid**2) / ss_tot if ss_tot > 0 else float("nan")
+    return ExponentialFit(
+        u_b_m_s=float(np.exp(intercept)),
+        lambda_mm=float(-1.0 / slope),
+        depth_range_mm=(float(d[use].min()), float(d[use].max())),
+        r2=float(r2),
+        n_rows=int(use.sum()),
+    )
+
+
+# --------------------------------------------------------------------------------------------------
+# Derived profiles
+# --------------------------------------------------------------------------------------------------
+
+
+def derived_profiles(
+    profile: pd.DataFrame,
+    exp: Experiment,
+    *,
+    window_mm: float | None = None,
+    settings: VelocitySettings | None = None,
+) -> pd.DataFrame:
+    """Shear rate, granular pressure, inertial numbers, mu(I) and granular viscosity.
+
+    The shear rate is ``du/dz = u d(ln u)/dz`` with the slope of ln u from a centred rolling linear
+    regression over ``window_mm`` (default one d_s): exact for an exponential profile whatever the
+    window, and far less noisy than differencing u row by row.
+
+    Parameters
+    ----------
+    profile : DataFrame
+        ``z_mm, depth_mm, u_m_s``.
+    exp : Experiment
+        Grains (d_s, d_l, rho_p, phi_max) and fluid (rho_f).
+    window_mm : float, optional
+        Regression window [mm].
+    settings : VelocitySettings, optional
+        mu(I) coefficients (default ``exp.processing.velocity``).
+
+    Returns
+    -------
+    DataFrame
+        A copy of ``profile`` with ``shear_rate_1_s, pressure_pa, I_s, I_l, mu, eta_pa_s`` added
+        (I, mu, eta NaN at and above the bed line, where p = 0).
+    """
+    s = settings or exp.processing.velocity
+    out = profile.copy().sort_values("z_mm").reset_index(drop=True)
+    z_m = out["z_mm"].to_numpy(float) * 1e-3
+    u = out["u_m_s"].to_numpy(float)
+    dz_mm = np.nanmedian(np.abs(np.diff(out["z_mm"].to_numpy(float)))) if len(out) > 1 else 1.0
+    win_mm = exp.grains.d_s_mm if window_mm is None else window_mm
+    w = max(3, round(win_mm / dz_mm) | 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        lnu = np.where(u > 0, np.log(u), np.nan)
+    frame = pd.DataFrame({"z": np.where(np.isfinite(lnu), z_m, np.nan), "y": lnu})
+    frame["zy"] = frame["z"] * frame["y"]
+    frame["zz"] = frame["z"] ** 2
+    roll = frame.rolling(w, center=True, min_periods=max(3, w // 2)).mean()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        slope = (roll["zy"] - roll["z"] * roll["y"]) / (roll["zz"] - roll["z"] ** 2)
+    gdot = np.where(np.isfinite(lnu), u * slope.to_numpy(), np.nan)
+    depth_m = out["depth_mm"].to_numpy(float) * 1e-3
+    p = rheology.granular_pressure(depth_m, exp.grains.phi_max, exp.grains.rho_p, exp.fluid.rho_f)
+    i_s = rheology.inertial_number(gdot, p, exp.grains.d_s_m, exp.grains.rho_p)
+    i_l = rheology.inertial_number(gdot, p, exp.grains.d_l_m, exp.grains.rho_p)
+    mu = rheology.friction_coefficient(i_s, mu_s=s.mu_s, mu_2=s.mu_2, I_0=s.I_0)
+    eta = rheology.granular_viscosity(mu, p, gdot)
+    out["shear_rate_1_s"] = gdot
+    out["pressure_pa"] = p
+    out["I_s"] = i_s
+    out["I_l"] = i_l
+    out["mu"] = mu
+    out["eta_pa_s"] = eta
+    return out.sort_values("z_mm", ascending=False).reset_index(drop=True)
+
+
+def inertial_band(derived: pd.DataFrame, levels: Sequence[float] = BAND_LEVELS) -> dict:
+    """Depths [mm] where I_s first falls below each level going down from the bed line.
+
+    Interpolated linearly in ln I between the bracketing rows; None when the profile does not
+    reach the level.
+
+    Returns
+    -------
+    dict
+        ``{"depth_I_s_0p01_mm": ..., "depth_I_s_0p001_mm": ...}`` for the default levels.
+    """
+    df = derived[np.isfinite(derived["I_s"]) & (derived["I_s"] > 0) & (derived["depth_mm"] > 0)]
+    df = df.sort_values("depth_mm")
+    d, li = df["depth_mm"].to_numpy(float), np.log(df["I_s"].to_numpy(float))
+    out = {}
+    for level in levels:
+        key = "depth_I_s_" + f"{level:g}".replace(".", "p") + "_mm"
+        below = np.flatnonzero(li < math.log(level))
+        if len(below) == 0:
+            out[key] = None
+            continue
+        k = int(below[0])
+        if k == 0:
+            out[key] = float(d[0])
+            continue
+        t = (math.log(level) - li[k - 1]) / (li[k] - li[k - 1])
+        out[key] = float(d[k - 1] + t * (d[k] - d[k - 1]))
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# The stage
+# --------------------------------------------------------------------------------------------------
+
+
+OUTPUTS = ("velocity_profile.csv", "figures/velocity_profile.png", "figures/velocity_roi.png")
+
+
+def _bed_and_water_rows(
+    exp: Experiment, run_dir, progress: bool = True
+) -> tuple[float, float | None]:
+    """Mean bed-line and water-line rows (full frame) from lines.json, computing the lines first if
+    needed."""
+    if not run_dir.exists("lines.json"):
+        from flume import lines
+
+        lines.ensure_lines(exp, run_dir, progress=progress)
+    data = run_dir.read_json("lines.json")
+    try:
+        bed = float(data["bed_line"]["row_mean"])
+    except (KeyError, TypeError) as exc:
+        raise ValueError(
+            f"{run_dir / 'lines.json'}: no bed_line.row_mean; expected the output of the lines stage"
+        ) from exc
+    water = data.get("water_line") or {}
+    w = water.get("row_mean")
+    return bed, None if w is None else float(w)
+
+
+def run(
+    exp: Experiment,
+    run_dir,
+    *,
+    pairs: int | None = None,
+    gaps: Sequence[int] | None = None,
+    force: bool = False,
+    progress: bool = True,
+    bed_row_px: float | None = None,
+) -> dict:
+    """The ``velocity`` stage: writes ``velocity_profile.csv``, the fit and the inertial band in
+    ``summary.json`` and the figures.
+
+    Parameters
+    ----------
+    exp : Experiment
+    run_dir : RunDir
+    pairs : int, optional
+        At most this many pairs per gap (default ``processing.velocity.pairs``; 0: every frame).
+    gaps : sequence of int, optional
+        Frame gaps (default: ``processing.velocity.gaps``, else 1, 2, 4, ... from the length).
+    force : bool
+        Overwrite existing outputs.
+    progress : bool
+        Show progress bars.
+    bed_row_px : float, optional
+        Mean bed-line row (full frame); default from ``lines.json`` (computed if missing).
+
+    Returns
+    -------
+    dict
+        ``velocity_fit``, ``inertial_band``, ``n_rows``, ``gaps``, ``n_pairs``.
+    """
+    from flume.io import open_recording
+    from flume.plots.profile import plot_profile, plot_roi_profile
+
+    run_dir.check_writable(OUTPUTS, force=force)
+    s = exp.processing.velocity
+    if pairs is not None:
+        s = replace(s, pairs=int(pairs))
+    if gaps is not None:
+        s = replace(s, gaps=[int(g) for g in gaps])
+    water_row = None
+    if bed_row_px is None:
+        bed_row_px, water_row = _bed_and_water_rows(exp, run_dir, progress)
+    params = flow_params(exp, s)
+    sigma = kernel_sigma_px(exp, s)
+    with open_recording(exp) as rec:
+        gap_list = s.gaps or default_gaps(len(rec), s.max_gap)
+        acc = accumulate_vectors(
+            rec, params, gaps=gap_list, pairs=s.pairs, step_px=s.grid_step_px, progress=progress
+        )
+        frame_width = rec.frame_shape[1]
+    cal = Calibration.from_experiment(exp, frame_width, bed_row_px=bed_row_px)
+    dmin = s.min_displacement_px
+    prof = velocity_profile(
+        acc,
+        cal,
+        sigma_px=sigma,
+        min_displacement_px=dmin,
+        max_shear_px=s.max_shear_px,
+        support_px=s.win_size_px + exp.d_s_px,
+        min_vectors_row=s.min_vectors_row,
+        min_pairs=s.min_pairs_gap,
+        smooth_rows=round(exp.d_s_px / s.grid_step_px) | 1,
+    )
+    per_gap = prof.attrs.get("per_gap")
+    fit_range = default_fit_range(prof, exp.grains.d_s_mm, s.fit_min_depth_ds)
+    fit = fit_exponential(prof, depth_range_mm=fit_range, min_vectors_row=s.min_vectors_row)
+    der = derived_profiles(prof, exp, settings=s)
+    band = inertial_band(der)
+    run_dir.write_csv("velocity_profile.csv", der[PROFILE_COLUMNS])
+    summary = {
+        "velocity_fit": fit.to_dict(),
+        "inertial_band": band,
+        "velocity_n_pairs": {str(g): int(n) for g, n in acc.n_pairs.items()},
+    }
+    run_dir.update_summary(summary)
+    plot_profile(der, fit=fit, per_gap=per_gap, save_to=run_dir.figures_dir / "velocity_profile")
+    plot_roi_profile(
+        acc.mean_image,
+        der,
+        cal,
+        roi_offset=acc.roi_offset,
+        bed_row_px=bed_row_px,
+        water_row_px=water_row,
+        fit=fit,
+        save_to=run_dir.figures_dir / "velocity_roi",
+    )
+    options = {
+        "pairs": s.pairs,
+        "min_pairs_gap": s.min_pairs_gap,
+        "fit_min_depth_ds": s.fit_min_depth_ds,
+        "gaps": acc.gaps,
+        "n_pairs": acc.n_pairs,
+        "kernel_sigma_px": sigma,
+        "min_displacement_px": dmin,
+        "fb_median_px": acc.fb_median_px,
+        "flow_params": asdict(params),
+        "bed_row_px": bed_row_px,
+    }
+    run_dir.record_stage("velocity", options, exp)
+    log.info(
+        "%s: u_b = %.3g m/s, lambda = %.3g mm over depths %.2f-%.2f mm (%d rows)",
+        exp.name,
+        fit.u_b_m_s,
+        fit.lambda_mm,
+        *fit.depth_range_mm,
+        fit.n_rows,
+    )
+    return {
+        **summary,
+        "n_rows": int(np.isfinite(prof["u_m_s"]).sum()),
+        "gaps": acc.gaps,
+        "n_pairs": acc.n_pairs,
+    }
+
+
+def _parse_gaps(text: str) -> list[int]:
+    try:
+        gaps = [int(t) for t in text.replace(" ", "").split(",") if t]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(
+            f"--gaps {text!r}: expected comma-separated whole frame gaps, e.g. 1,2,4,8"
+        ) from exc
+    if not gaps or min(gaps) < 1:
+        raise argparse.ArgumentTypeError(f"--gaps {text!r}: expected gaps >= 1 frame")
+    return gaps
+
+
+def _command(args: argparse.Namespace) -> int:
+    from flume.config import load_experiment
+    from flume.rundir import RunDir
+
+    exp = load_experiment(args.experiment)
+    res = run(
+        exp,
+        RunDir(args.out),
+        pairs=args.pairs,
+        gaps=args.gaps,
+        force=args.force,
+        progress=not args.no_progress,
+    )
+    fit = res["velocity_fit"]
+    print(  # noqa: T201 - the sub-command's result line
+        f"{exp.name}: u_b = {fit['u_b_m_s']:.4g} m/s, lambda = {fit['lambda_mm']:.3g} mm "
+        f"(depths {fit['depth_range_mm'][0]:.2f}-{fit['depth_range_mm'][1]:.2f} mm, "
+        f"r2 = {fit['r2']:.3f}); gaps {res['gaps']} frames; {res['n_rows']} profile rows"
+    )
+    return 0
+
+
+def add_cli(subparsers) -> None:
+    """Register ``python -m flume velocity``."""
+    from flume.cli import add_stage_arguments
+
+    p = subparsers.add_parser(
+        "velocity",
+        help="granular velocity profile u(z), exponential fit, shear rate and inertial number",
+        description=(
+            "Optical flow (Shi-Tomasi + pyramidal Lucas-Kanade) accumulated over the recording, "
+            "Gaussian-kernel interpolation, row means; multi-gap flow measures deep slow layers. "
+            "Writes velocity_profile.csv, summary.json (velocity_fit, inertial_band) and figures."
+        ),
+    )
+    add_stage_arguments(p)
+    p.add_argument(
+        "--pairs",
+        type=int,
+        metavar="N",
+        help="at most N frame pairs per gap, start frames spread over the recording; 0: every "
+        "frame [pairs] (default processing.velocity.pairs, 2000)",
+    )
+    p.add_argument(
+        "--gaps",
+        type=_parse_gaps,
+        metavar="G1,G2,...",
+        help="frame gaps for multi-gap flow [frames] (default 1,2,4,... up to a quarter of the "
+        "recording)",
+    )
+    p.set_defaults(func=_command)
