@@ -233,7 +233,9 @@ def lk_vectors(
         p1,
         p0.copy(),
         winSize=win,
-        maxLevel=min(1, int(pyramid_levels)),
+        # Started at the expected answer, a consistent vector needs no pyramid: level 0 alone
+        # halves the cost of the check and rejects the same vectors (measured on synthetic beds).
+        maxLevel=0,
         criteria=_LK_CRITERIA,
         flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
     )
@@ -399,21 +401,54 @@ def filter_deviation(
     return df[keep].reset_index(drop=True)
 
 
+def _cell_sums(xy: np.ndarray, values: np.ndarray, radius_px: float) -> tuple[np.ndarray, ...]:
+    """Per point: the count and sums of ``values`` over the points in the square of side ~2.5 r
+    around it (5x5 cells of r/2), itself excluded.
+
+    Why by hand: an exact disc neighbourhood needs every neighbour pair (a KD-tree pair search,
+    ~45,000 pairs per frame pair), which cost as much as the optical flow itself; cell sums cost one
+    pass over the points plus a box filter on a small grid.
+    """
+    cell = max(radius_px / 2.0, 1.0)
+    ij = np.floor(xy / cell).astype(np.intp)
+    ij -= ij.min(axis=0)
+    nx, ny = ij.max(axis=0) + 1
+    flat = ij[:, 1] * nx + ij[:, 0]
+    cols = np.column_stack([np.ones(len(xy)), values]).T
+    out = []
+    for col in cols:
+        grid = np.bincount(flat, col, minlength=nx * ny).reshape(ny, nx)
+        box = cv2.boxFilter(grid, -1, (5, 5), normalize=False, borderType=cv2.BORDER_CONSTANT)
+        out.append(box.ravel()[flat] - col)
+    return tuple(out)
+
+
 def filter_array(arr: np.ndarray, params: FlowParams | None = None) -> np.ndarray:
-    """:func:`filter_vectors` on an (N, 5) vector array; the neighbour pairs are found once."""
+    """:func:`filter_vectors` on an (N, 5) vector array, by cell sums (see :func:`_cell_sums`)."""
     params = params or FlowParams()
-    pairs = _neighbour_pairs(arr[:, :2], params.isolated_radius_px)
-    keep = _isolated_keep(len(arr), pairs, params.isolated_min_neighbours)
-    # Renumber the pairs among the kept vectors instead of searching the tree again.
-    new_index = np.cumsum(keep) - 1
-    pairs = new_index[pairs[keep[pairs].all(axis=1)]]
-    arr = arr[keep]
-    keep = _deviation_keep(arr[:, 2:4], pairs, params.deviation_tolerance, params.fb_max_px)
+    if len(arr) == 0:
+        return arr
+    r = params.isolated_radius_px
+    (cnt,) = _cell_sums(arr[:, :2], np.empty((len(arr), 0)), r)
+    arr = arr[cnt >= params.isolated_min_neighbours]
+    if len(arr) == 0:
+        return arr
+    v = arr[:, 2:4]
+    cnt, s1x, s1y, s2x, s2y = _cell_sums(arr[:, :2], np.column_stack([v, v**2]), r)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.column_stack([s1x, s1y]) / cnt[:, None]
+        var = np.clip(np.column_stack([s2x, s2y]) / cnt[:, None] - mean**2, 0.0, None).sum(axis=1)
+    dev = np.hypot(*(v - mean).T)
+    keep = (cnt == 0) | (dev <= params.deviation_tolerance * np.sqrt(var) + params.fb_max_px)
     return arr[keep]
 
 
 def filter_vectors(df: pd.DataFrame, params: FlowParams | None = None) -> pd.DataFrame:
     """The two outlier filters in order: isolated features, then deviation from the local mean.
+
+    The neighbourhood is the square of side ~2.5 ``isolated_radius_px`` around each vector (cell
+    sums, see :func:`filter_array`), the fast form used on every frame pair; :func:`filter_isolated`
+    and :func:`filter_deviation` are the exact disc forms, for inspection and tests.
 
     Parameters
     ----------

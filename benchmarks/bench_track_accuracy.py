@@ -1,0 +1,102 @@
+"""Benchmark: intruder-mode centre accuracy against the synthetic truth, preset by preset.
+
+Renders ``--frames`` frames (default 120) of each preset and seed once into memory (cached as
+``.npz`` in ``data_synthetic.cache_dir()``), runs :func:`flume.track.track_intruder` and prints,
+per preset and seed: the fraction of unoccluded frames where the intruder is found, false
+detections (farther than d_l/2 from the truth), median / p99 centre error on unoccluded frames, and
+for partly hidden frames the fraction whose centre is within 1 px or flagged ``reliable = False``.
+
+Run: ``python benchmarks/bench_track_accuracy.py [--frames N] [--seeds 0 1] [--presets ...]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+
+DEFAULT_PRESETS = ["Sh1W1r1", "Sh1W1r2.5", "Sh2W2r2.5", "Sh2W2r5.3", "bimodal2d", "occluded"]
+
+
+class _MemoryRecording:
+    """The part of :class:`flume.io.Recording` that ``track_intruder`` uses, over an array."""
+
+    def __init__(self, frames: np.ndarray):
+        self.frames = frames
+        self.roi_offset = (0, 0)
+
+    def indices(self, start=0, stop=None, step=1):
+        return range(*slice(start, stop, step).indices(len(self.frames)))
+
+    def iter_frames(self, start=0, stop=None, step=1, *, prefetch=4):
+        for i in self.indices(start, stop, step):
+            yield i, self.frames[i]
+
+
+def load(name: str, seed: int, n: int):
+    from data_synthetic import Scene, cache_dir, preset
+
+    path = cache_dir() / f"acc_{name}_s{seed}_{n}.npz"
+    p = preset(name, n_frames=n, seed=seed)
+    if not path.exists():
+        scene = Scene(p)
+        frames = np.stack([scene.frame(i) for i in range(n)])
+        truth = scene.truth_intruder()
+        np.savez_compressed(path, frames=frames, truth=truth.to_records(index=False))
+    z = np.load(path, allow_pickle=True)
+    return z["frames"], pd.DataFrame.from_records(z["truth"]), p
+
+
+def evaluate(name: str, seed: int, n: int) -> dict:
+    from flume.track import track_intruder
+
+    frames, truth, p = load(name, seed, n)
+    t0 = time.process_time()
+    det = track_intruder(
+        _MemoryRecording(frames),
+        diameter_px=p.d_l_px,
+        progress=False,
+        max_row=p.bottom_row_px if p.bottom_visible else None,
+    )
+    cpu = (time.process_time() - t0) / n
+    m = truth.merge(det, on="frame", how="left", suffixes=("_t", ""))
+    err = np.hypot(m["x_px"] - m["x_px_t"], m["y_px"] - m["y_px_t"])
+    free = m["visible_fraction_t"] > 0.999
+    hidden = ~free & (m["visible_fraction_t"] > 0)
+    found = m["x_px"].notna()
+    e_free = err[free & found]
+    ok_hidden = (err[hidden & found] <= 1.0) | ~m.loc[hidden & found, "reliable"].astype(bool)
+    return {
+        "preset": name,
+        "seed": seed,
+        "d_px": round(p.d_l_px, 1),
+        "found_free": f"{(free & found).sum()}/{free.sum()}",
+        "false": int((found & (err > 0.5 * p.d_l_px)).sum()),
+        "med_px": round(float(np.median(e_free)), 3) if len(e_free) else np.nan,
+        "p99_px": round(float(np.percentile(e_free, 99)), 3) if len(e_free) else np.nan,
+        "hidden_ok": f"{int(ok_hidden.sum())}/{int((hidden & found).sum())}",
+        "hidden_n": int(hidden.sum()),
+        "unreliable": int((found & ~m["reliable"].fillna(True).astype(bool)).sum()),
+        "cpu_ms": round(1e3 * cpu, 3),
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=120)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    ap.add_argument("--presets", nargs="+", default=DEFAULT_PRESETS)
+    args = ap.parse_args(argv)
+    rows = [evaluate(n, s, args.frames) for n in args.presets for s in args.seeds]
+    print(pd.DataFrame(rows).to_string(index=False))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,737 @@
+"""The ``track`` stage: stream a recording, detect the opaque bead(s), link, write the trajectory.
+
+Two modes (``--mode``):
+
+``intruder`` (default)
+    One opaque bead. The first frame where it is seen is searched whole (:func:`detect_opaque_beads`
+    with the intruder diameter); afterwards only a window of ``search_window_d`` d_l (plus the
+    largest displacement over the frames since the last detection) around the constant-velocity
+    prediction is examined, so the cost per frame does not grow with the image. When the bead is
+    lost for longer than the linking memory, the whole frame is searched again, at most twice per
+    second of recording, so a lost or absent bead costs little and is never replaced by a guess.
+    While the bead is followed frame by frame, the circle fit is first started at the prediction
+    itself (no window threshold or distance transform, one sampling pass when the prediction is
+    within ``converge_px``); the result is kept only when it passes a quality check (reliable,
+    nominal size, >= 90 % of the disc visible, edges all round, close to the prediction), and the
+    window search runs otherwise. OpenCV runs single-threaded during the loop: on these tiny arrays
+    its worker pool only burns the core the read-ahead thread of ``Recording.iter_frames`` needs.
+``all``
+    Every opaque bead in every (strided) frame, linked with trackpy (mixtures, several intruders,
+    the 2D real frames).
+
+Outputs: ``tracks.csv`` and ``intruder.csv`` (coordinates of :mod:`flume.calibration`, the columns
+of ``docs/architecture.md`` plus ``reliable``: False where the centre rests on too short a visible
+arc or too small a visible fraction), overlays and trajectory figures in ``figures/``. A recording in
+which no intruder is found, or which the intruder leaves, gives a partial result: the detections
+there are, ``"status": "partial"`` and a message in the returned summary (and the CLI exits 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+from collections import deque
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from flume._opencv import single_threaded
+from flume.detection import (
+    DETECTION_COLUMNS,
+    Levels,
+    RayGeometry,
+    detect_opaque_beads,
+    estimate_levels,
+    refine_bead,
+)
+from flume.linking import link_detections, search_range_for, select_intruder
+
+__all__ = [
+    "TRACK_COLUMNS",
+    "add_cli",
+    "detect_all",
+    "run",
+    "to_physical",
+    "track_intruder",
+]
+
+log = logging.getLogger(__name__)
+
+#: columns of tracks.csv (intruder.csv adds depth_mm)
+TRACK_COLUMNS = [
+    "frame",
+    "t_s",
+    "particle",
+    "x_px",
+    "y_px",
+    "x_mm",
+    "z_mm",
+    "sigma_px",
+    "diameter_px",
+    "visible_fraction",
+    "reliable",
+]
+OUTPUTS = ("tracks.csv", "intruder.csv")
+
+
+def _progress(iterable, total: int, enabled: bool, desc: str):
+    if not enabled:
+        return iterable
+    from tqdm.auto import tqdm
+
+    return tqdm(iterable, total=total, desc=desc, unit="frame", mininterval=1.0)
+
+
+class _WindowTracker:
+    """Streaming state of the intruder search: last positions, grey levels, apparent radius."""
+
+    def __init__(
+        self,
+        diameter_px: float,
+        *,
+        window_d: float,
+        step_px: float,
+        max_row: float | None,
+        min_visible_fraction: float,
+        size_tolerance: float = 0.2,
+        min_peak: float = 0.55,
+    ):
+        self.D = float(diameter_px)
+        self.R0 = 0.5 * self.D
+        self.rays = RayGeometry.for_radius(self.R0)
+        self.window_half = window_d * self.D
+        self.step_px = step_px  # largest displacement per stride [px]
+        self.max_row = max_row
+        self.min_vis = min_visible_fraction
+        self.size_tol = size_tolerance
+        self.min_peak = min_peak
+        self.max_transmission = 0.2  # as detect_opaque_beads: an opaque interior is near black
+        # fast path (_fast_refine): crop covering every ray sample, quality thresholds
+        self.crop_half = math.ceil(float(self.rays.radii[-1])) + 2
+        self.converge_px = 0.25  # [px] second sampling pass only if the first moved more
+        # edge points on enough rays, all round the disc (in a dense bed most rays run into a
+        # transparent bead's dark rim and give none: the full path then uses the same few)
+        self.fast_min_edges = 12
+        self.fast_max_spread = 0.7
+        self.fast_min_visible = 0.9  # of the disc
+        self.fast_max_shift_r = 0.25  # largest distance to the prediction [R]
+        self.levels: Levels | None = None
+        self.history: deque = deque(maxlen=2)  # (frame_number_in_strides, x, y)
+        self.radii: deque = deque(maxlen=50)
+        self._r_app: float | None = None
+
+    @property
+    def r_app(self) -> float:
+        """Apparent radius [px]: median of the last well-seen fits (cached: read every frame)."""
+        if self._r_app is None:
+            self._r_app = float(np.median(self.radii)) if len(self.radii) >= 5 else self.R0
+        return self._r_app
+
+    def full_search(self, frame: np.ndarray) -> dict | None:
+        levels = estimate_levels(frame, diameter_px=self.D)
+        df = detect_opaque_beads(
+            frame,
+            diameter_px=self.D,
+            levels=levels,
+            max_row=self.max_row,
+            min_visible_fraction=self.min_vis,
+            size_tolerance=self.size_tol,
+            rays=self.rays,
+        )
+        if df.empty:
+            return None
+        if len(df) > 1:
+            log.warning(
+                "intruder mode: %d opaque beads of the intruder's size in one frame; taking the "
+                "best-seen one (use --mode all for several opaque beads)",
+                len(df),
+            )
+        best = df.sort_values(["reliable", "visible_fraction", "score"], ascending=False).iloc[0]
+        self.levels = levels
+        return best.to_dict()
+
+    def window_search(self, frame: np.ndarray, t: int) -> dict | None:
+        """Search the window around the prediction for stride number ``t``."""
+        assert self.levels is not None
+        (t1, x1, y1) = self.history[-1]
+        gap = t - t1
+        if len(self.history) == 2 and self.history[0][0] == t1 - 1:
+            _t0, x0, y0 = self.history[0]
+            px, py = x1 + (x1 - x0) * gap, y1 + (y1 - y0) * gap
+        else:
+            px, py = x1, y1
+        H, W = frame.shape
+        if gap == 1:
+            res = self._fast_refine(frame, px, py)
+            if res is not None:
+                return res
+        half = self.window_half + gap * self.step_px
+        xa, xb = max(0, int(px - half)), min(W, int(px + half) + 1)
+        ya, yb = max(0, int(py - half)), min(H, int(py + half) + 1)
+        if xb - xa < 3 or yb - ya < 3:
+            return None
+        win = frame[ya:yb, xa:xb]
+        thr = self.levels.threshold
+        mask = (win < thr).astype(np.uint8) if win.dtype != np.uint8 else None
+        if mask is None:
+            _, mask = cv2.threshold(win, math.floor(thr), 1, cv2.THRESH_BINARY_INV)
+        dist = cv2.distanceTransform(mask, cv2.DIST_L2, 3)
+        _, peak, _, (cx, cy) = cv2.minMaxLoc(dist)
+        if peak < self.min_peak * self.R0:
+            return None
+        # refine on a float crop around the peak (absolute frame coordinates below)
+        m = math.ceil(1.65 * self.R0) + 2
+        gx, gy = xa + cx, ya + cy
+        sa, sb = max(0, gx - m), min(W, gx + m + 1)
+        ra, rb = max(0, gy - m), min(H, gy + m + 1)
+        sub = frame[ra:rb, sa:sb].astype(np.float32)
+        prior_sigma = 0.03 if len(self.radii) >= 5 else 0.1
+        res = refine_bead(
+            sub,
+            float(gx - sa),
+            float(gy - ra),
+            rays=self.rays,
+            levels=self.levels,
+            radius_prior_px=self.r_app,
+            radius_prior_sigma=prior_sigma,
+            min_visible_fraction=self.min_vis,
+        )
+        if res is None or res["interior_transmission"] > self.max_transmission:
+            return None
+        res["x_px"] += sa
+        res["y_px"] += ra
+        res["score"] = peak / self.R0
+        # the refinement's in-frame test used the crop; redo it against the frame
+        if not (-0.5 <= res["x_px"] <= W - 0.5 and -0.5 <= res["y_px"] <= H - 0.5):
+            return None
+        if res["reliable"] and not (0 <= res["x_px"] < W and 0 <= res["y_px"] < H):
+            res["reliable"] = False
+        return res
+
+    def _fast_refine(self, frame: np.ndarray, px: float, py: float) -> dict | None:
+        """Ray fit started at the prediction itself, or None when its quality check fails.
+
+        While the bead is followed frame by frame the constant-velocity prediction lies within a
+        fraction of a pixel of the centre, so the thresholding, distance transform and integer
+        peak of the window search (which only provide a start within R/2) can be skipped: the
+        circle fit is started at the prediction and a second sampling pass is made only if the
+        first moved the centre by more than ``converge_px``. The result is the one of the full
+        path (same edge points and fit), so it is kept only when it is unambiguous: a reliable
+        fit of the nominal size, all of the disc visible, edges seen all round, a centre close
+        to the prediction. Anything else (partly hidden, touching beads, a jump) goes through the
+        window search.
+        """
+        H, W = frame.shape
+        m = self.crop_half
+        xi, yi = round(px), round(py)
+        sa, ra = xi - m, yi - m
+        if sa < 0 or ra < 0 or xi + m + 1 > W or yi + m + 1 > H:
+            return None
+        sub = frame[ra : yi + m + 1, sa : xi + m + 1].astype(np.float32)
+        res = refine_bead(
+            sub,
+            px - sa,
+            py - ra,
+            rays=self.rays,
+            levels=self.levels,
+            radius_prior_px=self.r_app,
+            radius_prior_sigma=0.03 if len(self.radii) >= 5 else 0.1,
+            min_visible_fraction=self.min_vis,
+            converge_px=self.converge_px,
+        )
+        if (
+            res is None
+            or not res["reliable"]
+            or res["n_edge"] < self.fast_min_edges
+            or res["spread"] > self.fast_max_spread
+            or res["visible_fraction"] < self.fast_min_visible
+            or res["interior_transmission"] > self.max_transmission
+        ):
+            return None
+        res["x_px"] += sa
+        res["y_px"] += ra
+        if math.hypot(res["x_px"] - px, res["y_px"] - py) > self.fast_max_shift_r * self.R0:
+            return None
+        # the distance-map peak is not computed here; a fully seen free disc scores ~1
+        res["score"] = res["visible_fraction"]
+        return res
+
+    def accept(self, res: dict | None, t: int, W: int, H: int) -> dict | None:
+        if res is None:
+            return None
+        if abs(res["diameter_px"] - self.D) > self.size_tol * self.D:
+            return None
+        if res["visible_fraction"] < 0.5 * self.min_vis:
+            return None
+        if self.max_row is not None and res["y_px"] > self.max_row:
+            return None
+        self.history.append((t, res["x_px"], res["y_px"]))
+        if res["reliable"] and res.get("arc_fraction", 0.0) > 0.5:
+            self.radii.append(0.5 * res["diameter_px"])
+            self._r_app = None
+        return res
+
+
+def track_intruder(
+    recording,
+    *,
+    diameter_px: float,
+    every: int = 1,
+    start: int = 0,
+    stop: int | None = None,
+    window_d: float = 1.5,
+    step_px: float | None = None,
+    memory: int = 5,
+    max_row: float | None = None,
+    min_visible_fraction: float = 0.6,
+    reacquire_every: int = 1,
+    progress: bool = True,
+) -> pd.DataFrame:
+    """Detections of the single opaque intruder in every ``every``-th frame of a recording.
+
+    Parameters
+    ----------
+    recording : flume.io.Recording
+        Frames (cropped to the ROI; ``roi_offset`` is added back to the coordinates).
+    diameter_px : float
+        Intruder diameter d_l [px].
+    every : int
+        Frame stride [frames].
+    start, stop : int
+        Frame range (``stop`` exclusive; None: to the end).
+    window_d : float
+        Half-size of the search window around the prediction [d_l].
+    step_px : float, optional
+        Largest displacement per stride [px]; the window grows by it for every stride without a
+        detection (default ``diameter_px / 4``).
+    memory : int
+        Strides without a detection after which the whole frame is searched again.
+    max_row : float, optional
+        Largest admissible centre row of the full frame [px] (the flume bottom row).
+    min_visible_fraction : float
+        Detections seeing less of their disc are marked ``reliable = False``.
+    reacquire_every : int
+        While lost, search the whole frame only every this many strides (a full search costs
+        ~10-100 times a window search).
+    progress : bool
+        Show a tqdm progress bar.
+
+    Returns
+    -------
+    DataFrame
+        ``frame`` plus :data:`flume.detection.DETECTION_COLUMNS` in full-frame pixels, one row per
+        frame where the intruder was found (no row where it was not: gaps stay gaps). ``attrs``
+        holds ``frames_searched`` (int), ``frames`` (the list of searched frame numbers is not
+        stored; ``first_frame``/``last_frame`` are) and ``levels`` (dark, bright grey levels).
+    """
+    if every < 1:
+        raise ValueError(f"every = {every!r}; expected a stride of at least 1 frame")
+    x_off, y_off = recording.roi_offset
+    crop_max_row = None if max_row is None else max_row - y_off
+    step = diameter_px / 4 if step_px is None else float(step_px)
+    trk = _WindowTracker(
+        diameter_px,
+        window_d=window_d,
+        step_px=step,
+        max_row=crop_max_row,
+        min_visible_fraction=min_visible_fraction,
+    )
+    idx = recording.indices(start, stop, every)
+    rows = []
+    lost_for: int | None = None  # strides since the last detection; None: never seen yet
+    n = 0
+    frame = None
+    with single_threaded():
+        for t, (i, frame) in enumerate(
+            _progress(recording.iter_frames(start, stop, every), len(idx), progress, "track")
+        ):
+            n += 1
+            H, W = frame.shape
+            res = None
+            if lost_for is not None and lost_for <= memory:
+                res = trk.accept(trk.window_search(frame, t), t, W, H)
+            elif lost_for is None or (lost_for - memory) % max(1, reacquire_every) == 0:
+                found = trk.full_search(frame)
+                if found is not None:
+                    trk.history.clear()  # a re-acquisition: no velocity across the gap
+                res = trk.accept(found, t, W, H)
+            if res is None:
+                lost_for = None if lost_for is None else lost_for + 1
+                continue
+            lost_for = 0
+            rows.append({"frame": int(i), **{k: res[k] for k in DETECTION_COLUMNS}})
+    df = pd.DataFrame(rows, columns=["frame", *DETECTION_COLUMNS])
+    df["x_px"] += x_off
+    df["y_px"] += y_off
+    df["frame"] = df["frame"].astype(np.int64)
+    df["reliable"] = df["reliable"].astype(bool)
+    df.attrs.update(
+        frames_searched=n,
+        first_frame=idx[0] if len(idx) else None,
+        last_frame=idx[-1] if len(idx) else None,
+        levels=None if trk.levels is None else (trk.levels.dark, trk.levels.bright),
+        frame_shape=None if frame is None else tuple(frame.shape),
+    )
+    return df
+
+
+def detect_all(
+    recording,
+    *,
+    diameter_px: float,
+    every: int = 1,
+    start: int = 0,
+    stop: int | None = None,
+    max_row: float | None = None,
+    min_visible_fraction: float = 0.6,
+    progress: bool = True,
+) -> pd.DataFrame:
+    """Every opaque bead of diameter ``diameter_px`` in every ``every``-th frame.
+
+    The grey levels are estimated once, on the first frame, so that the threshold is the same for
+    the whole recording. Returns ``frame`` plus :data:`flume.detection.DETECTION_COLUMNS` in
+    full-frame pixels.
+    """
+    if every < 1:
+        raise ValueError(f"every = {every!r}; expected a stride of at least 1 frame")
+    x_off, y_off = recording.roi_offset
+    crop_max_row = None if max_row is None else max_row - y_off
+    rays = RayGeometry.for_radius(0.5 * diameter_px)
+    idx = recording.indices(start, stop, every)
+    levels = None
+    parts = []
+    for i, frame in _progress(
+        recording.iter_frames(start, stop, every), len(idx), progress, "detect"
+    ):
+        if levels is None:
+            levels = estimate_levels(frame, diameter_px=diameter_px)
+        det = detect_opaque_beads(
+            frame,
+            diameter_px=diameter_px,
+            levels=levels,
+            max_row=crop_max_row,
+            min_visible_fraction=min_visible_fraction,
+            rays=rays,
+        )
+        det.insert(0, "frame", int(i))
+        parts.append(det)
+    cols = ["frame", *DETECTION_COLUMNS]
+    df = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=cols)
+    df = df[cols]
+    df["x_px"] = df["x_px"].astype(float) + x_off
+    df["y_px"] = df["y_px"].astype(float) + y_off
+    df["frame"] = df["frame"].astype(np.int64)
+    df["reliable"] = df["reliable"].astype(bool)
+    df.attrs.update(frames_searched=len(idx))
+    return df
+
+
+def to_physical(tracks: pd.DataFrame, calibration) -> pd.DataFrame:
+    """``tracks`` with ``t_s``, ``x_mm``, ``z_mm`` (and ``depth_mm`` when the bed line is known),
+    columns in the order of :data:`TRACK_COLUMNS`. ``calibration`` is a
+    :class:`flume.calibration.Calibration`, or None (then the physical columns are NaN)."""
+    if calibration is not None:
+        out = calibration.to_physical(tracks)
+    else:
+        out = tracks.copy()
+        for c in ("t_s", "x_mm", "z_mm"):
+            out[c] = np.nan
+    if "depth_mm" not in out:
+        out["depth_mm"] = np.nan
+    extra = [c for c in out.columns if c not in TRACK_COLUMNS and c != "depth_mm"]
+    return out[[*TRACK_COLUMNS, "depth_mm", *extra]]
+
+
+def _bed_row(exp, run_dir) -> float | None:
+    """Mean bed-line row [px, full frame] from the lines stage, or None when it is not available
+    (the lines stage not installed, or failing on this recording: depth_mm is then NaN)."""
+    try:
+        from flume.lines import ensure_lines
+    except ImportError:
+        log.warning("flume.lines is not available: depth_mm is left NaN")
+        return None
+    try:
+        lines = ensure_lines(exp, run_dir)
+    except Exception as exc:  # the trajectory is still valid without the bed line
+        log.warning("bed line not available (%s): depth_mm is left NaN", exc)
+        return None
+    try:
+        return float(lines["bed_line"]["row_mean"])
+    except (KeyError, TypeError, ValueError):
+        log.warning("lines result has no bed_line.row_mean: depth_mm is left NaN")
+        return None
+
+
+def _edge_of(x: float, y: float, shape, roi_offset, margin: float) -> str | None:
+    """Which ROI edge (as the flow sees it) a position is within ``margin`` px of."""
+    H, W = shape
+    x -= roi_offset[0]
+    y -= roi_offset[1]
+    if x < margin:
+        return "left"
+    if x > W - 1 - margin:
+        return "right"
+    if y < margin:
+        return "top"
+    if y > H - 1 - margin:
+        return "bottom"
+    return None
+
+
+def run(
+    exp,
+    run_dir,
+    *,
+    mode: str | None = None,
+    every: int | None = None,
+    force: bool = False,
+    progress: bool = True,
+) -> dict:
+    """The ``track`` stage: write ``tracks.csv``, ``intruder.csv`` and the figures into ``run_dir``.
+
+    Parameters
+    ----------
+    exp : flume.config.Experiment
+    run_dir : flume.rundir.RunDir
+    mode : {"intruder", "all"}, optional
+        Default: ``exp.processing.track.mode``.
+    every : int, optional
+        Frame stride [frames]; default ``exp.processing.track.every``.
+    force : bool
+        Overwrite existing outputs.
+    progress : bool
+        Show progress bars.
+
+    Returns
+    -------
+    dict
+        Summary: ``status`` ("ok" or "partial"), ``message``, ``frames_searched``,
+        ``frames_detected``, ``detected_fraction``, ``n_tracks``, ``intruder_frames``,
+        ``sigma_px_median``, ``search_range_px``, ``lost_at_frame``, ``lost_near_edge``.
+    """
+    from flume.calibration import Calibration
+    from flume.io import open_recording
+
+    settings = exp.processing.track
+    mode = mode or settings.mode
+    every = int(every or settings.every)
+    if mode not in ("intruder", "all"):
+        raise ValueError(f"mode = {mode!r}; expected 'intruder' or 'all'")
+    run_dir.check_writable(OUTPUTS, force)
+    D = exp.d_l_px
+    rec_set = exp.recording
+    search_px = search_range_for(
+        fps=rec_set.fps,
+        mm_per_px=rec_set.mm_per_px,
+        every=every,
+        d_s_mm=exp.grains.d_s_mm,
+        max_speed_m_s=getattr(settings, "max_speed_m_s", None),
+    )
+    rec = open_recording(exp)
+    try:
+        if mode == "intruder":
+            # window growth per missed stride: the intruder moves at most one bed-bead diameter
+            # per frame (the frame-rate design rule), so this bound covers any real motion
+            det = track_intruder(
+                rec,
+                diameter_px=D,
+                every=every,
+                window_d=settings.search_window_d,
+                step_px=search_px,
+                memory=settings.memory,
+                max_row=rec_set.bottom_row,
+                min_visible_fraction=settings.min_visible_fraction,
+                reacquire_every=max(1, round(0.5 * rec_set.fps / every)),
+                progress=progress,
+            )
+        else:
+            det = detect_all(
+                rec,
+                diameter_px=D,
+                every=every,
+                max_row=rec_set.bottom_row,
+                min_visible_fraction=settings.min_visible_fraction,
+                progress=progress,
+            )
+        frames_searched = int(det.attrs.get("frames_searched", 0))
+        frame_shape = rec.shape
+        full_width = rec.frame_shape[1]
+        roi_offset = rec.roi_offset
+        sample_frames = _sample_frames(det, rec, every)
+    finally:
+        rec.close()
+
+    # search range for trackpy: one displacement bound per stride; in intruder mode the window
+    # search already associates detections, and trackpy only splits the track at long gaps.
+    predict = mode == "all" and search_px > 0.5 * D
+    tracks = link_detections(
+        det, search_range_px=search_px, memory=settings.memory, predict=predict
+    )
+    intruder = select_intruder(tracks, D, max_jump_px=search_px)
+
+    bed_row = _bed_row(exp, run_dir)
+    try:
+        cal = Calibration.from_experiment(exp, frame_width_px=full_width, bed_row_px=bed_row)
+    except ValueError as exc:
+        log.warning("%s; z_mm is left NaN", exc)
+        cal = None
+    tracks_out = to_physical(tracks, cal).drop(columns="depth_mm")
+    intruder_out = to_physical(intruder, cal)
+    drop = [c for c in ("score",) if c in tracks_out]
+    tracks_out = tracks_out.drop(columns=drop)
+    intruder_out = intruder_out.drop(columns=[c for c in drop if c in intruder_out])
+
+    # -- status: a partial result is written but clearly marked --------------------------------
+    status, messages = "ok", []
+    lost_at, edge = None, None
+    if intruder_out.empty:
+        status = "partial"
+        messages.append(
+            f"no opaque bead of diameter {D:.1f} px (d_l = {exp.grains.d_l_mm} mm) was found in "
+            f"the {frames_searched} frames searched of {exp.source_path}"
+        )
+    else:
+        last = intruder_out.iloc[-1]
+        last_searched = det.attrs.get("last_frame")
+        if (
+            last_searched is not None
+            and int(last["frame"]) < int(last_searched) - every * settings.memory
+        ):
+            lost_at = int(last["frame"])
+            edge = _edge_of(last["x_px"], last["y_px"], frame_shape, roi_offset, 0.75 * D)
+            where = (
+                f"near the {edge} edge of the ROI (it left the field of view)"
+                if edge
+                else ("inside the ROI (hidden or not recognised)")
+            )
+            status = "partial"
+            messages.append(
+                f"intruder lost after frame {lost_at} (t = {lost_at / rec_set.fps:.2f} s), "
+                f"{where}; the trajectory stops there, nothing after it is invented"
+            )
+    n_det = int(det["frame"].nunique()) if len(det) else 0
+    summary = {
+        "status": status,
+        "message": "; ".join(messages) if messages else "intruder tracked",
+        "mode": mode,
+        "every": every,
+        "frames_searched": frames_searched,
+        "frames_detected": n_det,
+        "detected_fraction": n_det / frames_searched if frames_searched else 0.0,
+        "n_tracks": int(tracks["particle"].nunique()) if len(tracks) else 0,
+        "intruder_frames": len(intruder_out),
+        "intruder_unreliable": int((~intruder_out["reliable"]).sum()) if len(intruder_out) else 0,
+        "sigma_px_median": float(intruder_out["sigma_px"].median()) if len(intruder_out) else None,
+        "diameter_px_nominal": D,
+        "search_range_px": search_px,
+        "lost_at_frame": lost_at,
+        "lost_near_edge": edge,
+    }
+    for m in messages:
+        log.warning(m)
+
+    run_dir.write_csv("tracks.csv", tracks_out)
+    run_dir.write_csv("intruder.csv", intruder_out)
+    _figures(run_dir, tracks_out, intruder_out, sample_frames, exp, status)
+    run_dir.record_stage(
+        "track",
+        {
+            "mode": mode,
+            "every": every,
+            "search_range_px": search_px,
+            "predict": predict,
+            "status": status,
+        },
+        exp,
+    )
+    return summary
+
+
+def _sample_frames(det: pd.DataFrame, rec, every: int, n: int = 3) -> dict[int, np.ndarray]:
+    """A few frames (first, middle, last detected) kept for the overlay figures."""
+    frames = np.sort(det["frame"].unique()) if len(det) else np.array([0])
+    pick = sorted({int(frames[0]), int(frames[len(frames) // 2]), int(frames[-1])})[:n]
+    out = {}
+    for f in pick:
+        try:
+            out[f] = rec[f]
+        except (IndexError, OSError) as exc:  # an overlay is not worth failing the stage
+            log.warning("overlay frame %d unreadable: %s", f, exc)
+    return out
+
+
+def _figures(run_dir, tracks, intruder, sample_frames, exp, status) -> None:
+    from flume.plots.trajectory import plot_overlay, plot_trajectory
+
+    fig_dir = run_dir.figures_dir
+    for f, img in sample_frames.items():
+        plot_overlay(
+            img,
+            tracks[tracks["frame"] == f],
+            fig_dir / f"track_overlay_{f:06d}",
+            roi_offset=exp.recording.roi[:2] if exp.recording.roi else (0, 0),
+            intruder=intruder[intruder["frame"] == f],
+            title=f"{exp.name}: frame {f}",
+        )
+    if len(intruder):
+        plot_trajectory(
+            intruder,
+            fig_dir / "trajectory",
+            mm_per_px=exp.recording.mm_per_px,
+            title=f"{exp.name}" + ("" if status == "ok" else " (partial)"),
+        )
+
+
+def add_cli(subparsers) -> None:
+    """Register ``python -m flume track``."""
+    from flume.cli import add_stage_arguments
+
+    p = subparsers.add_parser(
+        "track",
+        help="detect and track the opaque intruder (or every opaque bead): tracks.csv, intruder.csv",
+        description=(
+            "Detect opaque beads with sub-pixel centres, link them with trackpy and write "
+            "tracks.csv and intruder.csv (x_mm streamwise, z_mm upward) plus figures."
+        ),
+    )
+    add_stage_arguments(p)
+    p.add_argument(
+        "--mode",
+        choices=("intruder", "all"),
+        default=None,
+        help="'intruder': one opaque bead, windowed search (default from the experiment file); "
+        "'all': every opaque bead in every frame",
+    )
+    p.add_argument(
+        "--every",
+        type=int,
+        default=None,
+        metavar="N",
+        help="track every N-th frame [frames] (default from the experiment file, 1)",
+    )
+    p.set_defaults(func=_cli)
+
+
+def _cli(args: argparse.Namespace) -> int:
+    from flume.config import load_experiment
+    from flume.rundir import RunDir
+
+    exp = load_experiment(args.experiment)
+    summary = run(
+        exp,
+        RunDir(args.out),
+        mode=args.mode,
+        every=args.every,
+        force=args.force,
+        progress=not args.no_progress,
+    )
+    print(  # noqa: T201 - the command-line report
+        f"track: {summary['intruder_frames']} intruder positions in {summary['frames_searched']} "
+        f"frames searched, {summary['n_tracks']} track(s) -> {args.out}"
+    )
+    if summary["status"] != "ok":
+        print(f"PARTIAL RESULT: {summary['message']}")  # noqa: T201
+        return 1
+    return 0

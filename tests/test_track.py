@@ -1,0 +1,175 @@
+"""The track stage end to end on small synthetic recordings (data_synthetic), and its bad inputs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from flume.config import load_experiment
+from flume.rundir import OutputExistsError, RunDir
+from flume.track import TRACK_COLUMNS, run
+
+data_synthetic = pytest.importorskip("data_synthetic")
+
+
+def _recording(tmp_path, name="Sh1W1r1", **overrides):
+    scene = data_synthetic.Scene(data_synthetic.preset(name, **overrides))
+    toml = data_synthetic.write_recording(scene, tmp_path / "rec", fmt="png", progress=False)
+    return load_experiment(toml), scene.truth_intruder()
+
+
+def test_track_intruder_recovers_truth(tmp_path):
+    exp, truth = _recording(tmp_path, n_frames=20, seed=3)
+    summary = run(exp, RunDir(tmp_path / "run"), progress=False)
+    assert summary["status"] == "ok"
+    out = pd.read_csv(tmp_path / "run" / "intruder.csv")
+    assert list(out.columns[: len(TRACK_COLUMNS)]) == TRACK_COLUMNS
+    assert "depth_mm" in out
+    m = truth.merge(out, on="frame", suffixes=("_t", ""))
+    assert len(m) >= 0.995 * len(truth)
+    err = np.hypot(m["x_px"] - m["x_px_t"], m["y_px"] - m["y_px_t"])
+    assert np.median(err) <= 0.15 and np.percentile(err, 99) <= 0.5
+    # physical coordinates follow the same convention as the truth (Calibration)
+    assert np.allclose(m["z_mm"], m["z_mm_t"], atol=0.5 * exp.recording.mm_per_px)
+    assert np.allclose(m["x_mm"], m["x_mm_t"], atol=0.5 * exp.recording.mm_per_px)
+    assert np.allclose(m["t_s"], m["t_s_t"])
+    assert (tmp_path / "run" / "figures" / "trajectory.png").exists()
+    with pytest.raises(OutputExistsError, match="--force"):
+        run(exp, RunDir(tmp_path / "run"), progress=False)
+
+
+@pytest.fixture
+def no_lines(monkeypatch):
+    """Skip the bed-line stage where a test does not need depth_mm (it is tested on its own)."""
+    import flume.track
+
+    monkeypatch.setattr(flume.track, "_bed_row", lambda exp, run_dir: None)
+
+
+def test_every_nth_frame(tmp_path, no_lines):
+    exp, _truth = _recording(tmp_path, n_frames=15, seed=1)
+    run(exp, RunDir(tmp_path / "run"), every=5, progress=False)
+    out = pd.read_csv(tmp_path / "run" / "intruder.csv")
+    assert list(out["frame"]) == list(range(0, 15, 5))
+
+
+def test_no_opaque_bead_is_partial_not_invented(tmp_path, no_lines):
+    exp, _ = _recording(tmp_path, n_frames=8, seed=0, intruder=False)
+    summary = run(exp, RunDir(tmp_path / "run"), progress=False)
+    assert summary["status"] == "partial"
+    assert "no opaque bead" in summary["message"]
+    assert pd.read_csv(tmp_path / "run" / "intruder.csv").empty
+
+
+def test_intruder_leaving_the_roi(tmp_path, no_lines):
+    exp, _truth = _recording(
+        tmp_path, n_frames=25, seed=0, start_x_frac=0.97, intruder_u_m_s=0.3, plateau_s=10.0
+    )
+    summary = run(exp, RunDir(tmp_path / "run"), progress=False)
+    out = pd.read_csv(tmp_path / "run" / "intruder.csv")
+    assert summary["status"] == "partial"
+    assert summary["lost_near_edge"] == "right"  # flow left to right: it left downstream
+    assert out["frame"].max() < 24
+    # no position beyond the frame was fabricated
+    assert (out["x_px"] <= 1024).all()
+
+
+def test_cli_exit_codes(tmp_path, no_lines):
+    from flume.cli import main
+
+    exp, _ = _recording(tmp_path, n_frames=6, seed=0, intruder=False)
+    assert main(["track", str(exp.path), "--out", str(tmp_path / "r"), "--no-progress"]) == 1
+
+
+# -- intruder-mode fast path (fit started at the prediction) -----------------------------------
+
+
+class _Frames:
+    """The part of flume.io.Recording that track_intruder uses, over rendered frames."""
+
+    roi_offset = (0, 0)
+
+    def __init__(self, frames):
+        self.frames = frames
+
+    def indices(self, start=0, stop=None, step=1):
+        return range(*slice(start, stop, step).indices(len(self.frames)))
+
+    def iter_frames(self, start=0, stop=None, step=1, *, prefetch=4):
+        for i in self.indices(start, stop, step):
+            yield i, self.frames[i]
+
+
+def _rendered(name, n, seed):
+    p = data_synthetic.preset(name, n_frames=n, seed=seed)
+    scene = data_synthetic.Scene(p)
+    return _Frames([scene.frame(i) for i in range(n)]), scene.truth_intruder(), p.d_l_px
+
+
+def _count_fast(monkeypatch):
+    import flume.track
+
+    hits = {"n": 0}
+    orig = flume.track._WindowTracker._fast_refine
+
+    def spy(self, *a):
+        res = orig(self, *a)
+        hits["n"] += res is not None
+        return res
+
+    monkeypatch.setattr(flume.track._WindowTracker, "_fast_refine", spy)
+    return hits
+
+
+def test_fast_path_matches_window_search(monkeypatch):
+    import flume.track
+    from flume.track import track_intruder
+
+    rec, truth, d = _rendered("Sh2W2r2.5", 40, 5)
+    hits = _count_fast(monkeypatch)
+    fast = track_intruder(rec, diameter_px=d, progress=False)
+    assert hits["n"] >= 0.6 * len(truth)  # the fast path is really taken
+    monkeypatch.setattr(flume.track._WindowTracker, "_fast_refine", lambda self, *a: None)
+    full = track_intruder(rec, diameter_px=d, progress=False)
+    assert list(fast["frame"]) == list(full["frame"]) == list(truth["frame"])
+    both = fast.merge(full, on="frame", suffixes=("", "_full"))
+    diff = np.hypot(both["x_px"] - both["x_px_full"], both["y_px"] - both["y_px_full"])
+    assert np.median(diff) < 0.05 and diff.max() < 0.3
+    m = truth.merge(fast, on="frame", suffixes=("_t", ""))
+    err = np.hypot(m["x_px"] - m["x_px_t"], m["y_px"] - m["y_px_t"])
+    assert np.median(err) <= 0.15 and np.percentile(err, 99) <= 0.5
+
+
+def test_partly_hidden_intruder_takes_the_careful_path(monkeypatch):
+    import flume.track
+    from flume.track import track_intruder
+
+    rec, truth, d = _rendered("occluded", 30, 2)
+    accepted = []
+    orig = flume.track._WindowTracker._fast_refine
+
+    def spy(self, frame, px, py):
+        res = orig(self, frame, px, py)
+        if res is not None:
+            accepted.append(res["visible_fraction"])
+        return res
+
+    monkeypatch.setattr(flume.track._WindowTracker, "_fast_refine", spy)
+    det = track_intruder(rec, diameter_px=d, progress=False)
+    assert all(v >= 0.9 for v in accepted)
+    m = truth.merge(det, on="frame", suffixes=("_t", ""))
+    assert len(m) >= 0.5 * len(truth)
+    err = np.hypot(m["x_px"] - m["x_px_t"], m["y_px"] - m["y_px_t"])
+    assert ((err <= 1.0) | ~m["reliable"]).all()
+
+
+def test_opencv_thread_count_restored():
+    import cv2
+
+    from flume.track import track_intruder
+
+    before = cv2.getNumThreads()
+    rec, _truth, d = _rendered("Sh1W1r1", 3, 0)
+    track_intruder(rec, diameter_px=d, progress=False)
+    assert cv2.getNumThreads() == before
