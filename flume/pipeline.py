@@ -31,7 +31,7 @@ def _stages(
     progress: bool,
 ) -> list[tuple[str, tuple[str, ...], Callable[[Experiment, RunDir, bool], Any]]]:
     """(name, stages it needs, callable) in processing order."""
-    from flume import hydraulics, lines, profile, report, stats, track
+    from flume import hydraulics, lines, profile, stats, track
 
     return [
         ("lines", (), lambda e, r, f: lines.run(e, r, force=f, progress=progress)),
@@ -39,7 +39,6 @@ def _stages(
         ("velocity", ("lines",), lambda e, r, f: profile.run(e, r, force=f, progress=progress)),
         ("numbers", ("lines",), lambda e, r, f: hydraulics.run(e, r, force=f)),
         ("stats", ("track", "velocity"), lambda e, r, f: stats.run(e, r, force=f)),
-        ("report", (), lambda e, r, f: report.write_run_report(r)),
     ]
 
 
@@ -85,6 +84,7 @@ def process(
     if force and run.exists("summary.json"):
         run.write_json("summary.json", {})
     errors: dict[str, str] = {}
+    warnings_: dict[str, str] = {}
     seconds: dict[str, float] = {}
     done: set[str] = set()
     for name, needs, func in _stages(progress):
@@ -94,7 +94,7 @@ def process(
             continue
         t0 = time.perf_counter()
         try:
-            func(exp, run, force)
+            result = func(exp, run, force)
         except OutputExistsError:
             raise
         except (ValueError, OSError, RuntimeError) as exc:
@@ -102,15 +102,27 @@ def process(
             errors[name] = str(exc)
             continue
         seconds[name] = round(time.perf_counter() - t0, 3)
+        if isinstance(result, dict) and result.get("status") == "partial":
+            warnings_[name] = str(result.get("message", "partial result"))
         done.add(name)
-    return run.update_summary(
-        {
-            "name": exp.name,
-            "stage_seconds": seconds,
-            "stage_errors": errors,
-            "finished": not errors,
-        }
-    )
+    entries = {
+        "name": exp.name,
+        "stage_seconds": seconds,
+        "stage_errors": errors,
+        "stage_warnings": warnings_,
+        "finished": not errors,
+    }
+    run.update_summary(entries)
+    # The report comes last so that it shows the final state of the run.
+    from flume import report
+
+    try:
+        report.write_run_report(run)
+    except (ValueError, OSError, RuntimeError) as exc:
+        log.error("%s: report failed: %s", exp.name, exc)
+        errors["report"] = str(exc)
+        return run.update_summary({"stage_errors": errors, "finished": False})
+    return run.read_json("summary.json")
 
 
 def demo(

@@ -444,7 +444,7 @@ def to_physical(tracks: pd.DataFrame, calibration) -> pd.DataFrame:
     return out[[*TRACK_COLUMNS, "depth_mm", *extra]]
 
 
-def _bed_row(exp, run_dir) -> float | None:
+def _bed_row(exp, run_dir, progress: bool = True) -> float | None:
     """Mean bed-line row [px, full frame] from the lines stage, or None when it is not available
     (the lines stage not installed, or failing on this recording: depth_mm is then NaN)."""
     try:
@@ -453,7 +453,7 @@ def _bed_row(exp, run_dir) -> float | None:
         log.warning("flume.lines is not available: depth_mm is left NaN")
         return None
     try:
-        lines = ensure_lines(exp, run_dir)
+        lines = ensure_lines(exp, run_dir, progress=progress)
     except Exception as exc:  # the trajectory is still valid without the bed line
         log.warning("bed line not available (%s): depth_mm is left NaN", exc)
         return None
@@ -571,7 +571,7 @@ def run(
     )
     intruder = select_intruder(tracks, D, max_jump_px=search_px)
 
-    bed_row = _bed_row(exp, run_dir)
+    bed_row = _bed_row(exp, run_dir, progress)
     try:
         cal = Calibration.from_experiment(exp, frame_width_px=full_width, bed_row_px=bed_row)
     except ValueError as exc:

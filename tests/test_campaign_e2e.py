@@ -1,0 +1,128 @@
+"""A synthetic campaign (3 configurations x 3 repetitions) rendered and processed by one command.
+
+Every stage is real (lines, track, velocity, numbers, stats, report); the aggregates are checked
+against the ground truth the renderer wrote (``truth/params.json``, ``truth/intruder.csv``).
+Recordings are tiny (560 x 260 px, 150 frames at 260 frames/s), so the display step, the MSD ranges
+and the windows are set in the experiment files to match.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+data_synthetic = pytest.importorskip("data_synthetic")
+
+# configuration -> tan(alpha); repetitions -> (start depth in d_s, plateau s, seed)
+CONFIGS = {"Sh1W2r2.5": 0.30, "Sh2W2r2.5": 0.34, "Sh2W2r3": 0.40}
+REPS = {1: (1.2, 0.06, 11), 2: (1.45, 0.09, 12), 3: (1.6, 0.12, 13)}
+WINDOWS = {"Sh1": (1.38, 1.8), "Sh2": (1.38, 1.8)}  # rep 1 (1.2 d_s) is outside
+
+STATS_TOML = """
+[processing.velocity]
+pairs = 6
+
+[processing.stats]
+position_step_s = 0.0115
+approach_window_s = 1.0
+initial_window_s = 0.03
+msd_tau_edges_s = [0.0115, 0.05, 0.2]
+# the synthetic intruder stops exactly at the bed line, and the detected bed line sits up to
+# ~0.15 d_s above the drawn one (bed roughness 0.25 d_s): accept the bed line within 0.25 d_s
+bed_reach_tol_ds = 0.25
+"""
+
+
+def render_campaign(root: Path) -> dict[str, dict]:
+    truth = {}
+    for conf, tan in CONFIGS.items():
+        for rep, (depth_ds, plateau_s, seed) in REPS.items():
+            name = f"{conf}-rep{rep}"
+            p = data_synthetic.preset(
+                conf,
+                n_frames=150,
+                seed=seed,
+                width_px=560,
+                height_px=260,
+                water_row_px=40.0,
+                u_b_m_s=0.10,
+                start_depth_ds=depth_ds,
+                plateau_s=plateau_s,
+                tan_alpha=tan,
+            )
+            p = dataclasses.replace(p, name=name)
+            toml = data_synthetic.write_recording(p, root / name, fmt="png", progress=False)
+            toml.write_text(toml.read_text() + STATS_TOML)
+            ti = pd.read_csv(root / name / "truth" / "intruder.csv")
+            surface = ti.index[ti["stage"] == "surface"]
+            truth[name] = {
+                "tan_alpha": tan,
+                "plateau_s": plateau_s,
+                "depth_ds": depth_ds,
+                "t_end_frame": int(ti.loc[surface[0] - 1, "frame"]) if len(surface) else None,
+                "fps": p.fps_hz,
+                "r": p.d_l_mm / p.d_s_mm,
+            }
+    return truth
+
+
+def test_synthetic_campaign_end_to_end(tmp_path):
+    from flume.campaign import aggregate
+    from flume.cli import main
+
+    root = tmp_path / "campaign"
+    truth = render_campaign(root)
+    (root / "Sh2W2r9-rep1.toml").write_text("name = 'Sh2W2r9-rep1'\n[recording]\nfps = -1\n")
+    out = tmp_path / "out"
+    args = ["campaign", str(root), "--out", str(out), "-j", "2", "--no-progress"]
+    for g, (lo, hi) in WINDOWS.items():
+        args += ["--depth-window", f"{g}={lo}:{hi}"]
+    assert main(args) == 1  # the broken file is reported, the others are processed
+
+    table = pd.read_csv(out / "campaign.csv").set_index("name")
+    assert len(table) == 9
+    for name, t in truth.items():
+        row = table.loc[name]
+        assert bool(row["reached_bed_line"]), name
+        # exact to the frame in test_stats (known bed line); here the detected bed line and its
+        # tolerance (0.25 d_s, crossed at ~20 mm/s) allow a few frames
+        assert abs(row["t_end_s"] * t["fps"] - t["t_end_frame"]) <= 8.01, name
+        assert row["tan_alpha"] == pytest.approx(t["tan_alpha"], rel=0.05), name
+        assert row["plateau_end_s"] == pytest.approx(t["plateau_s"], abs=0.03), name
+        # depth below the *detected* bed line: its offset (<= 0.15 d_s) shifts every depth
+        assert row["initial_depth_ds"] == pytest.approx(t["depth_ds"], abs=0.16), name
+        assert row["r"] == pytest.approx(t["r"])
+        assert np.isfinite(row["Shields"])
+    agg = pd.read_csv(out / "configurations.csv").set_index("configuration")
+    for conf, tan in CONFIGS.items():
+        a = agg.loc[conf]
+        assert a["tan_alpha_mean"] == pytest.approx(tan, rel=0.05)
+        assert a["n_t_end"] == 2  # reps 2 and 3 inside the window
+        ends = [table.loc[f"{conf}-rep{r}", "t_end_s"] for r in (2, 3)]
+        assert a["t_end_mean_s"] == pytest.approx(np.mean(ends))
+        assert a["t_end_min_s"] == pytest.approx(min(ends))
+    # aggregate() on the written table reproduces the file
+    again = aggregate(pd.read_csv(out / "campaign.csv"), depth_windows=WINDOWS)
+    assert np.allclose(
+        again.set_index("configuration").loc[list(CONFIGS), "tan_alpha_mean"],
+        agg.loc[list(CONFIGS), "tan_alpha_mean"],
+    )
+    for fig in (
+        "campaign_z_t",
+        "campaign_z_x",
+        "campaign_approach",
+        "campaign_t_end",
+        "campaign_slope",
+        "campaign_linear",
+        "campaign_msd",
+    ):
+        assert (out / "figures" / f"{fig}.png").is_file(), fig
+    summ = json.loads((out / "campaign_summary.json").read_text())
+    assert list(summ["failed"]) == ["Sh2W2r9-rep1"]
+    assert (out / "report.html").is_file()
+    assert (out / "runs" / "Sh2W2r3-rep2" / "report.html").is_file()

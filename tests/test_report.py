@@ -1,0 +1,65 @@
+"""report.html for a run and a campaign: content, relative links, rendering in headless Chromium."""
+
+from __future__ import annotations
+
+import importlib.util
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flume import report, stats
+from flume.rundir import RunDir
+from tests.test_stats import H_B, make_exp, rising_trajectory
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def make_run(tmp_path) -> RunDir:
+    run = RunDir(tmp_path / "run")
+    run.write_csv("intruder.csv", rising_trajectory(3, plateau_s=10.0, after_s=20.0))
+    run.write_json("lines.json", {"h_b_mm": H_B, "h_w_mm": 11.0})
+    run.write_json("numbers.json", {"Shields": 0.13, "Re": 8100.0, "warnings": ["<b>demo</b>"]})
+    run.update_summary(
+        {
+            "name": "Sh1W1r2.5-rep1",
+            "finished": True,
+            "inertial_band": {"depth_I_s_0p01_mm": 4.0, "depth_I_s_0p001_mm": 8.0},
+        }
+    )
+    stats.run(make_exp(), run)
+    return run
+
+
+def test_run_report_content(tmp_path):
+    run = make_run(tmp_path)
+    path = report.write_run_report(run)
+    html = path.read_text()
+    assert html.startswith("<!DOCTYPE html>")
+    assert "Sh1W1r2.5-rep1" in html and "tan(alpha)" in html
+    assert "&lt;b&gt;demo&lt;/b&gt;" in html  # escaped, never injected
+    srcs = re.findall(r"<img src='([^']+)'", html)
+    assert "figures/stats_z_t.png" in srcs and len(srcs) == 4
+    assert all((run.path / s).is_file() for s in srcs)  # relative links that resolve
+    assert "http://" not in html and "https://" not in html  # offline
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="chromium not installed")
+def test_report_renders_in_headless_chromium(tmp_path):
+    spec = importlib.util.spec_from_file_location(
+        "crr", ROOT / "benchmarks" / "check_report_render.py"
+    )
+    crr = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(crr)
+    run = make_run(tmp_path)
+    html = report.write_run_report(run)
+    shot = crr.screenshot(html, tmp_path / "shot.png", width=1000, height=1600)
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(shot)
+    assert img.shape[0] == 1600 and img.shape[1] == 1000
+    # not a blank page: text and figures give many distinct grey levels
+    grey = img[..., :3].mean(axis=2)
+    assert grey.std() > 0.05 and len(np.unique(np.round(grey, 2))) > 20
