@@ -240,7 +240,11 @@ class VelocitySettings:
         None, "Gaussian interpolation kernel width (None: d_s / 8)", "px", 0.0, lo_open=True
     )
     isolated_radius_px: float | None = _opt(
-        None, "radius of the isolated-feature and deviation filters (None: d_s)", "px", 0.0, lo_open=True
+        None,
+        "radius of the isolated-feature and deviation filters (None: d_s)",
+        "px",
+        0.0,
+        lo_open=True,
     )
     isolated_min_neighbours: int = _opt(3, "fewer neighbours within the radius: isolated", "1", 0)
     deviation_tolerance: float = _opt(
