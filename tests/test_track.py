@@ -44,7 +44,7 @@ def no_lines(monkeypatch):
     """Skip the bed-line stage where a test does not need depth_mm (it is tested on its own)."""
     import flume.track
 
-    monkeypatch.setattr(flume.track, "_bed_row", lambda exp, run_dir: None)
+    monkeypatch.setattr(flume.track, "_bed_row", lambda exp, run_dir, progress=True: None)
 
 
 def test_every_nth_frame(tmp_path, no_lines):
