@@ -29,6 +29,8 @@ import cv2
 import numpy as np
 from tqdm.auto import tqdm
 
+from flume.rundir import atomic_write, write_csv
+
 from .params import SceneParams
 from .scene import Scene
 
@@ -83,15 +85,8 @@ def experiment_toml(p: SceneParams, source: str) -> str:
 
 
 def _atomic_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
-
-
-def _atomic_csv(path: Path, df) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    df.to_csv(tmp, index=False)
-    os.replace(tmp, path)
+    with atomic_write(path, "w", encoding="utf-8") as fh:
+        fh.write(text)
 
 
 class _FrameSink:
@@ -216,14 +211,13 @@ def write_recording(
     rows.flush()
     del rows
 
-    _atomic_csv(truth / "intruder.csv", scene.truth_intruder())
+    write_csv(truth / "intruder.csv", scene.truth_intruder())
     if scene.opaque_idx.size:
         # streamed block by block: 20,000 frames x hundreds of beads do not fit comfortably
-        tmp = truth / "beads.csv.tmp"
-        for k, block in enumerate(scene.iter_truth_beads()):
-            block.to_csv(tmp, mode="w" if k == 0 else "a", header=k == 0, index=False)
-        os.replace(tmp, truth / "beads.csv")
-    _atomic_csv(truth / "velocity_profile.csv", scene.truth_profile())
+        with atomic_write(truth / "beads.csv", "w", encoding="utf-8", newline="") as fh:
+            for k, block in enumerate(scene.iter_truth_beads()):
+                block.to_csv(fh, header=k == 0, index=False)
+    write_csv(truth / "velocity_profile.csv", scene.truth_profile())
     _atomic_text(truth / "lines.json", json.dumps(_lines_json(scene), indent=1))
     par = p.to_dict()
     par.update(
