@@ -173,3 +173,80 @@ def test_opencv_thread_count_restored():
     rec, _truth, d = _rendered("Sh1W1r1", 3, 0)
     track_intruder(rec, diameter_px=d, progress=False)
     assert cv2.getNumThreads() == before
+
+
+def _match(truth_xy: np.ndarray, det_xy: np.ndarray, radius: float):
+    """Optimal one-to-one matching within ``radius``: (truth index, detection index)."""
+    from scipy.optimize import linear_sum_assignment
+
+    if len(truth_xy) == 0 or len(det_xy) == 0:
+        return np.array([], int), np.array([], int)
+    dist = np.hypot(*(truth_xy[:, None, :] - det_xy[None, :, :]).transpose(2, 0, 1))
+    cost = np.where(dist < radius, dist, 1e6)
+    ti, di = linear_sum_assignment(cost)
+    ok = cost[ti, di] < radius
+    return ti[ok], di[ok]
+
+
+def test_mode_all_bimodal2d_against_truth(tmp_path, no_lines):
+    """--mode all on a cropped bimodal2d recording (the 2D real frames' look): every opaque bead
+    found, no false detection, sub-0.15 px centres, and each bead keeps one track id.
+
+    The renderer moves beads horizontally only, so opaque beads in the bed can overlap each other
+    (physically impossible): truth beads closer than 0.9 d to another are not scored, nor
+    detections overlapping them (benchmarks/bench_track_all.py documents the same rule)."""
+    exp, _ = _recording(tmp_path, "bimodal2d", n_frames=6, seed=0, width_px=320)
+    scene = data_synthetic.Scene(
+        data_synthetic.preset("bimodal2d", n_frames=6, seed=0, width_px=320)
+    )
+    truth = scene.truth_beads()
+    run(exp, RunDir(tmp_path / "run"), mode="all", progress=False)
+    tracks = pd.read_csv(tmp_path / "run" / "tracks.csv")
+    d = exp.d_l_px
+    W = scene.params.width_px
+    found, n_full, n_true, n_det, errs, owner = 0, 0, 0, 0, [], []
+    for f, g in truth.groupby("frame"):
+        xy = g[["x_px", "y_px"]].to_numpy()
+        dd = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
+        np.fill_diagonal(dd, np.inf)
+        excluded = dd.min(axis=1) < 0.9 * d
+        dets = tracks[tracks["frame"] == f]
+        dxy = dets[["x_px", "y_px"]].to_numpy()
+        ti, di = _match(xy, dxy, 0.5 * d)
+        full = (
+            (g["visible_fraction"].to_numpy() >= 0.6)
+            & (xy[:, 0] >= d / 2)
+            & (xy[:, 0] <= W - 1 - d / 2)
+            & ~excluded
+        )
+        n_full += int(full.sum())
+        sel = full[ti]
+        found += int(sel.sum())
+        errs += list(np.hypot(*(xy[ti[sel]] - dxy[di[sel]]).T))
+        owner += list(zip(g["bead_id"].to_numpy()[ti[sel]], dets["particle"].to_numpy()[di[sel]]))
+        # precision: detections not overlapping an excluded bead, true if matched to a scored one
+        near_ex = np.zeros(len(dets), bool)
+        if excluded.any():
+            de = np.hypot(*(dxy[:, None, :] - xy[excluded][None, :, :]).transpose(2, 0, 1))
+            near_ex = de.min(axis=1) < d
+        matched_ok = np.zeros(len(dets), bool)
+        matched_ok[di[~excluded[ti]]] = True
+        matched_ex = np.zeros(len(dets), bool)
+        matched_ex[di[excluded[ti]]] = True
+        counted = ~matched_ex & (matched_ok | ~near_ex)
+        n_det += int(counted.sum())
+        n_true += int((counted & matched_ok).sum())
+    assert n_full > 150
+    assert found / n_full >= 0.99
+    assert n_true / n_det >= 0.99
+    assert np.median(errs) <= 0.15
+    links = pd.DataFrame(owner, columns=["bead", "particle"])
+    per_bead = links.groupby("bead")["particle"].nunique()
+    per_id = links.groupby("particle")["bead"].nunique()
+    shared = set(per_id[per_id > 1].index)
+    ok = [
+        b
+        for b, g in links.groupby("bead")
+        if per_bead[b] == 1 and g["particle"].iloc[0] not in shared
+    ]
+    assert len(ok) / len(per_bead) >= 0.98
