@@ -7,7 +7,15 @@ files in a temporary folder, then times, in the same process:
 - ``flume.lines.detect_lines`` with ``n_frames=1000`` (water line per frame, mean/variance images,
   bed line);
 
-and prints both times and their ratio. Run: ``python benchmarks/bench_lines.py [N_FRAMES]``.
+and prints both times, frames/s and their ratio. Run: ``python benchmarks/bench_lines.py [N_FRAMES]``.
+
+The comparison is like for like: both go through the same ``Recording`` of the same PNG files
+(already in the page cache, written just before) with the same ``iter_frames`` read-ahead thread
+(default ``prefetch``), so the ratio is the cost of the stage over decoding alone. The stage also
+reads its 24-frame probe (``estimate_surface_band``) once more, about 2 % of the frames. On a
+machine with two cores the ratio can only approach 1 if the per-frame processing runs in the
+caller's thread while the read-ahead thread decodes; ``processing only`` (frames in memory)
+shows that part alone.
 """
 
 from __future__ import annotations
@@ -77,8 +85,10 @@ def main(n_frames: int = 1000, n_distinct: int = 24) -> None:
     print(
         f"processing only (frames in memory): {t_mem:6.2f} s ({1e3 * t_mem / n_frames:.2f} ms/frame)"
     )
-    print(f"raw read:      {t_read:6.2f} s ({1e3 * t_read / n_frames:.2f} ms/frame)")
-    print(f"detect_lines:  {t_lines:6.2f} s ({1e3 * t_lines / n_frames:.2f} ms/frame)")
+    for what, t in (("raw read:    ", t_read), ("detect_lines:", t_lines)):
+        print(
+            f"{what}  {t:6.2f} s ({1e3 * t / n_frames:.2f} ms/frame, {n_frames / t:.0f} frames/s)"
+        )
     print(f"ratio lines / raw read: {t_lines / t_read:.2f}")
     print(f"h_w = {res['h_w_mm']:.3f} mm (truth {p.h_w_mm} mm)")
 

@@ -22,7 +22,10 @@ Water line (per frame, then averaged over ``n_frames`` frames)
     The search band (rows) is computed once per recording from a small sample of frames: the
     first row per column darker than the air level minus a quarter of the image contrast, with a
     margin. Restricting the watershed to it keeps the seeds in air and in clear water (never in
-    the bed) and makes the per-frame work small.
+    the bed) and makes the per-frame work small. Within the band, the stage samples every
+    ``d_s / 4``-th column (at most 8 px apart, ``column_step``) and only the dark pixels are
+    flooded: the air and the clear water connected to one seed row are labelled at once by
+    their connected components, which is what the watershed would do (``_watershed_below``).
 
 Bed line (once per recording, from the time-averaged and time-variance images)
     The thesis defines the bed line as the limit between beads in enduring contact and the
@@ -61,6 +64,8 @@ import cv2
 import numpy as np
 from scipy import ndimage
 from skimage.segmentation import watershed
+
+from flume._opencv import single_threaded
 
 __all__ = [
     "SurfaceBand",
@@ -122,12 +127,16 @@ def _check_frame(frame: np.ndarray, what: str) -> np.ndarray:
     return frame
 
 
-def _bead_mask(dark: np.ndarray, bead_diameter_px: float | None) -> np.ndarray | None:
+def _bead_mask(
+    dark: np.ndarray, bead_diameter_px: float | None, column_step: int = 1
+) -> np.ndarray | None:
     """Opaque beads: dark blobs that survive an opening with a disc of half their diameter."""
     if not bead_diameter_px:
         return None
     k = max(3, round(0.5 * bead_diameter_px) | 1)
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+    # on a column-decimated image the disc is narrower by the step: same disc in the full frame
+    kx = max(1, round(0.5 * bead_diameter_px / column_step) | 1)
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (kx, k))
     blobs = cv2.morphologyEx(dark.astype(np.uint8), cv2.MORPH_OPEN, kernel)
     if not blobs.any():
         return None
@@ -203,7 +212,7 @@ def detect_water_line(
     sm = _smooth(frame[r0:r1])
     elev = np.maximum(np.float32(grey_level) - sm, 0.0)
     dark = elev > 0
-    beads = _bead_mask(dark, bead_diameter_px)
+    beads = _bead_mask(dark, bead_diameter_px, column_step)
     ignore = np.zeros_like(dark) if beads is None else beads
     if mask is not None:
         mask = np.asarray(mask, dtype=bool)
@@ -213,7 +222,6 @@ def detect_water_line(
             )
         ignore = ignore | mask[r0:r1]
     h, w = sm.shape
-    markers = np.zeros((h, w), np.int32)
     top_ok = ~dark[0] & ~ignore[0]
     if top_ok.mean() < 0.5:
         raise ValueError(
@@ -221,10 +229,7 @@ def detect_water_line(
             f"{grey_level:.1f} in {100 * (1 - top_ok.mean()):.0f} % of the columns; expected air above "
             "the water surface (check the ROI and water_grey_level)"
         )
-    markers[0, top_ok] = 1
-    markers[-1, ~ignore[-1]] = 2
-    labels = watershed(elev, markers, mask=~ignore)
-    below = labels == 2
+    below = _watershed_below(elev, top_ok, ~ignore[-1], ignore)
     has = below.any(axis=0)
     first = np.argmax(below, axis=0)  # first "below" pixel per column
     cols = np.arange(w)
@@ -269,6 +274,49 @@ def detect_water_line(
         near_gap = np.interp(x, xs, (~np.isfinite(rows)).astype(float)) > 0
         rows = np.where(near_gap, np.nan, filled)
     return rows
+
+
+def _watershed_below(
+    elev: np.ndarray, top: np.ndarray, bottom: np.ndarray, ignore: np.ndarray | None = None
+) -> np.ndarray:
+    """The "below" side of a watershed of ``elev >= 0`` seeded at the top row (pixels ``top``,
+    label 1) and the bottom row (pixels ``bottom``, label 2), masked by ``ignore``.
+
+    Same result as ``skimage.segmentation.watershed(elev, markers, mask=~ignore) == 2`` but only
+    part of the image is flooded: a zero-elevation plateau that is connected (4-connectivity, as
+    the watershed's) to the seeds of one side only is labelled by that side at level 0, before
+    any higher pixel is flooded, so it is labelled here by its connected component. Only the
+    rest (the ridge, plateaus reached from both sides, e.g. columns without a line) and a
+    one-pixel ring of labelled seeds around it go through the watershed, cropped to its rows.
+    Ties between equal elevations may be broken in another order (flooding age), nothing else.
+    """
+    free = elev == 0
+    if ignore is not None:
+        free &= ~ignore
+    n, cc = cv2.connectedComponents(free.view(np.uint8), connectivity=4)
+    side = np.zeros(n, np.int32)
+    side[np.unique(cc[0][top])] |= 1
+    side[np.unique(cc[-1][bottom])] |= 2
+    side[0] = 0  # component 0: the pixels above level 0 and the ignored ones
+    side[side == 3] = 0  # a plateau reached from both sides: the watershed splits it
+    pre = side[cc]
+    pre[0, top] = 1
+    pre[-1, bottom] = 2
+    todo = pre == 0
+    if ignore is not None:
+        todo &= ~ignore
+    if not todo.any():
+        return pre == 2
+    cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+    region = cv2.dilate(todo.view(np.uint8), cross).view(bool)
+    if ignore is not None:
+        region &= ~ignore
+    rows = np.flatnonzero(region.any(axis=1))
+    a, b = rows[0], rows[-1] + 1
+    sub = watershed(elev[a:b], np.where(region[a:b], pre[a:b], 0), mask=region[a:b])
+    out = pre == 2
+    out[a:b] = np.where(region[a:b], sub == 2, out[a:b])
+    return out
 
 
 def _drop_jumps(rows: np.ndarray, max_jump_px: float, win: int) -> np.ndarray:
@@ -335,8 +383,10 @@ def estimate_surface_band(
     if not frames:
         raise ValueError("estimate_surface_band: no frame given; expected a sample of frames")
     firsts, runs, airs, lows = [], [], [], []
+    smoothed = []
     for i, f in enumerate(frames):
         sm = _smooth(f)
+        smoothed.append(sm)
         air = float(np.median(sm[:2]))
         low, bright = (float(v) for v in np.percentile(sm, [1, 99]))
         if bright - low < 10:
@@ -380,14 +430,13 @@ def estimate_surface_band(
     g0 = air - 0.5 * (air - float(np.median(lows))) if grey_level is None else float(grey_level)
     # measure the surface and water levels on the detected lines, then set G_w between them
     surf, water = [], []
-    for f in frames[: min(len(frames), 16)]:
+    for f, sm in zip(frames[:16], smoothed[:16], strict=False):
         try:
             rows = detect_water_line(
                 f, grey_level=g0, band=(band0, band1), bead_diameter_px=bead_diameter_px
             )
         except ValueError:
             continue
-        sm = _smooth(f)
         cols = np.flatnonzero(np.isfinite(rows))
         r = np.rint(rows[cols]).astype(int)
         surf.append(np.median(sm[r, cols]))
@@ -409,11 +458,24 @@ def estimate_surface_band(
 # --------------------------------------------------------------------------------------------------
 
 
+def _sobel_magnitude(img: np.ndarray) -> np.ndarray:
+    """``skimage.filters.sobel`` (kernels [1, 2, 1] / 4 x [1, 0, -1], mirrored border, magnitude
+    ``sqrt((gx^2 + gy^2) / 2)``) with OpenCV, in float32; exactly 0 where the image is flat."""
+    kw = {"ksize": 3, "scale": 0.25, "borderType": cv2.BORDER_REFLECT}
+    gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, **kw)
+    gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, **kw)
+    return np.sqrt((gx * gx + gy * gy) * np.float32(0.5))
+
+
+def _smooth_along(img: np.ndarray, d_s_px: float) -> np.ndarray:
+    """An image smoothed over one bead diameter along the flow (float32)."""
+    k = max(1.0, d_s_px / 2.0)
+    return cv2.GaussianBlur(img.astype(np.float32), (0, 0), sigmaX=k, sigmaY=1.0)
+
+
 def _profiles(mean_img: np.ndarray, std_img: np.ndarray, d_s_px: float):
     """Mean and std images smoothed over one bead diameter, and their column medians."""
-    k = max(1.0, d_s_px / 2.0)
-    m = cv2.GaussianBlur(mean_img.astype(np.float32), (0, 0), sigmaX=k, sigmaY=1.0)
-    s = cv2.GaussianBlur(std_img.astype(np.float32), (0, 0), sigmaX=k, sigmaY=1.0)
+    m, s = _smooth_along(mean_img, d_s_px), _smooth_along(std_img, d_s_px)
     return m, s, np.median(m, axis=1), np.median(s, axis=1)
 
 
@@ -520,7 +582,7 @@ def detect_bed_line(
     ValueError
         If the mean image is never darker than ``grey_level`` below ``top_row``.
     """
-    m, _, _, _ = _profiles(mean_img, mean_img, d_s_px)
+    m = _smooth_along(mean_img, d_s_px)
     r1 = m.shape[0] if bottom_row is None else int(min(bottom_row, m.shape[0] - 1)) + 1
     r0 = int(np.clip(top_row, 0, r1 - 3))
     sub = m[r0:r1]
@@ -532,19 +594,13 @@ def detect_bed_line(
             "expected a dark bed under the water (check the ROI or bed_grey_level)"
         )
     # thesis: thresholded image -> gradient -> watershed seeded above and below
-    from skimage.filters import sobel
-
-    elev = sobel(cv2.GaussianBlur(bed.astype(np.float32), (0, 0), 1.0))
-    markers = np.zeros(sub.shape, np.int32)
-    markers[0, ~bed[0]] = 1
-    markers[-1, bed[-1]] = 2
-    if not (markers == 1).any() or not (markers == 2).any():
+    elev = _sobel_magnitude(cv2.GaussianBlur(bed.astype(np.float32), (0, 0), 1.0))
+    if bed[0].all() or not bed[-1].any():
         raise ValueError(
             f"no bed line between rows {r0} and {r1 - 1}: the top row must be water (brighter than "
             f"{grey_level:.1f}) and the bottom row bed (darker); check the ROI or bed_grey_level"
         )
-    labels = watershed(elev, markers)
-    below = labels == 2
+    below = _watershed_below(elev, ~bed[0], bed[-1])
     first = np.argmax(below, axis=0)
     cols = np.arange(sub.shape[1])
     # sub-pixel: crossing of G_b between the last "above" row and the first "below" row
@@ -606,11 +662,15 @@ def _detect(
     x0, y0 = recording.roi_offset
     n_blocks = max(1, min(int(n_blocks), n))
     block_of = np.minimum(np.arange(n) * n_blocks // n, n_blocks - 1)
-    # accumulated sums (exact for uint8 frames: float32 holds integers up to 2^24 = 65,000 frames
-    # of 255 per block sum, float64 for the squares); mean and variance images come from them
+    # accumulated sums, exact for uint8 frames: float32 holds integers up to 2^24, i.e. 65,000
+    # frames of 255 per block sum, and 258 frames of 255^2 for the squares, which are flushed into
+    # float64 every 256 frames; mean and variance images come from them
     acc2 = np.zeros(shape, np.float64)
+    acc2_32 = np.zeros(shape, np.float32)
     blocks = np.zeros((n_blocks, *shape), np.float32)
-    column_step = max(1, int(d_s_px // 8))
+    # the water line is smooth over a bed bead: a quarter of one between sampled columns (at
+    # most 8 px) changes the lines by a few hundredths of a pixel and the cost by that factor
+    column_step = max(1, min(8, int(d_s_px // 4)))
     water = np.full((n, shape[1]), np.nan, np.float32)
     failures: list[str] = []
     it = recording.iter_frames(idx.start, idx.stop, idx.step)
@@ -618,22 +678,28 @@ def _detect(
         from tqdm.auto import tqdm
 
         it = tqdm(it, total=n, desc="lines", unit="frame")
-    for j, (i, frame) in enumerate(it):
-        if j >= n:
-            break
-        try:
-            water[j] = detect_water_line(
-                frame,
-                grey_level=band.grey_level,
-                band=(band.row0, band.row1),
-                bead_diameter_px=d_opq,
-                column_step=column_step,
-                frame_label=f"frame {i}",
-            )
-        except ValueError as exc:
-            failures.append(str(exc))
-        cv2.accumulateSquare(frame, acc2)
-        cv2.accumulate(frame, blocks[block_of[j]])
+    # OpenCV's worker pool would spin on the core the read-ahead thread decodes on
+    with single_threaded():
+        for j, (i, frame) in enumerate(it):
+            if j >= n:
+                break
+            try:
+                water[j] = detect_water_line(
+                    frame,
+                    grey_level=band.grey_level,
+                    band=(band.row0, band.row1),
+                    bead_diameter_px=d_opq,
+                    column_step=column_step,
+                    frame_label=f"frame {i}",
+                )
+            except ValueError as exc:
+                failures.append(str(exc))
+            cv2.accumulateSquare(frame, acc2_32)
+            cv2.accumulate(frame, blocks[block_of[j]])
+            if j % 256 == 255:
+                acc2 += acc2_32
+                acc2_32[:] = 0
+    acc2 += acc2_32
     if len(failures) > 0.1 * n:
         raise ValueError(
             f"{recording.source}: the water line was not found in {len(failures)} of {n} frames; "

@@ -83,6 +83,31 @@ def test_column_step_gives_the_same_line(rng):
     assert np.nanmax(np.abs(coarse - full)) < 0.5
 
 
+def test_restricted_watershed_equals_the_full_one(rng):
+    """``_watershed_below`` floods only the ridge; the labels are those of the full watershed."""
+    from skimage.segmentation import watershed
+
+    from flume.lines import _bead_mask, _smooth, _watershed_below
+
+    eta = surface_rows(np.arange(W))
+    frame = make_frame(rng, eta, beads=[(200, 54, 15), (320, 75, 15)])
+    elev = np.maximum(np.float32(110) - _smooth(frame[10:95]), 0.0)
+    ignore = _bead_mask(elev > 0, 30.0)
+    top, bottom = (elev[0] == 0) & ~ignore[0], ~ignore[-1]
+    markers = np.zeros(elev.shape, np.int32)
+    markers[0, top], markers[-1, bottom] = 1, 2
+    full = watershed(elev, markers, mask=~ignore) == 2
+    assert np.array_equal(_watershed_below(elev, top, bottom, ignore), full)
+    # no mask, seeds on both sides of ridges and plateaus (the bed-line case), random blobs
+    blobs = cv2.GaussianBlur(rng.random((H, W)).astype(np.float32), (0, 0), 4.0)
+    elev = np.maximum(blobs - np.float32(np.median(blobs)), 0.0)
+    top, bottom = rng.random(W) < 0.5, rng.random(W) < 0.5
+    markers = np.zeros(elev.shape, np.int32)
+    markers[0, top], markers[-1, bottom] = 1, 2
+    full = watershed(elev, markers) == 2
+    assert np.array_equal(_watershed_below(elev, top, bottom), full)
+
+
 def test_bridge_gaps():
     r = np.array([np.nan, 1.0, np.nan, 3.0, np.nan])
     assert bridge_gaps(r).tolist() == [1.0, 1.0, 2.0, 3.0, 3.0]

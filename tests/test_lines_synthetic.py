@@ -52,6 +52,11 @@ def test_lines_match_truth(name):
     truth = scene.truth_lines()
     water_truth = np.mean([scene.water_line_rows(i).mean() for i in range(N_FRAMES)])
     d_s_px = scene.params.d_s_px
+    # shown with ``pytest -s``: the accuracy per preset
+    print(
+        f"{name}: water line {res['water_line']['row_mean'] - water_truth:+.3f} px, bed line "
+        f"{(res['bed_line']['row_mean'] - truth['bed_row']) / d_s_px:+.3f} d_s"
+    )
     assert abs(res["water_line"]["row_mean"] - water_truth) < 1.0
     assert abs(res["bed_line"]["row_mean"] - truth["bed_row"]) < 0.25 * d_s_px
     # per column too: the time-averaged water line follows the time-averaged truth
