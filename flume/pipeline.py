@@ -10,6 +10,7 @@ stages all succeeded is marked ``"finished": true`` last, which is what campaign
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import time
 from collections.abc import Callable
@@ -128,7 +129,7 @@ def process(
 def demo(
     out_dir: str | Path = "flume-demo",
     *,
-    n_frames: int = 600,
+    n_frames: int = 450,
     seed: int = 0,
     force: bool = False,
     progress: bool = True,
@@ -148,6 +149,15 @@ def demo(
         raise OutputExistsError(f"{out} holds a previous demo; use --force to redo it")
     params = data_synthetic.preset(DEMO_PRESET, n_frames=n_frames, seed=seed)
     toml = data_synthetic.write_recording(params, rec_dir, fmt="png", progress=progress, force=True)
+    # The demo lasts seconds, not the tens of minutes of a real ascent: analyse the positions every
+    # 5 frames instead of the thesis' 0.5 s, so that the plateau and the rise hold enough points.
+    with open(toml, "a", encoding="utf-8") as fh:
+        fh.write(
+            "\n[processing.stats]\n"
+            f"position_step_s = {5.0 / params.fps_hz!r}\n"
+            f"initial_window_s = {10.0 / params.fps_hz!r}\n"
+            "approach_window_s = 1.0\n"
+        )
     summary = process(toml, out / "run", force=True, progress=progress)
     result: dict[str, Any] = {"summary": summary, "run_dir": str(out / "run")}
     try:
@@ -169,6 +179,9 @@ def demo(
         result["model_status"] = status
     except ModuleNotFoundError:  # pragma: no cover - model not installed
         result["model_status"] = None
+    truth_params = out / "recording" / "truth" / "params.json"
+    if truth_params.exists():
+        result["truth"] = json.loads(truth_params.read_text(encoding="utf-8"))
     truth = out / "recording" / "truth" / "intruder.csv"
     if truth.exists() and (out / "run" / "intruder.csv").exists():
         measured = pd.read_csv(out / "run" / "intruder.csv")
@@ -189,15 +202,21 @@ def _format_demo(result: dict[str, Any]) -> str:
             f"intruder found in {result['intruder_frames_found']}/{result['frames']} frames, "
             f"median centre error {result['intruder_median_error_px']:.3f} px against the truth"
         )
+    truth = result.get("truth", {})
+
+    def vs(key: str) -> str:
+        return f" (truth {truth[key]:.4g})" if key in truth else ""
+
     fit = s.get("velocity_fit") or {}
     if fit:
         lines.append(
-            f"velocity profile: u_b = {fit.get('u_b_m_s', float('nan')):.4g} m/s, "
-            f"lambda = {fit.get('lambda_mm', float('nan')):.3g} mm"
+            f"velocity profile: u_b = {fit.get('u_b_m_s', float('nan')):.4g} m/s{vs('u_b_m_s')}, "
+            f"lambda = {fit.get('lambda_mm', float('nan')):.3g} mm{vs('lambda_mm')}"
         )
-    for key, label in (("tan_alpha", "rise slope tan(alpha)"), ("t_end_s", "t_end [s]")):
-        if s.get(key) is not None:
-            lines.append(f"{label}: {s[key]:.4g}")
+    if s.get("tan_alpha") is not None:
+        lines.append(f"rise slope tan(alpha): {s['tan_alpha']:.4g}{vs('tan_alpha')}")
+    if s.get("t_end_s") is not None:
+        lines.append(f"t_end: {s['t_end_s']:.4g} s")
     if s.get("stage_errors"):
         for stage, err in s["stage_errors"].items():
             lines.append(f"stage {stage}: {err}")
@@ -246,7 +265,7 @@ def add_cli(subparsers) -> None:
         ),
     )
     d.add_argument("--out", default="flume-demo", help="output folder (default: ./flume-demo)")
-    d.add_argument("--frames", type=int, default=600, help="frames to render (default 600)")
+    d.add_argument("--frames", type=int, default=450, help="frames to render (default 450)")
     d.add_argument("--seed", type=int, default=0, help="random seed of the rendering (default 0)")
     d.add_argument("--force", action="store_true", help="overwrite a previous demo in --out")
     d.add_argument("--no-progress", action="store_true", help="do not show progress bars")

@@ -569,10 +569,19 @@ def _interp_I(depth_mm: float, profile: pd.DataFrame | None) -> float | None:
 
 
 def _roi_x_mm(exp: Experiment) -> tuple[float, float] | None:
+    """Streamwise extent [mm] of the ROI in the x_mm convention (measured from the upstream edge of
+    the full frame, so mirrored when the flow goes right to left)."""
     roi = exp.recording.roi
     if roi is None:
         return None
-    return (roi[0] * exp.recording.mm_per_px, (roi[2] - 1) * exp.recording.mm_per_px)
+    s = exp.recording.mm_per_px
+    if exp.recording.flow_sign > 0:
+        return (roi[0] * s, (roi[2] - 1) * s)
+    from flume.io import open_recording
+
+    with open_recording(exp) as rec:
+        width = rec.frame_shape[1]
+    return ((width - roi[2]) * s, (width - 1 - roi[0]) * s)
 
 
 def _finite_or_none(v: Any) -> Any:
