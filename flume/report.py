@@ -33,6 +33,22 @@ figure img{max-width:100%;border:1px solid #ddd}figcaption{font-size:.8em;color:
 font-size:.75em;overflow:auto;max-height:30em}.meta{color:#666;font-size:.85em}
 """
 
+#: SI units of the ``numbers.json`` fields (``flume.hydraulics.FlowNumbers``)
+FLOW_NUMBER_UNITS = {
+    "U_w": "m/s",
+    "R_h": "m",
+    "R_hb": "m",
+    "u_star": "m/s",
+    "w_s": "m/s",
+    "f": "-",
+    "f_w": "-",
+    "Re": "-",
+    "Fr": "-",
+    "Rouse": "-",
+    "Shields": "-",
+    "Shields_std": "-",
+}
+
 #: results shown first in a run report: key, label, unit
 RUN_KEYS = [
     ("t_end_s", "t_end", "s"),
@@ -211,7 +227,11 @@ def write_run_report(run_dir: RunDir | str | Path) -> Path:
             )
         )
     if num:
-        rows = [(k, v, "") for k, v in num.items() if not isinstance(v, dict | list)]
+        rows = [
+            (k, v, FLOW_NUMBER_UNITS.get(k, ""))
+            for k, v in num.items()
+            if not isinstance(v, dict | list)
+        ]
         parts.append("<h2>Flow numbers</h2>" + _kv_table(rows))
         if num.get("warnings"):
             parts.append(
