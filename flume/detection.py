@@ -18,7 +18,9 @@ Method
 3. **Sub-pixel centre** (:func:`refine_bead`): the image is sampled (bilinear) along rays from the
    candidate centre; on each ray the edge is the 50 % crossing between the bead interior and the
    bright level found beyond the edge on that same ray (the edge of a symmetric blur passes through
-   the half level, so the centre is unbiased by focus or motion blur). Rays that stay dark (they run
+   the half level, so the centre is unbiased by focus or motion blur); a ray whose step is flatter
+   at the crossing than the bead's other rays (a neighbour's dark rim right outside the edge, which
+   pushes the crossing outward) is moved inward in proportion. Rays that stay dark (they run
    into a touching neighbour or the base) or leave the image give no edge point, so only the arc of
    the boundary that is really seen is used. A circle is fitted to the edge points by Gauss-Newton
    with a Gaussian prior on the radius (strong when the arc is short, so that a half-seen bead keeps
@@ -285,6 +287,8 @@ def _edge_points(
     levels: Levels,
     outer_px: float = 1.5,
     inside: bool = False,
+    sharp_px: float = 2.0,
+    sharp_gain: float = 1.0,
 ):
     """Per-ray edge radius [px] and validity, vectorised over rays.
 
@@ -296,7 +300,11 @@ def _edge_points(
     (the blurred step has reached its plateau there, while a rim further out is not seen); the
     50 % crossing between interior and that level, searched from ``r1 - 1`` px, is the edge. A ray
     whose local outside level stays below the recording midpoint ran into another dark object (a
-    touching bead, the base): no edge there. ``inside``: every sample is in the frame (no NaN).
+    touching bead, the base): no edge there. Finally, rays whose profile is less sharp at the
+    crossing than the bead's median (relative to their own step height) are moved inward in
+    proportion (``sharp_gain`` px per unit deficit; see the comment there): a neighbouring rim
+    right outside the edge flattens the step and shifts its crossing outward. ``inside``: every
+    sample is in the frame (no NaN).
     """
     R0 = rays.radius_px
     step = rays.radii[1] - rays.radii[0]
@@ -327,6 +335,38 @@ def _edge_points(
     with np.errstate(invalid="ignore", divide="ignore"):
         frac = np.clip((half - v0) / (v1 - v0), 0.0, 1.0)
     r_edge = rays.radii[start] + (k - 1 + frac) * step
+    # Edge sharpness: a ray whose crossing is pushed outward (a transparent bead's dark rim right
+    # outside the edge: the step runs on into the rim-to-backlight rise) has a shallower profile at
+    # the crossing than the clean anti-aliased step of the other rays. Sharpness = slope at the
+    # crossing (central difference over +-0.5 px) / (brightest sample within ``sharp_px`` beyond
+    # the crossing - interior); a ray less sharp than the median of its bead is moved inward by
+    # ``sharp_gain`` px per unit of relative sharpness deficit (on Sh1W1r1 seed 1 the edge error
+    # grows about linearly with that deficit; clean rays are untouched).
+    h = max(1, round(0.5 / step))
+    m = max(2, round(sharp_px / step))
+    Kp = prof.shape[1]
+    flat = prof.ravel()  # prof is contiguous: gathers by flat index, no copy of ``seg``
+    base = rows * Kp + start
+    kc = base + np.minimum(np.maximum(k, h), K - 1 - h)
+    slope = np.take(flat, kc + h) - np.take(flat, kc - h)
+    win = np.take(flat, (base + np.minimum(k, K - m))[:, None] + np.arange(m))
+    # NaN (outside the frame) only where the whole window left the frame; b_max >= the crossing
+    b_max = win.max(axis=1) if inside else np.fmax.reduce(win, axis=1)
+    b_max -= dark
+    np.maximum(b_max, 1e-6, out=b_max)
+    sharp = slope / b_max  # the common 1 / (2 h step) factor cancels in the ratio to the median
+    usable = has & has2
+    if not inside:
+        usable &= np.isfinite(sharp)
+    s_use = sharp[usable]
+    if s_use.size >= 5:
+        s_med = _median(s_use)
+        if s_med > 0:
+            sharp *= -1.0 / s_med
+            sharp += 1.0
+            np.maximum(sharp, 0.0, out=sharp)
+            sharp *= sharp_gain
+            r_edge = r_edge - sharp
     # a NaN before the crossing means the ray left the frame: the edge there is not seen
     ok = has & has2
     if not inside:
