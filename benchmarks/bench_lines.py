@@ -31,32 +31,11 @@ import tomllib
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
 
 
-class _MemoryRecording:
-    """Frames held in memory, cycled: the part of ``Recording`` the lines stage uses."""
-
-    def __init__(self, frames, n):
-        self.frames, self._n = frames, n
-        self.source = "<memory>"
-        self.frame_shape = frames[0].shape
-        self.roi = (0, 0, frames[0].shape[1], frames[0].shape[0])
-        self.roi_offset = (0, 0)
-
-    def __len__(self):
-        return self._n
-
-    def __getitem__(self, i):
-        return self.frames[i % len(self.frames)]
-
-    def iter_frames(self, start=0, stop=None, step=1):
-        for i in range(*slice(start, stop, step).indices(self._n)):
-            yield i, self[i]
-
-
 def main(n_frames: int = 1000, n_distinct: int = 24) -> None:
     import data_synthetic as ds
     from data_synthetic.writer import experiment_toml
     from flume.config import experiment_from_dict
-    from flume.io import Recording
+    from flume.io import ArrayRecording, Recording
     from flume.lines import detect_lines
 
     p = ds.preset("Sh2W2r2.5", n_frames=n_distinct, seed=0)
@@ -77,7 +56,7 @@ def main(n_frames: int = 1000, n_distinct: int = 24) -> None:
         res = detect_lines(rec, exp, n_frames=n_frames, progress=False)
         t_lines = time.perf_counter() - t0
     # the processing alone, frames already in memory (what a faster reader would approach)
-    mem = _MemoryRecording(distinct, n_frames)
+    mem = ArrayRecording(lambda i: distinct[i % len(distinct)], n_frames)
     t0 = time.perf_counter()
     detect_lines(mem, exp, n_frames=n_frames, progress=False)
     t_mem = time.perf_counter() - t0

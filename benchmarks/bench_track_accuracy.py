@@ -24,21 +24,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a check
 DEFAULT_PRESETS = ["Sh1W1r1", "Sh1W1r2.5", "Sh2W2r2.5", "Sh2W2r5.3", "bimodal2d", "occluded"]
 
 
-class _MemoryRecording:
-    """The part of :class:`flume.io.Recording` that ``track_intruder`` uses, over an array."""
-
-    def __init__(self, frames: np.ndarray):
-        self.frames = frames
-        self.roi_offset = (0, 0)
-
-    def indices(self, start=0, stop=None, step=1):
-        return range(*slice(start, stop, step).indices(len(self.frames)))
-
-    def iter_frames(self, start=0, stop=None, step=1, *, prefetch=4):
-        for i in self.indices(start, stop, step):
-            yield i, self.frames[i]
-
-
 def load(name: str, seed: int, n: int):
     from data_synthetic import Scene, cache_dir, preset
 
@@ -54,12 +39,13 @@ def load(name: str, seed: int, n: int):
 
 
 def evaluate(name: str, seed: int, n: int) -> dict:
+    from flume.io import ArrayRecording
     from flume.track import track_intruder
 
     frames, truth, p = load(name, seed, n)
     t0 = time.process_time()
     det = track_intruder(
-        _MemoryRecording(frames),
+        ArrayRecording(frames),
         diameter_px=p.d_l_px,
         progress=False,
         max_row=p.bottom_row_px if p.bottom_visible else None,

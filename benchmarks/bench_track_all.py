@@ -41,21 +41,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a check
 REAL_DIR = Path("/work/shared/real/beadtracking-2d-flume")
 
 
-class MemoryRecording:
-    """The part of :class:`flume.io.Recording` that ``detect_all`` uses, over an array."""
-
-    def __init__(self, frames: np.ndarray):
-        self.frames = frames
-        self.roi_offset = (0, 0)
-
-    def indices(self, start=0, stop=None, step=1):
-        return range(*slice(start, stop, step).indices(len(self.frames)))
-
-    def iter_frames(self, start=0, stop=None, step=1, *, prefetch=4):
-        for i in self.indices(start, stop, step):
-            yield i, self.frames[i]
-
-
 def render(params) -> tuple[np.ndarray, pd.DataFrame]:
     from data_synthetic import Scene
 
@@ -66,11 +51,12 @@ def render(params) -> tuple[np.ndarray, pd.DataFrame]:
 
 def track_all(frames: np.ndarray, *, diameter_px, fps, mm_per_px, d_s_mm, max_row, max_speed=None):
     """Detections and links as the ``track`` stage makes them in ``--mode all``."""
+    from flume.io import ArrayRecording
     from flume.linking import link_detections, search_range_for
     from flume.track import detect_all
 
     det = detect_all(
-        MemoryRecording(frames), diameter_px=diameter_px, max_row=max_row, progress=False
+        ArrayRecording(frames), diameter_px=diameter_px, max_row=max_row, progress=False
     )
     search = search_range_for(
         fps=fps, mm_per_px=mm_per_px, every=1, d_s_mm=d_s_mm, max_speed_m_s=max_speed

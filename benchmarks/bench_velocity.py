@@ -21,6 +21,7 @@ import numpy as np
 
 from data_synthetic import Scene, preset
 from flume.calibration import Calibration
+from flume.io import ArrayRecording
 from flume.opticalflow import FlowParams
 from flume.profile import accumulate_vectors, default_gaps, gap_profiles, merge_gaps
 
@@ -63,18 +64,11 @@ def long_run(n_frames: int, out: str) -> None:
     p = dataclasses.replace(p, u_b_m_s=0.02)  # slow bed: deep layers need long gaps
     scene = Scene(p)
 
-    class Frames:
-        roi_offset = (0, 0)
-
-        def __len__(self):
-            return n_frames
-
-        def __getitem__(self, i):
-            return scene.frame(i)
-
     fp = FlowParams(isolated_radius_px=p.d_s_px, max_displacement_px=p.d_s_px)
     t0 = time.perf_counter()
-    acc = accumulate_vectors(Frames(), fp, gaps=default_gaps(n_frames), progress=True)
+    acc = accumulate_vectors(
+        ArrayRecording(scene.frame, n_frames), fp, gaps=default_gaps(n_frames), progress=True
+    )
     print(f"accumulated {acc.n_pairs} pairs in {time.perf_counter() - t0:.0f} s")
     lines = scene.truth_lines()
     cal = Calibration(

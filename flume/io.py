@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 import tifffile
 
-__all__ = ["FrameReadError", "Recording", "open_recording"]
+__all__ = ["ArrayRecording", "FrameReadError", "FrameSequence", "Recording", "open_recording"]
 
 log = logging.getLogger(__name__)
 
@@ -73,7 +73,142 @@ class _FileList(Sequence):
         return self.folder / self._names[i]
 
 
-class Recording:
+class FrameSequence:
+    """Random and streamed access shared by every frame source: subclasses define ``__len__``,
+    ``read(index)``, ``roi`` and ``roi_offset``."""
+
+    kind = "frames"
+    roi: tuple[int, int, int, int]
+    roi_offset: tuple[int, int] = (0, 0)
+
+    def __len__(self) -> int:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def read(self, index: int) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def __getitem__(self, index: int) -> np.ndarray:
+        return self.read(index)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows, columns) of a cropped frame."""
+        x0, y0, x1, y1 = self.roi
+        return (y1 - y0, x1 - x0)
+
+    # -- streaming ---------------------------------------------------------------------------------
+
+    def indices(self, start: int = 0, stop: int | None = None, step: int = 1) -> range:
+        """The frame indices ``start:stop:step`` clipped to the recording."""
+        return range(*slice(start, stop, step).indices(self._n))
+
+    def iter_frames(
+        self, start: int = 0, stop: int | None = None, step: int = 1, *, prefetch: int = 4
+    ) -> Iterator[tuple[int, np.ndarray]]:
+        """Yield ``(index, frame)`` for ``start:stop:step``, reading ahead in a background thread.
+
+        Decoding (PNG, TIFF, video) releases the GIL, so reading the next frames while the caller
+        processes the current one uses the second core; ``prefetch=0`` reads in the caller's thread.
+        Memory stays bounded by ``prefetch`` frames.
+        """
+        idx = self.indices(start, stop, step)
+        if self.kind == "video":
+            prefetch = 0  # one capture handle: sequential reads already stream
+        if prefetch <= 0:
+            for i in idx:
+                yield i, self.read(i)
+            return
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            pending = []
+            it = iter(idx)
+            for i in it:
+                pending.append((i, pool.submit(self.read, i)))
+                if len(pending) > prefetch:
+                    break
+            while pending:
+                i, fut = pending.pop(0)
+                nxt = next(it, None)
+                if nxt is not None:
+                    pending.append((nxt, pool.submit(self.read, nxt)))
+                yield i, fut.result()
+
+    def iter_chunks(
+        self, chunk_size: int = 64, start: int = 0, stop: int | None = None, step: int = 1
+    ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """Yield ``(indices, frames)`` with ``frames`` of shape (n, rows, columns), n <= chunk_size."""
+        buf_idx, buf = [], []
+        for i, frame in self.iter_frames(start, stop, step):
+            buf_idx.append(i)
+            buf.append(frame)
+            if len(buf) == chunk_size:
+                yield np.asarray(buf_idx), np.stack(buf)
+                buf_idx, buf = [], []
+        if buf:
+            yield np.asarray(buf_idx), np.stack(buf)
+
+    def close(self) -> None:
+        """Release the source (nothing to release for frames in memory)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class ArrayRecording(FrameSequence):
+    """Frames held in memory or made on demand, with the interface of :class:`Recording`.
+
+    For notebooks and tests that already have the frames (a stack, a list, or a function such as
+    a synthetic scene's ``frame``) and want to run a stage on them without writing files.
+
+    Parameters
+    ----------
+    frames : sequence of 2-D uint8 arrays, (n, rows, columns) array, or callable
+        The frames, or ``frames(index) -> array`` (then ``n_frames`` is required).
+    n_frames : int, optional
+        Number of frames (default ``len(frames)``).
+    name : str
+        Used in error messages.
+    """
+
+    kind = "memory"
+
+    def __init__(self, frames, n_frames: int | None = None, *, name: str = "<memory>"):
+        self._get = frames if callable(frames) else frames.__getitem__
+        if n_frames is None:
+            if callable(frames):
+                raise ValueError(f"{name}: n_frames is required when frames is a function")
+            n_frames = len(frames)
+        self._n = int(n_frames)
+        if self._n < 1:
+            raise ValueError(f"{name}: no frame (n_frames = {self._n}); expected at least 1")
+        self.source = name
+        first = np.asarray(self._get(0))
+        if first.ndim != 2 or first.dtype != np.uint8:
+            raise ValueError(
+                f"{name}: frame 0 is {first.dtype} of shape {first.shape}; expected 2-D uint8"
+            )
+        self.frame_shape = first.shape
+        self.roi = (0, 0, first.shape[1], first.shape[0])
+        self.native_fps = None
+
+    def __len__(self) -> int:
+        return self._n
+
+    def read(self, index: int) -> np.ndarray:
+        index = int(index)
+        if index < 0:
+            index += self._n
+        if not 0 <= index < self._n:
+            raise IndexError(f"{self.source}: frame {index} out of range (0..{self._n - 1})")
+        return self._get(index)
+
+    def __repr__(self) -> str:
+        return f"ArrayRecording({self.source!r}, frames={self._n})"
+
+
+class Recording(FrameSequence):
     """A recording opened for lazy, random and streamed frame access.
 
     Parameters
@@ -186,15 +321,6 @@ class Recording:
     def __len__(self) -> int:
         return self._n
 
-    @property
-    def shape(self) -> tuple[int, int]:
-        """(rows, columns) of a cropped frame."""
-        x0, y0, x1, y1 = self.roi
-        return (y1 - y0, x1 - x0)
-
-    def __getitem__(self, index: int) -> np.ndarray:
-        return self.read(index)
-
     def read(self, index: int) -> np.ndarray:
         """Frame ``index`` (negative counts from the end), grey ``uint8``, cropped to the ROI."""
         index = int(index)
@@ -269,56 +395,6 @@ class Recording:
             raise FrameReadError(f"{self._frame_name(index)}: unsupported pixel type {img.dtype}")
         return np.ascontiguousarray(img)
 
-    # -- streaming ---------------------------------------------------------------------------------
-
-    def indices(self, start: int = 0, stop: int | None = None, step: int = 1) -> range:
-        """The frame indices ``start:stop:step`` clipped to the recording."""
-        return range(*slice(start, stop, step).indices(self._n))
-
-    def iter_frames(
-        self, start: int = 0, stop: int | None = None, step: int = 1, *, prefetch: int = 4
-    ) -> Iterator[tuple[int, np.ndarray]]:
-        """Yield ``(index, frame)`` for ``start:stop:step``, reading ahead in a background thread.
-
-        Decoding (PNG, TIFF, video) releases the GIL, so reading the next frames while the caller
-        processes the current one uses the second core; ``prefetch=0`` reads in the caller's thread.
-        Memory stays bounded by ``prefetch`` frames.
-        """
-        idx = self.indices(start, stop, step)
-        if self.kind == "video":
-            prefetch = 0  # one capture handle: sequential reads already stream
-        if prefetch <= 0:
-            for i in idx:
-                yield i, self.read(i)
-            return
-        with ThreadPoolExecutor(max_workers=1) as pool:
-            pending = []
-            it = iter(idx)
-            for i in it:
-                pending.append((i, pool.submit(self.read, i)))
-                if len(pending) > prefetch:
-                    break
-            while pending:
-                i, fut = pending.pop(0)
-                nxt = next(it, None)
-                if nxt is not None:
-                    pending.append((nxt, pool.submit(self.read, nxt)))
-                yield i, fut.result()
-
-    def iter_chunks(
-        self, chunk_size: int = 64, start: int = 0, stop: int | None = None, step: int = 1
-    ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        """Yield ``(indices, frames)`` with ``frames`` of shape (n, rows, columns), n <= chunk_size."""
-        buf_idx, buf = [], []
-        for i, frame in self.iter_frames(start, stop, step):
-            buf_idx.append(i)
-            buf.append(frame)
-            if len(buf) == chunk_size:
-                yield np.asarray(buf_idx), np.stack(buf)
-                buf_idx, buf = [], []
-        if buf:
-            yield np.asarray(buf_idx), np.stack(buf)
-
     def close(self) -> None:
         if getattr(self, "_tif", None) is not None:
             self._tif.close()
@@ -326,12 +402,6 @@ class Recording:
         if self._cap is not None:
             self._cap.release()
             self._cap = None
-
-    def __enter__(self) -> Recording:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
     def __repr__(self) -> str:
         return (

@@ -162,3 +162,21 @@ def test_long_multipage_tiff_random_access_is_direct(tmp_path):
     np.testing.assert_array_equal(last, stack[2999])
     # no walk over the page chain: a late page costs about what an early one does
     assert t_last < 20 * t_first + 2e-3
+
+
+def test_array_recording_streams_like_a_recording():
+    from flume.io import ArrayRecording
+
+    frames = _frames(7)
+    rec = ArrayRecording(frames)
+    assert len(rec) == 7 and rec.shape == (40, 60) and rec.roi_offset == (0, 0)
+    np.testing.assert_array_equal(rec[-1], frames[6])
+    assert [i for i, _ in rec.iter_frames(1, 7, 3)] == [1, 4]
+    made = ArrayRecording(lambda i: frames[i % 7], 20, name="<scene>")
+    np.testing.assert_array_equal(made[15], frames[1])
+    with pytest.raises(IndexError, match="<scene>: frame 20"):
+        made[20]
+    with pytest.raises(ValueError, match="n_frames is required"):
+        ArrayRecording(lambda i: frames[0])
+    with pytest.raises(ValueError, match="expected 2-D uint8"):
+        ArrayRecording([np.zeros((4, 4), np.float32)])

@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 import tomllib
 
+from flume.io import ArrayRecording
+
 ds = pytest.importorskip("data_synthetic")
 from data_synthetic.writer import experiment_toml  # noqa: E402
 from flume.config import experiment_from_dict  # noqa: E402
@@ -14,35 +16,15 @@ from flume.lines import detect_lines  # noqa: E402
 N_FRAMES = 16
 
 
-class SceneRecording:
-    """The part of ``flume.io.Recording`` the lines stage uses, rendering frames on demand."""
-
-    def __init__(self, scene, n: int):
-        self.scene, self._n = scene, n
-        self.source = f"<scene {scene.params.name}>"
-        self.frame_shape = (scene.H, scene.W)
-        self.roi = (0, 0, scene.W, scene.H)
-        self.roi_offset = (0, 0)
-        self._cache: dict[int, np.ndarray] = {}
-
-    def __len__(self) -> int:
-        return self._n
-
-    def __getitem__(self, i: int) -> np.ndarray:
-        if i not in self._cache:
-            self._cache[i] = self.scene.frame(i)
-        return self._cache[i]
-
-    def iter_frames(self, start=0, stop=None, step=1):
-        for i in range(*slice(start, stop, step).indices(self._n)):
-            yield i, self[i]
-
-
 def scene_and_experiment(name: str, n: int = N_FRAMES, **overrides):
     p = ds.preset(name, n_frames=n, seed=0, **overrides)
     scene = ds.Scene(p)
     exp = experiment_from_dict(tomllib.loads(experiment_toml(p, "frames")))
-    return scene, SceneRecording(scene, n), exp
+    return (
+        scene,
+        ArrayRecording([scene.frame(i) for i in range(n)], name=f"<scene {scene.params.name}>"),
+        exp,
+    )
 
 
 @pytest.mark.parametrize("name", sorted(ds.list_presets()))

@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 
 from flume.config import load_experiment
+from flume.io import ArrayRecording
 from flume.rundir import OutputExistsError, RunDir
 from flume.track import TRACK_COLUMNS, run
 
@@ -85,26 +86,10 @@ def test_cli_exit_codes(tmp_path, no_lines):
 # -- intruder-mode fast path (fit started at the prediction) -----------------------------------
 
 
-class _Frames:
-    """The part of flume.io.Recording that track_intruder uses, over rendered frames."""
-
-    roi_offset = (0, 0)
-
-    def __init__(self, frames):
-        self.frames = frames
-
-    def indices(self, start=0, stop=None, step=1):
-        return range(*slice(start, stop, step).indices(len(self.frames)))
-
-    def iter_frames(self, start=0, stop=None, step=1, *, prefetch=4):
-        for i in self.indices(start, stop, step):
-            yield i, self.frames[i]
-
-
 def _rendered(name, n, seed):
     p = data_synthetic.preset(name, n_frames=n, seed=seed)
     scene = data_synthetic.Scene(p)
-    return _Frames([scene.frame(i) for i in range(n)]), scene.truth_intruder(), p.d_l_px
+    return ArrayRecording([scene.frame(i) for i in range(n)]), scene.truth_intruder(), p.d_l_px
 
 
 def _count_fast(monkeypatch):
