@@ -680,6 +680,36 @@ class Scene:
         depth = float(self._z_mm(self.bed_row)) - z
         return pd.DataFrame({"z_mm": z, "depth_mm": depth, "u_m_s": p.velocity_m_s(depth)})
 
+    def truth_material_profile(self, z_mm=None) -> pd.DataFrame:
+        """Area-weighted velocity of the grain material at each height.
+
+        Every bead translates rigidly at the velocity of its centre (:meth:`truth_profile`), so
+        at a height z the material seen in the image moves at the mean of its beads' centre
+        velocities weighted by their chord at z. This is what an ideal pixel-resolution optical flow
+        measures; within half a grain of the bed line, where no bead centre lies, it is slower than
+        the centre profile. The intruder is left out.
+
+        Parameters
+        ----------
+        z_mm : array_like, optional
+            Heights [mm] in the truth z origin; default as :meth:`truth_profile`.
+
+        Returns
+        -------
+        DataFrame with ``z_mm``, ``depth_mm``, ``u_m_s`` (NaN where no bead crosses the height) and
+        ``chord_px`` (total chord length of the beads there, over the scene period) [px].
+        """
+        base = self.truth_profile(z_mm)
+        y = self.origin_row - base["z_mm"].to_numpy() / self.params.mm_per_px
+        r = self.bd / 2
+        u = self.params.velocity_m_s((self.by - self.bed_row) * self.params.mm_per_px)
+        ch = np.sqrt(np.clip(r[None, :] ** 2 - (y[:, None] - self.by[None, :]) ** 2, 0, None))
+        total = ch.sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            base["u_m_s"] = np.where(total > 0, (ch * u[None, :]).sum(axis=1) / total, np.nan)
+        base["chord_px"] = total
+        return base
+
 
 def _inside_fraction(h: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Fraction of a disc of radius ``r`` on the inner side of a line at signed distance ``h``."""

@@ -37,6 +37,7 @@ __all__ = [
     "PROFILE_COLUMNS",
     "ExponentialFit",
     "FlowAccumulation",
+    "ProfileMeasurement",
     "accumulate_vectors",
     "add_cli",
     "default_fit_range",
@@ -47,6 +48,7 @@ __all__ = [
     "gap_profiles",
     "inertial_band",
     "kernel_sigma_px",
+    "measure_profile",
     "merge_gaps",
     "plan_pairs",
     "run",
@@ -69,6 +71,8 @@ PROFILE_COLUMNS = [
     "I_l",
     "mu",
     "eta_pa_s",
+    "reliable",
+    "in_fit",
 ]
 
 #: inertial numbers bounding the quasi-static to liquid transition band (thesis figure IV.5)
@@ -897,7 +901,79 @@ def inertial_band(derived: pd.DataFrame, levels: Sequence[float] = BAND_LEVELS) 
 # --------------------------------------------------------------------------------------------------
 
 
-OUTPUTS = ("velocity_profile.csv", "figures/velocity_profile.png", "figures/velocity_roi.png")
+OUTPUTS = (
+    "velocity_profile.csv",
+    "ptv_profile.csv",
+    "figures/velocity_profile.png",
+    "figures/velocity_roi.png",
+)
+
+#: fewest tracks in tracks.csv for the PTV check of the profile (the intruder alone is not a profile)
+MIN_PTV_TRACKS = 10
+
+
+@dataclass(frozen=True)
+class ProfileMeasurement:
+    """What :func:`measure_profile` returns: the accumulation, the calibration used, the merged
+    profile (:func:`velocity_profile`) and its exponential fit."""
+
+    accumulation: FlowAccumulation
+    calibration: Calibration
+    profile: pd.DataFrame
+    fit: ExponentialFit
+
+
+def measure_profile(
+    exp: Experiment,
+    recording,
+    *,
+    bed_row_px: float,
+    settings: VelocitySettings | None = None,
+    progress: bool = False,
+) -> ProfileMeasurement:
+    """The velocity stage's measurement on an open recording, without writing anything.
+
+    Parameters
+    ----------
+    exp : Experiment
+    recording : FrameSequence
+        The frames (:func:`flume.io.open_recording`, or :class:`flume.io.ArrayRecording`).
+    bed_row_px : float
+        Mean bed-line row [px, full frame].
+    settings : VelocitySettings, optional
+        Default ``exp.processing.velocity``.
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    ProfileMeasurement
+    """
+    s = settings or exp.processing.velocity
+    gap_list = s.gaps or default_gaps(len(recording), s.max_gap)
+    acc = accumulate_vectors(
+        recording,
+        flow_params(exp, s),
+        gaps=gap_list,
+        pairs=s.pairs,
+        step_px=s.grid_step_px,
+        progress=progress,
+    )
+    cal = Calibration.from_experiment(exp, recording.frame_shape[1], bed_row_px=bed_row_px)
+    prof = velocity_profile(
+        acc,
+        cal,
+        sigma_px=kernel_sigma_px(exp, s),
+        min_displacement_px=s.min_displacement_px,
+        max_shear_px=s.max_shear_px,
+        support_px=s.win_size_px + exp.d_s_px,
+        min_vectors_row=s.min_vectors_row,
+        min_pairs=s.min_pairs_gap,
+        smooth_rows=round(exp.d_s_px / s.grid_step_px) | 1,
+    )
+    fit_range = default_fit_range(prof, exp.grains.d_s_mm, s.fit_min_depth_ds)
+    fit = fit_exponential(prof, depth_range_mm=fit_range, min_vectors_row=s.min_vectors_row)
+    return ProfileMeasurement(acc, cal, prof, fit)
 
 
 def _bed_and_water_rows(
@@ -966,31 +1042,20 @@ def run(
     water_row = None
     if bed_row_px is None:
         bed_row_px, water_row = _bed_and_water_rows(exp, run_dir, progress)
-    params = flow_params(exp, s)
-    sigma = kernel_sigma_px(exp, s)
     with open_recording(exp) as rec:
-        gap_list = s.gaps or default_gaps(len(rec), s.max_gap)
-        acc = accumulate_vectors(
-            rec, params, gaps=gap_list, pairs=s.pairs, step_px=s.grid_step_px, progress=progress
-        )
-        frame_width = rec.frame_shape[1]
-    cal = Calibration.from_experiment(exp, frame_width, bed_row_px=bed_row_px)
-    dmin = s.min_displacement_px
-    prof = velocity_profile(
-        acc,
-        cal,
-        sigma_px=sigma,
-        min_displacement_px=dmin,
-        max_shear_px=s.max_shear_px,
-        support_px=s.win_size_px + exp.d_s_px,
-        min_vectors_row=s.min_vectors_row,
-        min_pairs=s.min_pairs_gap,
-        smooth_rows=round(exp.d_s_px / s.grid_step_px) | 1,
-    )
+        m = measure_profile(exp, rec, bed_row_px=bed_row_px, settings=s, progress=progress)
+    acc, cal, prof, fit = m.accumulation, m.calibration, m.profile, m.fit
+    params, sigma, dmin = flow_params(exp, s), kernel_sigma_px(exp, s), s.min_displacement_px
     per_gap = prof.attrs.get("per_gap")
-    fit_range = default_fit_range(prof, exp.grains.d_s_mm, s.fit_min_depth_ds)
-    fit = fit_exponential(prof, depth_range_mm=fit_range, min_vectors_row=s.min_vectors_row)
     der = derived_profiles(prof, exp, settings=s)
+    lo, hi = fit.depth_range_mm
+    der["in_fit"] = (
+        der["reliable"].to_numpy(bool)
+        & (der["depth_mm"] >= lo)
+        & (der["depth_mm"] <= hi)
+        & (der["n_vectors"] >= s.min_vectors_row)
+        & (der["u_m_s"] > 0)
+    )
     band = inertial_band(der)
     run_dir.write_csv("velocity_profile.csv", der[PROFILE_COLUMNS])
     summary = {
@@ -998,8 +1063,18 @@ def run(
         "inertial_band": band,
         "velocity_n_pairs": {str(g): int(n) for g, n in acc.n_pairs.items()},
     }
+    ptv = _ptv_check(exp, run_dir, cal, der)
+    if ptv is not None:
+        run_dir.write_csv("ptv_profile.csv", ptv[0])
+        summary["ptv_check"] = ptv[1]
     run_dir.update_summary(summary)
-    plot_profile(der, fit=fit, per_gap=per_gap, save_to=run_dir.figures_dir / "velocity_profile")
+    plot_profile(
+        der,
+        fit=fit,
+        per_gap=per_gap,
+        ptv=None if ptv is None else ptv[0],
+        save_to=run_dir.figures_dir / "velocity_profile",
+    )
     plot_roi_profile(
         acc.mean_image,
         der,
@@ -1037,6 +1112,45 @@ def run(
         "gaps": acc.gaps,
         "n_pairs": acc.n_pairs,
     }
+
+
+def _ptv_check(
+    exp: Experiment, run_dir, cal: Calibration, profile: pd.DataFrame
+) -> tuple[pd.DataFrame, dict] | None:
+    """PTV profile of the opaque beads in ``tracks.csv`` and its agreement with the flow profile.
+
+    Only when the track stage followed many beads (``--mode all``, mixtures): at least
+    :data:`MIN_PTV_TRACKS` tracks. Heights are recomputed from ``y_px`` with this stage's
+    calibration, so both profiles share one z origin. Bins are half an opaque-bead diameter high.
+    """
+    from flume.ptv import compare_profiles, ptv_profile, track_steps
+
+    if not run_dir.exists("tracks.csv"):
+        return None
+    tracks = run_dir.read_csv("tracks.csv")
+    if "particle" not in tracks or tracks["particle"].nunique() < MIN_PTV_TRACKS:
+        return None
+    tracks = tracks.assign(z_mm=cal.z_mm(tracks["y_px"].to_numpy(float)))
+    try:
+        steps = track_steps(tracks, h_b_mm=cal.h_b_mm)
+    except ValueError as exc:
+        log.warning("%s: no PTV check of the profile: %s", exp.name, exc)
+        return None
+    ptv = ptv_profile(steps, bin_mm=0.5 * exp.grains.d_l_mm, h_b_mm=cal.h_b_mm)
+    # below 5 px per second the few steps of a bin are dominated by the centre noise
+    slow = 5.0 * exp.recording.mm_per_px / 1000.0
+    cmp = compare_profiles(profile, ptv, min_u_m_s=slow)
+    lr = np.log(cmp["ratio"].to_numpy(float)) if len(cmp) else np.zeros(0)
+    lr = lr[np.isfinite(lr)]
+    check = {
+        "n_tracks": int(tracks["particle"].nunique()),
+        "n_bins_compared": int(lr.size),
+        "bin_mm": 0.5 * exp.grains.d_l_mm,
+        "min_u_m_s": slow,
+        "median_ratio_flow_over_ptv": float(np.exp(np.median(lr))) if lr.size else None,
+        "max_abs_log_ratio": float(np.abs(lr).max()) if lr.size else None,
+    }
+    return ptv, check
 
 
 def _parse_gaps(text: str) -> list[int]:

@@ -147,7 +147,13 @@ def test_derived_profiles_analytic():
         )
         expect = dd[np.argmax(i_s < level)]
         assert band[key] == pytest.approx(expect, abs=0.02)
-    assert set(PROFILE_COLUMNS) - set(der.columns) == {"u_std_m_s", "n_vectors", "gap_frames"}
+    assert set(PROFILE_COLUMNS) - set(der.columns) == {
+        "u_std_m_s",
+        "n_vectors",
+        "gap_frames",
+        "reliable",
+        "in_fit",
+    }
 
 
 # -- end to end on a synthetic recording --------------------------------------------------------
@@ -309,6 +315,7 @@ def test_real_frames_stage_end_to_end(tmp_path, real_frame_glob):
     assert set(fit) == {"u_b_m_s", "lambda_mm", "depth_range_mm", "r2", "n_rows"}
     assert "depth_I_s_0p01_mm" in summary["inertial_band"]
     assert 0.01 < fit["u_b_m_s"] < 1.0 and fit["lambda_mm"] > 0 and fit["r2"] > 0.8
+    assert prof["in_fit"].sum() == fit["n_rows"] and prof.loc[prof.in_fit, "reliable"].all()
     bed = prof[(prof.depth_mm > 0) & np.isfinite(prof.u_m_s)].sort_values("depth_mm")
     assert len(bed) > 20
     # decreasing into the bed: u one d_s down is well below u at the bed line, and so on

@@ -174,6 +174,26 @@ def test_beads_advected_exactly_by_profile():
     assert np.all(np.diff(full.u_m_s) > 0)
 
 
+def test_material_profile_is_the_chord_average_of_bead_centres():
+    """Below the top grain layer the chord average of a convex exponential reads above the centre
+    law by about 2 I_1(a) / a (a = d_s / (2 lambda)); within a quarter grain of the bed line, where
+    no bead centre lies, it reads well below it."""
+    from scipy.special import i1
+
+    p = preset("Sh2W2r2.5", n_frames=2, seed=0, intruder=False)
+    scene = Scene(p)
+    h_b = scene.truth_lines()["h_b_mm"]
+    z = h_b - np.linspace(1.5, 4.0, 26) * p.d_s_mm
+    ratio = scene.truth_material_profile(z).u_m_s / scene.truth_profile(z).u_m_s
+    a = p.d_s_mm / (2 * p.lambda_mm)
+    assert ratio.mean() == pytest.approx(2 * i1(a) / a, abs=0.04)
+    top = h_b - 0.1 * p.d_s_mm
+    top_ratio = scene.truth_material_profile([top]).u_m_s / scene.truth_profile([top]).u_m_s
+    assert top_ratio.iloc[0] < 0.85
+    above_water = scene.truth_material_profile([scene._z_mm(0.0)])
+    assert np.isnan(above_water.u_m_s.iloc[0]) and above_water.chord_px.iloc[0] == 0
+
+
 def test_rendered_beads_move_with_profile():
     """Image check: a band just below the bed line shifts by u(z) dt (phase correlation)."""
     p = small(

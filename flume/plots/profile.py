@@ -19,6 +19,7 @@ def plot_profile(
     per_gap: pd.DataFrame | None = None,
     truth: pd.DataFrame | None = None,
     extra: dict[str, pd.DataFrame] | None = None,
+    ptv: pd.DataFrame | None = None,
     ax=None,
     save_to: str | Path | None = None,
 ):
@@ -36,6 +37,9 @@ def plot_profile(
         ``depth_mm, u_m_s`` of the exact profile (synthetic recordings).
     extra : dict of str to DataFrame, optional
         More labelled profiles (``depth_mm, u_m_s``) drawn as lines.
+    ptv : DataFrame, optional
+        :func:`flume.ptv.ptv_profile` of the tracked opaque beads, drawn as points with their
+        standard error.
     ax : matplotlib Axes, optional
     save_to : path without suffix, optional
         Save PNG and PDF there (the figure is then closed).
@@ -60,6 +64,19 @@ def plot_profile(
         ax.plot(truth["u_m_s"], truth["depth_mm"], "k-", lw=1.0, label="truth")
     ok = np.isfinite(profile["u_m_s"]) & (profile["u_m_s"] > 0)
     ax.plot(profile.loc[ok, "u_m_s"], profile.loc[ok, "depth_mm"], "r+", ms=4, label="optical flow")
+    if ptv is not None and len(ptv):
+        p = ptv[ptv["u_m_s"] > 0]
+        ax.errorbar(
+            p["u_m_s"],
+            p["depth_mm"],
+            xerr=np.minimum(p["u_sem_m_s"], 0.99 * p["u_m_s"]),
+            fmt="o",
+            ms=3.5,
+            mfc="none",
+            color="tab:blue",
+            lw=0.8,
+            label="PTV, opaque beads",
+        )
     if fit is not None:
         d = np.linspace(*fit.depth_range_mm, 50)
         ax.plot(fit.u_m_s(d), d, "k--", lw=1.0, label=f"fit, λ = {fit.lambda_mm:.2f} mm")
