@@ -4,7 +4,8 @@ Renders ``--frames`` frames (default 120) of each preset and seed once into memo
 ``.npz`` in ``data_synthetic.cache_dir()``), runs :func:`flume.track.track_intruder` and prints,
 per preset and seed: the fraction of unoccluded frames where the intruder is found, false
 detections (farther than d_l/2 from the truth), median / p99 centre error on unoccluded frames, and
-for partly hidden frames the fraction whose centre is within 1 px or flagged ``reliable = False``.
+for partly hidden frames the fraction whose centre is within 1 px or flagged ``reliable = False``,
+the worst error among those reported reliable, and the error of the estimated visible fraction.
 
 Run: ``python benchmarks/bench_track_accuracy.py [--frames N] [--seeds 0 1] [--presets ...]``.
 """
@@ -21,7 +22,9 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
 
-DEFAULT_PRESETS = ["Sh1W1r1", "Sh1W1r2.5", "Sh2W2r2.5", "Sh2W2r5.3", "bimodal2d", "occluded"]
+# bimodal2d is left out: hundreds of opaque beads of the intruder's size, none singled out, so
+# intruder mode has no right answer there (bench_track_all.py scores it in --mode all)
+DEFAULT_PRESETS = ["Sh1W1r1", "Sh1W1r2.5", "Sh2W2r2.5", "Sh2W2r5.3", "occluded"]
 
 
 def load(name: str, seed: int, n: int):
@@ -52,12 +55,17 @@ def evaluate(name: str, seed: int, n: int) -> dict:
     )
     cpu = (time.process_time() - t0) / n
     m = truth.merge(det, on="frame", how="left", suffixes=("_t", ""))
+    # a recording where nothing is found leaves object columns: compare as NaN floats
+    for c in ("x_px", "y_px", "visible_fraction"):
+        m[c] = m[c].astype(float)
     err = np.hypot(m["x_px"] - m["x_px_t"], m["y_px"] - m["y_px_t"])
     free = m["visible_fraction_t"] > 0.999
     hidden = ~free & (m["visible_fraction_t"] > 0)
     found = m["x_px"].notna()
     e_free = err[free & found]
     ok_hidden = (err[hidden & found] <= 1.0) | ~m.loc[hidden & found, "reliable"].astype(bool)
+    rel_hidden = hidden & found & m["reliable"].fillna(False).astype(bool)
+    vis_err = (m["visible_fraction"] - m["visible_fraction_t"])[hidden & found]
     return {
         "preset": name,
         "seed": seed,
@@ -68,6 +76,11 @@ def evaluate(name: str, seed: int, n: int) -> dict:
         "p99_px": round(float(np.percentile(e_free, 99)), 3) if len(e_free) else np.nan,
         "hidden_ok": f"{int(ok_hidden.sum())}/{int((hidden & found).sum())}",
         "hidden_n": int(hidden.sum()),
+        # worst centre error of a partly hidden frame reported reliable [px]
+        "hidden_rel_max_px": round(float(err[rel_hidden].max()), 3) if rel_hidden.any() else np.nan,
+        # estimated minus true visible fraction on partly hidden frames (median, worst)
+        "vis_err_med": round(float(vis_err.median()), 3) if len(vis_err) else np.nan,
+        "vis_err_max": round(float(vis_err.abs().max()), 3) if len(vis_err) else np.nan,
         "unreliable": int((found & ~m["reliable"].fillna(True).astype(bool)).sum()),
         "cpu_ms": round(1e3 * cpu, 3),
     }

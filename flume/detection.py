@@ -20,17 +20,24 @@ Method
    bright level found beyond the edge on that same ray (the edge of a symmetric blur passes through
    the half level, so the centre is unbiased by focus or motion blur); a ray whose step is flatter
    at the crossing than the bead's other rays (a neighbour's dark rim right outside the edge, which
-   pushes the crossing outward) is moved inward in proportion. Rays that stay dark (they run
-   into a touching neighbour or the base) or leave the image give no edge point, so only the arc of
-   the boundary that is really seen is used. A circle is fitted to the edge points by Gauss-Newton
-   with a Gaussian prior on the radius (strong when the arc is short, so that a half-seen bead keeps
-   the known radius instead of shrinking towards the visible part), twice with outlier rejection.
-   ``sigma_px`` is the centre standard deviation from the fit covariance; a detection with too few
-   or too one-sided edge points, or a low visible fraction, is marked ``reliable = False``.
-4. **visible_fraction**: fraction of the fitted disc (radius as fitted) whose pixels are dark and
-   inside the frame. A bead cut by the image border keeps its honest centre from the visible arc
-   (the centre may lie outside the frame only if ``keep_outside`` is set) and a visible fraction
-   below one.
+   pushes the crossing outward) is moved inward in proportion. A ray that first crosses a grey
+   patch on the bead (a transparent bead in front of it, W/d_s > 1: refracted backlight, darker
+   than the midpoint but not black) and returns to the interior level well inside the nominal
+   radius is searched again beyond the patch, so the edge seen behind front beads is used. Rays
+   that stay dark (they run into a touching neighbour or the base) or leave the image give no edge
+   point, so only the arc of the boundary that is really seen is used. A circle is fitted to the
+   edge points by Gauss-Newton with a Gaussian prior on the radius (strong when the arc is short, so
+   that a half-seen bead keeps the known radius instead of shrinking towards the visible part),
+   twice with outlier rejection. ``sigma_px`` is the centre standard deviation from the fit
+   covariance; a detection with too few or too one-sided edge points, or a low visible fraction, is
+   marked ``reliable = False``.
+4. **visible_fraction**: the share of the fitted disc inside the frame, times the share of its
+   inner part (1.5 px clear of the blurred edge) that is at the opaque level, i.e. darker than
+   midway between the bead's interior and the darkest a non-opaque object looks
+   (``max_transmission`` of the range): grey patches of transparent beads in front count as
+   hidden, which the recording midpoint would not do. A bead cut by the image border keeps its
+   honest centre from the visible arc (the centre may lie outside the frame only if
+   ``keep_outside`` is set) and a visible fraction below one.
 
 Coordinates are those of the array passed in: ``x_px`` = column, ``y_px`` = row, origin at the
 centre of the top-left pixel. Adding the ROI offset back is the caller's job.
@@ -166,6 +173,7 @@ def refine_bead(
     radius_prior_px: float | None = None,
     radius_prior_sigma: float = 0.1,
     min_visible_fraction: float = 0.6,
+    opaque_transmission: float = 0.2,
     iterations: int = 2,
     converge_px: float = 0.0,
 ) -> dict | None:
@@ -187,6 +195,11 @@ def refine_bead(
         Standard deviation of the radius prior, as a fraction of the radius.
     min_visible_fraction : float
         Below this visible fraction the detection is marked unreliable.
+    opaque_transmission : float
+        Least fraction of the interior-to-backlight range that a non-opaque object lets through
+        (transparent beads in front of the opaque one show as grey patches of refracted
+        backlight, 0.2-0.4 of it; dense overlaps of rims 0.3 and more). A pixel of the disc counts
+        as visible when it is darker than half of it (:func:`_visible_fraction`).
     iterations : int
         Re-sampling passes around the updated centre.
     converge_px : float
@@ -218,11 +231,14 @@ def refine_bead(
         )
         # every ray inside the frame (the usual case): no NaN to handle, cheaper reductions
         inside = r_max <= x <= W - 1 - r_max and r_max <= y <= H - 1 - r_max
+        # interior level: the lower quartile of the samples inside 0.6 R, not their median: a
+        # transparent bead in front of the opaque one shows as a grey patch (refracted backlight)
+        # that may cover half of that region; the opaque level is the darkest common level.
         inner = prof[:, :n_inner]
         if inside:
-            dark = _median(inner.ravel())
+            dark = _quantile(inner.ravel(), 0.25)
         else:
-            dark = float(np.nanmedian(inner)) if np.isfinite(inner).any() else levels.dark
+            dark = float(np.nanquantile(inner, 0.25)) if np.isfinite(inner).any() else levels.dark
         pts = _edge_points(prof, rays, dark, levels, inside=inside)
         if pts is None:
             return None
@@ -247,7 +263,12 @@ def refine_bead(
     arc_fraction = n_edge / rays.n_rays
     # angular coverage: the resultant length of the inlier directions is ~0 for points all round
     # and ~1 for a short arc, where the centre is poorly constrained along the arc's axis.
-    vis = _visible_fraction(img, x, y, fit["r"], (dark + levels.bright) / 2)
+    # a pixel is the opaque bead seen directly when it is nearer the interior level than the
+    # darkest a non-opaque object gets (``opaque_transmission`` of the range): the midpoint, as
+    # the recording threshold is the midpoint between the opaque and the backlight levels
+    vis = _visible_fraction(
+        img, x, y, fit["r"], dark + 0.5 * opaque_transmission * (levels.bright - dark)
+    )
     reliable = bool(
         n_edge >= 8
         and fit["spread"] < 0.8
@@ -270,6 +291,12 @@ def refine_bead(
     }
 
 
+def _quantile(a: np.ndarray, q: float) -> float:
+    """Lower ``q``-quantile (a sample of ``a``, no interpolation) of a 1-D array without NaN."""
+    k = min(a.size - 1, int(q * a.size))
+    return float(np.partition(a, k)[k])
+
+
 def _median(a: np.ndarray) -> float:
     """Median of a 1-D array without NaN (np.median's dispatch costs ~10x the work here)."""
     n = a.size
@@ -289,6 +316,7 @@ def _edge_points(
     inside: bool = False,
     sharp_px: float = 2.0,
     sharp_gain: float = 1.0,
+    cover_margin_px: float = 2.0,
 ):
     """Per-ray edge radius [px] and validity, vectorised over rays.
 
@@ -303,8 +331,11 @@ def _edge_points(
     touching bead, the base): no edge there. Finally, rays whose profile is less sharp at the
     crossing than the bead's median (relative to their own step height) are moved inward in
     proportion (``sharp_gain`` px per unit deficit; see the comment there): a neighbouring rim
-    right outside the edge flattens the step and shifts its crossing outward. ``inside``: every
-    sample is in the frame (no NaN).
+    right outside the edge flattens the step and shifts its crossing outward. A ray whose first
+    crossing lies more than ``cover_margin_px`` inside the nominal radius and leads to a grey
+    level (a transparent bead in front of the opaque one) is searched again from where it returns
+    to the interior level, if that is also ``cover_margin_px`` inside the nominal radius (room for
+    the blurred edge step after it). ``inside``: every sample is in the frame (no NaN).
     """
     R0 = rays.radius_px
     step = rays.radii[1] - rays.radii[0]
@@ -320,12 +351,39 @@ def _edge_points(
     # before the next rim); measured on the synthetic bed texture this halves the outward bias of
     # taking the brightest sample further out
     w = max(2, round(outer_px / step))
-    idx = np.minimum(k1[:, None] + np.arange(w // 2, w + 1)[None, :], K - 1)
+    win_b = np.arange(w // 2, w + 1)
+    idx = np.minimum(k1[:, None] + win_b[None, :], K - 1)
     b_loc = seg[rows[:, None], idx].sum(axis=1) * (1.0 / idx.shape[1])  # NaN: ray left the frame
+    # A transparent bead in front of the opaque one (W/d_s > 1) is a grey patch on it (refracted
+    # backlight, darker than the recording midpoint): a ray that crosses such a patch and returns
+    # to the interior level before the nominal edge has not reached the edge yet. Search again
+    # beyond the patch (twice: two front beads on one ray), so the visible edge behind the patch
+    # is used instead of losing the ray. Rays whose first crossing is near the nominal edge (the
+    # usual case, and every ray running into a touching neighbour) are not concerned.
+    jj = np.arange(K)[None, :]
+    r_back = R0 - cover_margin_px
+    for _ in range(2):
+        cov = has & (b_loc < levels.threshold) & (rays.radii[start + k1] < r_back)
+        if not cov.any():
+            break
+        ci = np.flatnonzero(cov)
+        sub = seg[ci]
+        back = (sub < low) & (jj > k1[ci, None])
+        kb = np.argmax(back, axis=1)
+        ri = np.arange(ci.size)
+        ok_b = back[ri, kb] & (rays.radii[start + kb] < r_back)
+        again = (sub >= low) & (jj > kb[:, None])
+        kn = np.argmax(again, axis=1)
+        ok_b &= again[ri, kn]
+        ci, kn = ci[ok_b], kn[ok_b]
+        if ci.size == 0:
+            break
+        k1[ci] = kn
+        idx_c = np.minimum(kn[:, None] + win_b[None, :], K - 1)
+        b_loc[ci] = seg[ci[:, None], idx_c].mean(axis=1)
     half = 0.5 * (dark + b_loc)
     k0 = np.maximum(k1 - round(1.0 / step), 0)
     # first sample at or above the half level, from k0 on
-    jj = np.arange(K)[None, :]
     above2 = (seg >= half[:, None]) & (jj >= k0[:, None])
     k = np.argmax(above2, axis=1)
     has2 = above2[rows, k]
@@ -477,14 +535,26 @@ def _solve3(A: np.ndarray, b: np.ndarray) -> tuple[float, float, float] | None:
     return d0, d1, d2
 
 
-def _visible_fraction(img: np.ndarray, x: float, y: float, r: float, threshold: float) -> float:
-    """Fraction of the disc (x, y, r) that is inside the frame and darker than ``threshold``."""
+def _visible_fraction(
+    img: np.ndarray, x: float, y: float, r: float, threshold: float, edge_px: float = 1.5
+) -> float:
+    """Visible fraction of the disc (x, y, r): the share of it inside the frame, times the share
+    of its inner part (radius r - ``edge_px``, inside the frame) darker than ``threshold``.
+
+    ``threshold`` [grey level] is close to the opaque level (not the recording midpoint): a
+    transparent bead in front of the opaque one is a grey patch of refracted backlight, darker than
+    the midpoint but not black, and must count as hidden. The dark share is measured on the disc
+    shrunk by ``edge_px`` [px] so that the blurred edge ring, between the two levels, does not
+    count as hidden; the frame border cuts the full disc (a geometric share).
+    """
     H, W = img.shape
+    r_in = max(r - edge_px, 1.0)
     r_int = int(np.ceil(r)) + 1
     xi, yi = round(x), round(y)
     gy = np.arange(yi - r_int, yi + r_int + 1)[:, None]
     gx = np.arange(xi - r_int, xi + r_int + 1)[None, :]
-    disc = (gx - x) ** 2 + (gy - y) ** 2 <= r * r
+    rho2 = (gx - x) ** 2 + (gy - y) ** 2
+    disc = rho2 <= r * r
     n_disc = int(np.count_nonzero(disc))
     if n_disc == 0:
         return 0.0
@@ -493,8 +563,14 @@ def _visible_fraction(img: np.ndarray, x: float, y: float, r: float, threshold: 
     xa, xb = max(0, xi - r_int), min(W, xi + r_int + 1)
     if ya >= yb or xa >= xb:
         return 0.0
-    sel = disc[ya - (yi - r_int) : yb - (yi - r_int), xa - (xi - r_int) : xb - (xi - r_int)]
-    return float(np.count_nonzero(sel & (img[ya:yb, xa:xb] < threshold))) / n_disc
+    win = (slice(ya - (yi - r_int), yb - (yi - r_int)), slice(xa - (xi - r_int), xb - (xi - r_int)))
+    n_in_frame = int(np.count_nonzero(disc[win]))
+    inner = rho2[win] <= r_in * r_in
+    n_inner = int(np.count_nonzero(inner))
+    if n_inner == 0:
+        return 0.0
+    n_dark = int(np.count_nonzero(inner & (img[ya:yb, xa:xb] < threshold)))
+    return (n_in_frame / n_disc) * (n_dark / n_inner)
 
 
 def _peaks(dist: np.ndarray, min_value: float, min_distance: float) -> np.ndarray:
@@ -552,9 +628,10 @@ def detect_opaque_beads(
     min_separation : float
         Least distance between two candidates, in units of D.
     max_transmission : float
-        An opaque bead's interior (median inside 0.6 R) transmits at most this fraction of the
-        backlight (black glass: ~0; overlapping transparent-bead rims: 0.3 and more); a frame
-        whose darkest half-bead patch transmits more has no opaque bead.
+        An opaque bead's interior (lower quartile inside 0.6 R) transmits at most this fraction
+        of the backlight (black glass: ~0; overlapping transparent-bead rims: 0.3 and more); a
+        frame whose darkest half-bead patch transmits more has no opaque bead. Also the least
+        transmission of a non-opaque object for ``visible_fraction`` (see :func:`refine_bead`).
     min_visible_fraction : float
         Detections seeing less of their disc are kept but marked unreliable; below half of it
         (or a centre outside the frame, unless ``keep_outside``) they are dropped.
@@ -602,6 +679,7 @@ def detect_opaque_beads(
             rays=rays,
             levels=levels,
             min_visible_fraction=min_visible_fraction,
+            opaque_transmission=max_transmission,
         )
         # an opaque bead blocks the backlight: its interior must be as dark as the recording's
         # opaque level allows (dense overlaps of transparent-bead rims are dark, not black)
@@ -629,6 +707,7 @@ def detect_opaque_beads(
                 radius_prior_px=r_app,
                 radius_prior_sigma=0.03,
                 min_visible_fraction=min_visible_fraction,
+                opaque_transmission=max_transmission,
                 iterations=1,
             )
             if res is None:

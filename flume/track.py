@@ -115,7 +115,10 @@ class _WindowTracker:
         # transparent bead's dark rim and give none: the full path then uses the same few)
         self.fast_min_edges = 12
         self.fast_max_spread = 0.7
-        self.fast_min_visible = 0.9  # of the disc
+        # of the disc: a partly covered bead stays on the fast path (the same refinement, its
+        # reliability flag set the same way); the window search's distance-transform peak
+        # fails where grey front-bead patches break the dark mask (occluded preset, seed 9)
+        self.fast_min_visible = 0.6
         self.fast_max_shift_r = 0.25  # largest distance to the prediction [R]
         self.levels: Levels | None = None
         self.history: deque = deque(maxlen=2)  # (frame_number_in_strides, x, y)

@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from flume.detection import detect_opaque_beads, estimate_levels
+from flume.detection import RayGeometry, detect_opaque_beads, estimate_levels, refine_bead
 
 
 def render(shape, beads, d, rng, *, bg=215.0, dark=8.0, blur=0.6, noise=2.0, ss=8, rings=()):
@@ -82,6 +82,63 @@ def test_border_cut_bead_keeps_honest_centre(rng):
     assert 0.55 < r.visible_fraction < 0.8
     gone = render((100, 120), [(-6.0, 50.0)], d, rng)  # centre outside the frame: dropped
     assert detect_opaque_beads(gone, diameter_px=d).empty
+
+
+def render_covered(shape, bead, d, fronts, rng, *, bg=215.0, kappa=0.6, blur=0.7, noise=2.0):
+    """An opaque disc seen through transparent beads in front of it (x, y, diameter), with the
+    compositing of the synthetic renderer: over the opaque disc a front bead shows refracted
+    backlight ``(1 - kappa) g bg`` (g: its transmission, rim 0.55, interior 0.93), elsewhere it
+    transmits ``g``. Returns the image and the true visible fraction of the opaque disc."""
+    ss = 8
+    H, W = shape
+    y, x = np.mgrid[0 : H * ss, 0 : W * ss]
+    x = (x + 0.5) / ss - 0.5
+    y = (y + 0.5) / ss - 0.5
+    opaque = (x - bead[0]) ** 2 + (y - bead[1]) ** 2 <= (d / 2) ** 2
+    img = np.where(opaque, 0.0, bg)
+    hidden = np.zeros_like(opaque)
+    for fx, fy, fd in fronts:
+        rho = np.hypot(x - fx, y - fy) / (fd / 2)
+        a = rho <= 1
+        g = np.where(rho > 0.85, 0.55, 0.93)
+        img = np.where(a, img * (1 - a + kappa * a * g) + (1 - kappa) * a * g * bg, img)
+        hidden |= a & opaque
+    vis = 1 - hidden.sum() / opaque.sum()
+    img = img.reshape(H, ss, W, ss).mean((1, 3))
+    img = cv2.GaussianBlur(img, (0, 0), blur) + rng.normal(0, noise, img.shape)
+    return np.clip(np.round(img), 0, 255).astype(np.uint8), vis
+
+
+def test_beads_in_front_count_as_hidden_and_keep_the_centre(rng):
+    # transparent beads in front of the opaque one are grey patches on it (refracted backlight),
+    # darker than the frame midpoint: they must count as hidden, and the rays crossing them must
+    # still find the edge behind them
+    d, c = 44.0, (100.3, 80.6)
+    cases = [
+        [(c[0] + 5, c[1] - 3, 17.0), (c[0] - 16, c[1] + 11, 18.0)],  # ~0.7 visible
+        [(c[0] + 2, c[1] - 8, 19.0), (c[0] - 9, c[1] + 8, 18.0), (c[0] + 12, c[1] + 9, 18.0)],
+    ]
+    for fronts in cases:
+        img, vis = render_covered((170, 200), c, d, fronts, rng)
+        df = detect_opaque_beads(img, diameter_px=d)
+        assert len(df) == 1
+        r = df.iloc[0]
+        assert np.hypot(r.x_px - c[0], r.y_px - c[1]) < 0.3
+        # (the median-threshold estimate of the disc's dark pixels said ~1.0 for both)
+        assert abs(r.visible_fraction - vis) < 0.07
+        assert r.reliable == (vis >= 0.6 + 0.05)
+    # a front bead inside the disc hides none of its edge: the rays crossing it find the edge
+    img, _ = render_covered((170, 200), c, d, [(c[0] + 4, c[1] - 2, 18.0)], rng)
+    levels = estimate_levels(img, diameter_px=d)
+    res = refine_bead(
+        img.astype(np.float32),
+        c[0] + 1,
+        c[1] - 1,
+        rays=RayGeometry.for_radius(d / 2),
+        levels=levels,
+    )
+    assert res["arc_fraction"] > 0.9
+    assert np.hypot(res["x_px"] - c[0], res["y_px"] - c[1]) < 0.15
 
 
 def test_bad_input_messages():

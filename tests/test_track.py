@@ -126,7 +126,9 @@ def test_fast_path_matches_window_search(monkeypatch):
     assert np.median(err) <= 0.15 and np.percentile(err, 99) <= 0.5
 
 
-def test_partly_hidden_intruder_takes_the_careful_path(monkeypatch):
+def test_partly_hidden_intruder_is_within_1px_or_flagged(monkeypatch):
+    # the fast path refines a partly covered intruder only when most of it is seen (0.6 of the
+    # disc, _WindowTracker.fast_min_visible); seen less, the window search takes over
     import flume.track
     from flume.track import track_intruder
 
@@ -142,7 +144,7 @@ def test_partly_hidden_intruder_takes_the_careful_path(monkeypatch):
 
     monkeypatch.setattr(flume.track._WindowTracker, "_fast_refine", spy)
     det = track_intruder(rec, diameter_px=d, progress=False)
-    assert all(v >= 0.9 for v in accepted)
+    assert accepted and all(v >= 0.6 for v in accepted)
     m = truth.merge(det, on="frame", suffixes=("_t", ""))
     assert len(m) >= 0.5 * len(truth)
     err = np.hypot(m["x_px"] - m["x_px_t"], m["y_px"] - m["y_px_t"])
