@@ -36,7 +36,7 @@ def bare_loop(frames, fp: FlowParams) -> None:
         )
 
 
-def speed(n_pairs: int, repeats: int = 3) -> None:
+def speed(n_pairs: int, repeats: int = 5) -> None:
     p = preset("Sh2W2r2.5", n_frames=n_pairs + 1, seed=0, intruder=False)
     scene = Scene(p)
     frames = [scene.frame(i) for i in range(p.n_frames)]
@@ -67,7 +67,10 @@ def long_run(n_frames: int, out: str) -> None:
     fp = FlowParams(isolated_radius_px=p.d_s_px, max_displacement_px=p.d_s_px)
     t0 = time.perf_counter()
     acc = accumulate_vectors(
-        ArrayRecording(scene.frame, n_frames), fp, gaps=default_gaps(n_frames), progress=True
+        ArrayRecording(scene.frame, n_frames),
+        fp,
+        gaps=default_gaps(n_frames, min_pairs=8),
+        progress=True,
     )
     print(f"accumulated {acc.n_pairs} pairs in {time.perf_counter() - t0:.0f} s")
     lines = scene.truth_lines()

@@ -34,7 +34,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a check
 BANDS_DS = [0.0, 0.25, 0.5, 1.0, 2.0, 3.0, 5.0]
 
 
-def one(name: str, seed: int, n_frames: int, detected_bed: bool = False) -> dict:
+def one(
+    name: str, seed: int, n_frames: int, detected_bed: bool = False, position: str = "feature"
+) -> dict:
     from data_synthetic import Scene, preset
     from data_synthetic.writer import experiment_toml
     from flume.config import load_experiment
@@ -49,7 +51,7 @@ def one(name: str, seed: int, n_frames: int, detected_bed: bool = False) -> dict
         (Path(tmp) / "experiment.toml").write_text(experiment_toml(p, "frames/"))
         exp = load_experiment(Path(tmp) / "experiment.toml")
     rec = ArrayRecording(scene.frame, n_frames=p.n_frames)
-    s = dataclasses.replace(exp.processing.velocity, pairs=0)
+    s = dataclasses.replace(exp.processing.velocity, pairs=0, vector_position=position)
     bed = scene.bed_row
     if detected_bed:
         bed = detect_lines(rec, exp)["bed_line"]["row_mean"]
@@ -72,10 +74,17 @@ def one(name: str, seed: int, n_frames: int, detected_bed: bool = False) -> dict
     }
     for label, truth in (("centre", centre), ("material", material)):
         rel = np.abs(prof["u_m_s"].to_numpy() / truth["u_m_s"].to_numpy() - 1)
-        for lo, hi in itertools.pairwise(BANDS_DS):
-            sel = (dds >= lo) & (dds < hi)
-            row[f"{label} {lo:g}-{hi:g}"] = float(np.nanmax(rel[sel])) if sel.any() else np.nan
+        row |= band_maxima(rel, dds, f"{label} ")
     return row
+
+
+def band_maxima(rel: np.ndarray, depth_ds: np.ndarray, prefix: str = "") -> dict:
+    """Largest relative error of the rows in each depth band of :data:`BANDS_DS` [d_s]."""
+    out = {}
+    for lo, hi in itertools.pairwise(BANDS_DS):
+        sel = (depth_ds >= lo) & (depth_ds < hi)
+        out[f"{prefix}{lo:g}-{hi:g}"] = float(np.nanmax(rel[sel])) if sel.any() else np.nan
+    return out
 
 
 def main(argv=None) -> int:
@@ -89,8 +98,11 @@ def main(argv=None) -> int:
         help="use the detected bed line (the full pipeline: depths as velocity_profile.csv "
         "reports them) instead of the true bed row",
     )
+    ap.add_argument("--vector-position", default="feature", choices=["feature", "window-centroid"])
     a = ap.parse_args(argv)
-    rows = [one(n, s, a.frames, a.detected_bed) for n in a.presets for s in a.seeds]
+    rows = [
+        one(n, s, a.frames, a.detected_bed, a.vector_position) for n in a.presets for s in a.seeds
+    ]
     df = pd.DataFrame(rows).set_index(["preset", "seed"])
     with pd.option_context("display.width", 200, "display.max_columns", 50):
         print(

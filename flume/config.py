@@ -220,6 +220,11 @@ class VelocitySettings:
         0.5, "shallowest depth of the exponential fit, below the bed line", "d_s", 0.0
     )
     win_size_px: int = _opt(16, "Lucas-Kanade window size", "px", 3, 256)
+    vector_position: str = _opt(
+        "feature",
+        "where a vector is placed: at its feature, or its LK window's gradient-weighted centroid",
+        choices=("feature", "window-centroid"),
+    )
     pyramid_levels: int = _opt(3, "pyramid levels of the Lucas-Kanade tracker", "1", 0, 8)
     grid_step_px: float = _opt(2.0, "interpolation grid step", "px", 0.1, 1000, lo_open=True)
     gaps: list[int] | None = _opt(

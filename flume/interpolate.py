@@ -310,7 +310,25 @@ class RowHistogram:
         self.scale_px = float(scale_px)
         self.t_max = float(np.arcsinh(limit_px / scale_px))
         self.n_bins = int(n_bins)
-        self.counts = np.zeros((len(self.grid_y), self.n_bins))
+        self._counts = np.zeros((len(self.grid_y), self.n_bins))
+        # bin indices not yet counted: one bincount over many frame pairs instead of adding the
+        # whole (ny, n_bins) table per pair, which cost as much as the rest of the filters
+        self._pending: list[np.ndarray] = []
+        self._n_pending = 0
+
+    @property
+    def counts(self) -> np.ndarray:
+        """Per-row bin counts, (ny, n_bins)."""
+        self._flush()
+        return self._counts
+
+    def _flush(self) -> None:
+        if self._pending:
+            flat = np.concatenate(self._pending)
+            self._pending, self._n_pending = [], 0
+            self._counts += np.bincount(flat, minlength=self._counts.size).reshape(
+                self._counts.shape
+            )
 
     def add(self, y: ArrayLike, values: ArrayLike) -> None:
         """Add values at rows ``y`` [px] (nearest grid row; rows outside are dropped)."""
@@ -322,7 +340,10 @@ class RowHistogram:
         ib = np.clip(ib, 0, self.n_bins - 1)
         ok = (iy >= 0) & (iy < len(self.grid_y)) & np.isfinite(t)
         flat = iy[ok] * self.n_bins + ib[ok]
-        self.counts += np.bincount(flat, minlength=self.counts.size).reshape(self.counts.shape)
+        self._pending.append(flat)
+        self._n_pending += flat.size
+        if self._n_pending >= self._counts.size:
+            self._flush()
 
     def quantile(self, q: float = 0.5) -> np.ndarray:
         """Per-row quantile ``q`` of the values [px], (ny,); NaN for empty rows."""

@@ -31,6 +31,8 @@ __all__ = [
     "to_grey_u8",
     "track_features",
     "track_pair",
+    "vector_positions",
+    "window_centroid_rows",
 ]
 
 log = logging.getLogger(__name__)
@@ -39,6 +41,10 @@ log = logging.getLogger(__name__)
 VECTOR_COLUMNS = ["x_px", "y_px", "dx_px", "dy_px", "fb_error_px"]
 
 _LK_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01)
+# The backward pass only decides whether a vector returns within fb_max_px (0.3 px by default):
+# converging to 0.03 px is ten times finer than that, keeps the same vectors on the synthetic beds
+# and costs a fifth less than the forward criteria.
+_LK_BACK_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.03)
 
 
 @dataclass(frozen=True)
@@ -74,6 +80,12 @@ class FlowParams:
     deviation_tolerance : float
         A vector deviating from the mean of its neighbours by more than this many neighbour standard
         deviations (plus ``fb_max_px``) is rejected.
+    vector_position : {"feature", "window-centroid"}
+        Where a vector is placed: at its Shi–Tomasi feature (the default) or at the row of the
+        gradient-weighted centroid of its LK window (:func:`window_centroid_rows`). The centroid
+        removes the bias of windows straddling the bed surface (20 % to 2 % on a sheared texture),
+        but on the 20 real frames it agreed less well with particle tracking (flow / PTV median
+        0.82 against 0.87), so it is not the default until checked on longer real recordings.
     """
 
     max_corners: int = 20000
@@ -87,6 +99,7 @@ class FlowParams:
     isolated_radius_px: float = 20.0
     isolated_min_neighbours: int = 3
     deviation_tolerance: float = 3.0
+    vector_position: str = "feature"
 
 
 def to_grey_u8(frame: np.ndarray, *, name: str = "frame") -> np.ndarray:
@@ -149,6 +162,87 @@ def detect_features(
     return pts.reshape(-1, 2)
 
 
+def window_centroid_rows(
+    frame: np.ndarray, points: np.ndarray, *, win_size_px: int = 16
+) -> np.ndarray:
+    """Centroid row [px] of each point's Lucas–Kanade window, weighted by the squared streamwise
+    gradient ``I_x^2`` of ``frame``.
+
+    Lucas–Kanade returns, for a window whose content moves non-uniformly, the displacement of its
+    gradient-weighted mean (the normal equations sum ``I_x^2`` times the local shift), so that is
+    where the vector is measured. A Shi–Tomasi feature is a corner and rarely the centre of that
+    weight: at the bed surface a window over flat water above and textured grains below measures
+    the grains, up to half a window deeper than the feature (on the sheared texture of
+    ``benchmarks/bench_velocity_texture.py``: 20 % too slow at the feature's row, 1–2 % at the
+    centroid's). OpenCV does not return the weights, hence this. Only the row is computed: the
+    profile is a row average, and the column would cost as much again.
+
+    Parameters
+    ----------
+    frame : (H, W) uint8 ndarray
+        The frame the points were detected on.
+    points : (N, 2) ndarray
+        Feature positions (x, y) [px].
+    win_size_px : int
+        Lucas–Kanade window [px] (as passed to ``cv2.calcOpticalFlowPyrLK``).
+
+    Returns
+    -------
+    (N,) float32 ndarray
+        Window centroid rows [px]; the point's own row where the window has no gradient.
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if len(pts) == 0:
+        return np.empty(0, np.float32)
+    half = int(win_size_px) // 2
+    h, w = frame.shape
+    xi = np.rint(pts[:, 0]).astype(np.intp)
+    yi = np.rint(pts[:, 1]).astype(np.intp)
+    # only the rows the windows cover (features sit in the bed, not in the water above)
+    r0 = int(max(0, yi.min() - half - 1))
+    r1 = int(min(h, yi.max() + half + 2))
+    # Scharr, as LK differentiates with it (one row of margin for the derivative)
+    m0_, m1_ = min(r0, 1), min(h - r1, 1)
+    band = frame[r0 - m0_ : r1 + m1_]
+    gx = cv2.Scharr(band, cv2.CV_16S, 1, 0)[m0_ : m0_ + r1 - r0]
+    e = cv2.multiply(gx, gx, dtype=cv2.CV_32F)
+    # zeroth and first row moments by integral images: four look-ups per point and moment
+    s0 = cv2.integral(e, sdepth=cv2.CV_64F).ravel()
+    np.multiply(e, np.arange(r0, r1, dtype=np.float32)[:, None], out=e)
+    s1 = cv2.integral(e, sdepth=cv2.CV_64F).ravel()
+    xa, xb = np.clip(xi - half, 0, w), np.clip(xi + half + 1, 0, w)
+    ya, yb = np.clip(yi - half - r0, 0, r1 - r0), np.clip(yi + half + 1 - r0, 0, r1 - r0)
+    stride = w + 1
+    corners = (yb * stride + xb, ya * stride + xb, yb * stride + xa, ya * stride + xa)
+
+    def box(s: np.ndarray) -> np.ndarray:
+        a, b, c, d = (s.take(k) for k in corners)
+        return a - b - c + d
+
+    m0 = box(s0)
+    ok = m0 > 0
+    rows = pts[:, 1].copy()
+    rows[ok] = box(s1)[ok] / m0[ok]
+    return rows.astype(np.float32)
+
+
+def vector_positions(
+    frame: np.ndarray, points: np.ndarray, params: FlowParams
+) -> np.ndarray | None:
+    """Positions (x, y) [px] to report the vectors of ``points`` at, per ``params.vector_position``:
+    the feature's column and its window's centroid row (:func:`window_centroid_rows`), or None
+    (the points themselves)."""
+    if params.vector_position == "feature":
+        return None
+    if params.vector_position == "window-centroid":
+        at = np.array(points, dtype=np.float32).reshape(-1, 2)
+        at[:, 1] = window_centroid_rows(frame, at, win_size_px=params.win_size_px)
+        return at
+    raise ValueError(
+        f"vector_position = {params.vector_position!r}; expected 'window-centroid' or 'feature'"
+    )
+
+
 def track_features(
     frame0: np.ndarray,
     frame1: np.ndarray,
@@ -158,6 +252,7 @@ def track_features(
     pyramid_levels: int = 3,
     fb_max_px: float = 0.3,
     max_displacement_px: float | None = None,
+    report_xy: np.ndarray | None = None,
 ) -> pd.DataFrame:
     """Track ``points0`` from ``frame0`` to ``frame1`` with pyramidal Lucas–Kanade.
 
@@ -178,12 +273,15 @@ def track_features(
         Start positions (x, y) [px] on ``frame0``.
     win_size_px, pyramid_levels, fb_max_px, max_displacement_px
         See :class:`FlowParams` (``max_displacement_px`` here is for this pair, gap included).
+    report_xy : (N, 2) ndarray, optional
+        Positions to give the vectors, aligned with ``points0`` (default: ``points0``), e.g. their
+        :func:`vector_positions`.
 
     Returns
     -------
     DataFrame
-        Columns ``x_px, y_px`` (start on ``frame0``), ``dx_px, dy_px`` (displacement to ``frame1``),
-        ``fb_error_px``; one row per accepted vector.
+        Columns ``x_px, y_px`` (start on ``frame0``, or ``report_xy``), ``dx_px, dy_px``
+        (displacement to ``frame1``), ``fb_error_px``; one row per accepted vector.
     """
     arr = lk_vectors(
         frame0,
@@ -193,6 +291,7 @@ def track_features(
         pyramid_levels=pyramid_levels,
         fb_max_px=fb_max_px,
         max_displacement_px=max_displacement_px,
+        report_xy=report_xy,
     )
     return _frame(arr)
 
@@ -210,15 +309,19 @@ def lk_vectors(
     pyramid_levels: int = 3,
     fb_max_px: float = 0.3,
     max_displacement_px: float | None = None,
+    report_xy: np.ndarray | None = None,
 ) -> np.ndarray:
     """:func:`track_features` as an (N, 5) float array in :data:`VECTOR_COLUMNS` order.
 
     The array form is what the streaming loop uses: a DataFrame per frame pair would cost as much
-    as the filters themselves.
+    as the filters themselves. ``report_xy`` ((N, 2), aligned with ``points0``): the positions to
+    give the vectors instead of the points tracked (:func:`vector_positions`).
     """
     p0 = np.ascontiguousarray(points0, dtype=np.float32).reshape(-1, 1, 2)
     if len(p0) == 0:
         return np.empty((0, 5))
+    if report_xy is not None and len(report_xy) != len(p0):
+        raise ValueError(f"report_xy has {len(report_xy)} rows for {len(p0)} points")
     win = (int(win_size_px), int(win_size_px))
     p1, st, _ = cv2.calcOpticalFlowPyrLK(
         frame0, frame1, p0, None, winSize=win, maxLevel=int(pyramid_levels), criteria=_LK_CRITERIA
@@ -227,6 +330,7 @@ def lk_vectors(
     p0, p1 = p0[ok], p1[ok]
     if len(p0) == 0:
         return np.empty((0, 5))
+    at = None if report_xy is None else np.asarray(report_xy, dtype=np.float32).reshape(-1, 2)[ok]
     pb, stb, _ = cv2.calcOpticalFlowPyrLK(
         frame1,
         frame0,
@@ -236,7 +340,7 @@ def lk_vectors(
         # Started at the expected answer, a consistent vector needs no pyramid: level 0 alone
         # halves the cost of the check and rejects the same vectors (measured on synthetic beds).
         maxLevel=0,
-        criteria=_LK_CRITERIA,
+        criteria=_LK_BACK_CRITERIA,
         flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
     )
     p0, p1, pb = p0.reshape(-1, 2), p1.reshape(-1, 2), pb.reshape(-1, 2)
@@ -247,7 +351,8 @@ def lk_vectors(
     keep &= (p1[:, 0] >= 0) & (p1[:, 0] <= w - 1) & (p1[:, 1] >= 0) & (p1[:, 1] <= h - 1)
     if max_displacement_px is not None:
         keep &= np.hypot(*d.T) <= max_displacement_px
-    return np.column_stack([p0[keep], d[keep], fb[keep]]).astype(float)
+    at = p0 if at is None else at
+    return np.column_stack([at[keep], d[keep], fb[keep]]).astype(float)
 
 
 def track_pair(
@@ -312,6 +417,7 @@ def track_pair(
         pyramid_levels=params.pyramid_levels,
         fb_max_px=params.fb_max_px,
         max_displacement_px=vmax,
+        report_xy=vector_positions(f0, pts, params),
     )
     return filter_vectors(df, params) if filters else df
 
@@ -434,10 +540,11 @@ def filter_array(arr: np.ndarray, params: FlowParams | None = None) -> np.ndarra
     if len(arr) == 0:
         return arr
     v = arr[:, 2:4]
-    cnt, s1x, s1y, s2x, s2y = _cell_sums(arr[:, :2], np.column_stack([v, v**2]), r)
+    # the variance is summed over both components: one sum of |v|^2 suffices
+    cnt, s1x, s1y, s2 = _cell_sums(arr[:, :2], np.column_stack([v, (v**2).sum(axis=1)]), r)
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = np.column_stack([s1x, s1y]) / cnt[:, None]
-        var = np.clip(np.column_stack([s2x, s2y]) / cnt[:, None] - mean**2, 0.0, None).sum(axis=1)
+        var = np.clip(s2 / cnt - (mean**2).sum(axis=1), 0.0, None)
     dev = np.hypot(*(v - mean).T)
     keep = (cnt == 0) | (dev <= params.deviation_tolerance * np.sqrt(var) + params.fb_max_px)
     return arr[keep]

@@ -31,7 +31,14 @@ from flume import rheology
 from flume.calibration import Calibration
 from flume.config import Experiment, VelocitySettings
 from flume.interpolate import GridBinner, RowHistogram
-from flume.opticalflow import FlowParams, detect_features, filter_array, lk_vectors, to_grey_u8
+from flume.opticalflow import (
+    FlowParams,
+    detect_features,
+    filter_array,
+    lk_vectors,
+    to_grey_u8,
+    vector_positions,
+)
 
 __all__ = [
     "PROFILE_COLUMNS",
@@ -108,6 +115,7 @@ def flow_params(exp: Experiment, settings: VelocitySettings | None = None) -> Fl
         isolated_radius_px=s.isolated_radius_px or d_s_px,
         isolated_min_neighbours=s.isolated_min_neighbours,
         deviation_tolerance=s.deviation_tolerance,
+        vector_position=s.vector_position,
     )
 
 
@@ -119,9 +127,10 @@ def kernel_sigma_px(exp: Experiment, settings: VelocitySettings | None = None) -
     return max(exp.d_s_px / 8.0, 0.5 * s.grid_step_px)
 
 
-def default_gaps(n_frames: int, max_gap: int | None = None) -> list[int]:
-    """Gaps 1, 2, 4, ... up to ``max_gap`` (default: a quarter of the recording, so that even the
-    largest gap has four independent pairs).
+def default_gaps(n_frames: int, max_gap: int | None = None, min_pairs: int = 4) -> list[int]:
+    """Gaps 1, 2, 4, ... up to ``max_gap`` and so that even the largest gap has ``min_pairs``
+    independent pairs (:func:`plan_pairs`; pass the merge's ``min_pairs``, or the largest gaps are
+    computed for nothing).
 
     Raises
     ------
@@ -130,9 +139,10 @@ def default_gaps(n_frames: int, max_gap: int | None = None) -> list[int]:
     """
     if n_frames < 2:
         raise ValueError(f"recording has {n_frames} frame(s); the optical flow needs at least 2")
-    top = max(1, (n_frames - 1) // 4) if max_gap is None else min(int(max_gap), n_frames - 1)
+    top = n_frames - 1 if max_gap is None else min(int(max_gap), n_frames - 1)
     gaps = [1]
-    while gaps[-1] * 2 <= top:
+    # gap g has len(range(0, n - g, g)) non-overlapping pairs
+    while gaps[-1] * 2 <= top and len(range(0, n_frames - 2 * gaps[-1], 2 * gaps[-1])) >= min_pairs:
         gaps.append(gaps[-1] * 2)
     return gaps
 
@@ -314,7 +324,7 @@ def accumulate_vectors(
             if acc_img is not None:
                 acc_img += img
                 n_img += 1
-            pts = None
+            pts = at = None
             if i in starts:
                 pts = detect_features(
                     img,
@@ -325,10 +335,11 @@ def accumulate_vectors(
                     mask=mask,
                 )
                 n_feat.append(len(pts))
-            cache[i] = (img, pts)
+                at = vector_positions(img, pts, params)
+            cache[i] = (img, pts, at)
             for a in by_second.get(i, ()):
                 g = i - a
-                img0, pts0 = cache[a]
+                img0, pts0, at0 = cache[a]
                 if pts0 is None or len(pts0) < 3:
                     skipped.append((a, i))
                     log.warning(
@@ -350,6 +361,7 @@ def accumulate_vectors(
                     pyramid_levels=params.pyramid_levels,
                     fb_max_px=params.fb_max_px,
                     max_displacement_px=vmax,
+                    report_xy=at0,
                 )
                 arr = filter_array(arr, params)
                 n_pairs[g] += 1
@@ -361,7 +373,9 @@ def accumulate_vectors(
                 arr[:, 1] += y0
                 binners[g].add(arr[:, 0], arr[:, 1], arr[:, 2:4] / g)
                 row_hists[g].add(arr[:, 1], arr[:, 2])
-                fb_hist[g] += np.histogram(arr[:, 4], bins=fb_edges)[0]
+                # uniform bins by index (np.histogram searches the edges: 10x the cost)
+                k = np.minimum((arr[:, 4] * (200 / params.fb_max_px)).astype(np.intp), 199)
+                fb_hist[g] += np.bincount(k, minlength=200)
                 if keep_vectors:
                     kept.append(np.column_stack([np.full(len(arr), a), np.full(len(arr), g), arr]))
             for j in [j for j in cache if last_use[j] <= i]:
@@ -950,7 +964,7 @@ def measure_profile(
     ProfileMeasurement
     """
     s = settings or exp.processing.velocity
-    gap_list = s.gaps or default_gaps(len(recording), s.max_gap)
+    gap_list = s.gaps or default_gaps(len(recording), s.max_gap, min_pairs=s.min_pairs_gap)
     acc = accumulate_vectors(
         recording,
         flow_params(exp, s),

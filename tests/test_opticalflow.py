@@ -15,6 +15,7 @@ from flume.opticalflow import (
     filter_vectors,
     track_features,
     track_pair,
+    window_centroid_rows,
 )
 
 
@@ -51,6 +52,55 @@ def test_features_come_from_the_first_frame(rng):
     df = track_pair(f0, f1, FlowParams(max_displacement_px=20), filters=False)
     starts = {(round(x), round(y)) for x, y in corners}
     assert {(round(x), round(y)) for x, y in df[["x_px", "y_px"]].to_numpy()} <= starts
+    # at the window centroid a vector keeps its feature's column and moves to the centroid row
+    params = FlowParams(max_displacement_px=20, vector_position="window-centroid")
+    dc = track_pair(f0, f1, params, filters=False)
+    assert {round(x) for x in dc.x_px} <= {round(x) for x, _ in corners}
+    assert len(dc) == len(df)
+    assert np.abs(dc.y_px.to_numpy() - df.y_px.to_numpy()).max() <= 8.0
+
+
+def test_window_centroid_rows(rng):
+    tex = _texture(rng).astype(np.uint8)
+    tex[:60] = 200  # flat above row 60: only the textured half of a window there has gradient
+    xs = np.arange(20.0, 221.0, 4.0)
+    at = lambda row: np.column_stack([xs, np.full_like(xs, row)])  # noqa: E731
+    # a window centred on the texture's top row weighs rows 60-68: centroid near 64
+    assert 63.0 < np.median(window_centroid_rows(tex, at(60.0), win_size_px=16)) < 65.5
+    # inside the texture the weight is even on average
+    assert abs(np.median(window_centroid_rows(tex, at(100.0), win_size_px=16)) - 100) < 0.7
+    # no gradient at all in the window: the point's own row
+    np.testing.assert_array_equal(window_centroid_rows(tex, at(30.0), win_size_px=16), 30.0)
+    assert window_centroid_rows(tex, np.empty((0, 2))).shape == (0,)
+
+
+def test_window_centroid_places_the_sheared_surface_right(rng):
+    # a texture below row 60 sheared by u = u_b exp(-(y - 60) / lam), flat "water" above: a
+    # vector placed at its feature reports the mean of the rows below it, too slow for its row
+    u_b, lam, top = 2.0, 10.0, 60
+    tex = cv2.GaussianBlur(rng.normal(size=(200, 600)).astype(np.float32), (0, 0), 1.5)
+    tex = np.clip(128 + 40 * tex / tex.std(), 0, 255).astype(np.float32)
+    y = np.arange(200, dtype=np.float32)
+    u = np.where(y >= top, u_b * np.exp(-(y - top) / lam), 0.0).astype(np.float32)
+
+    def frame(t):
+        map_x = np.arange(600, dtype=np.float32)[None, :] - u[:, None] * t
+        map_y = np.repeat(y[:, None], 600, axis=1)
+        img = cv2.remap(tex, map_x, map_y, cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
+        img[:top] = 215.0
+        return np.clip(img, 0, 255).astype(np.uint8)
+
+    f0, f1 = frame(0), frame(1)
+    errors = {}
+    for position in ("window-centroid", "feature"):
+        params = FlowParams(max_displacement_px=10, vector_position=position)
+        df = track_pair(f0, f1, params, filters=False)
+        df = df[(df.x_px > 20) & (df.x_px < 580)]
+        rows = df[(df.y_px >= top) & (df.y_px < top + 4)]
+        truth = u_b * np.exp(-(rows.y_px - top) / lam)
+        errors[position] = abs(float(np.median(rows.dx_px / truth)) - 1)
+    assert errors["window-centroid"] < 0.08  # 0.05 measured; 0.20 at the feature
+    assert errors["window-centroid"] < errors["feature"]
 
 
 def test_physical_limit_rejects_large_vectors(rng):
