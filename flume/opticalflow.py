@@ -85,7 +85,7 @@ class FlowParams:
         gradient-weighted centroid of its LK window (:func:`window_centroid_rows`). The centroid
         removes the bias of windows straddling the bed surface (20 % to 2 % on a sheared texture),
         but on the 20 real frames it agreed less well with particle tracking (flow / PTV median
-        0.82 against 0.87), so it is not the default until checked on longer real recordings.
+        0.82 against 0.87, in both halves of the recording), so it is not the default.
     """
 
     max_corners: int = 20000
