@@ -165,11 +165,20 @@ class _WindowTracker:
             px, py = x1 + (x1 - x0) * gap, y1 + (y1 - y0) * gap
         else:
             px, py = x1, y1
-        H, W = frame.shape
+        fallback = None
         if gap == 1:
-            res = self._fast_refine(frame, px, py)
+            res, fallback = self._fast_refine(frame, px, py)
             if res is not None:
                 return res
+        res = self._window_peak_refine(frame, px, py, gap)
+        # a bead covered by front beads can defeat the window's distance-transform peak (bright
+        # holes in its dark mask) while the ray fit at the prediction still finds its visible arc:
+        # that fit is kept, flagged unreliable, rather than a gap
+        return res if res is not None else fallback
+
+    def _window_peak_refine(self, frame: np.ndarray, px: float, py: float, gap: int) -> dict | None:
+        """Threshold the window around (px, py), take the distance-transform peak, refine it."""
+        H, W = frame.shape
         half = self.window_half + gap * self.step_px
         xa, xb = max(0, int(px - half)), min(W, int(px + half) + 1)
         ya, yb = max(0, int(py - half)), min(H, int(py + half) + 1)
@@ -213,8 +222,12 @@ class _WindowTracker:
             res["reliable"] = False
         return res
 
-    def _fast_refine(self, frame: np.ndarray, px: float, py: float) -> dict | None:
-        """Ray fit started at the prediction itself, or None when its quality check fails.
+    def _fast_refine(
+        self, frame: np.ndarray, px: float, py: float
+    ) -> tuple[dict | None, dict | None]:
+        """Ray fit started at the prediction itself: (result, None) when it passes the quality
+        check, else (None, fallback), the fallback being the same fit flagged unreliable when it
+        is at least an opaque disc near the prediction (None otherwise).
 
         While the bead is followed frame by frame the constant-velocity prediction lies within a
         fraction of a pixel of the centre, so the thresholding, distance transform and integer
@@ -222,16 +235,16 @@ class _WindowTracker:
         circle fit is started at the prediction and a second sampling pass is made only if the
         first moved the centre by more than ``converge_px``. The result is the one of the full
         path (same edge points and fit), so it is kept only when it is unambiguous: a reliable
-        fit of the nominal size, all of the disc visible, edges seen all round, a centre close
+        fit of the nominal size, most of the disc visible, edges seen all round, a centre close
         to the prediction. Anything else (partly hidden, touching beads, a jump) goes through the
-        window search.
+        window search, with this fit as the fallback.
         """
         H, W = frame.shape
         m = self.crop_half
         xi, yi = round(px), round(py)
         sa, ra = xi - m, yi - m
         if sa < 0 or ra < 0 or xi + m + 1 > W or yi + m + 1 > H:
-            return None
+            return None, None
         sub = frame[ra : yi + m + 1, sa : xi + m + 1].astype(np.float32)
         res = refine_bead(
             sub,
@@ -244,22 +257,22 @@ class _WindowTracker:
             min_visible_fraction=self.min_vis,
             converge_px=self.converge_px,
         )
-        if (
-            res is None
-            or not res["reliable"]
-            or res["n_edge"] < self.fast_min_edges
-            or res["spread"] > self.fast_max_spread
-            or res["visible_fraction"] < self.fast_min_visible
-            or res["interior_transmission"] > self.max_transmission
-        ):
-            return None
+        if res is None or res["interior_transmission"] > self.max_transmission:
+            return None, None
         res["x_px"] += sa
         res["y_px"] += ra
         if math.hypot(res["x_px"] - px, res["y_px"] - py) > self.fast_max_shift_r * self.R0:
-            return None
+            return None, None
         # the distance-map peak is not computed here; a fully seen free disc scores ~1
         res["score"] = res["visible_fraction"]
-        return res
+        if (
+            not res["reliable"]
+            or res["n_edge"] < self.fast_min_edges
+            or res["spread"] > self.fast_max_spread
+            or res["visible_fraction"] < self.fast_min_visible
+        ):
+            return None, {**res, "reliable": False}
+        return res, None
 
     def accept(self, res: dict | None, t: int, W: int, H: int) -> dict | None:
         if res is None:

@@ -99,9 +99,9 @@ def _count_fast(monkeypatch):
     orig = flume.track._WindowTracker._fast_refine
 
     def spy(self, *a):
-        res = orig(self, *a)
+        res, fallback = orig(self, *a)
         hits["n"] += res is not None
-        return res
+        return res, fallback
 
     monkeypatch.setattr(flume.track._WindowTracker, "_fast_refine", spy)
     return hits
@@ -115,7 +115,7 @@ def test_fast_path_matches_window_search(monkeypatch):
     hits = _count_fast(monkeypatch)
     fast = track_intruder(rec, diameter_px=d, progress=False)
     assert hits["n"] >= 0.6 * len(truth)  # the fast path is really taken
-    monkeypatch.setattr(flume.track._WindowTracker, "_fast_refine", lambda self, *a: None)
+    monkeypatch.setattr(flume.track._WindowTracker, "_fast_refine", lambda self, *a: (None, None))
     full = track_intruder(rec, diameter_px=d, progress=False)
     assert list(fast["frame"]) == list(full["frame"]) == list(truth["frame"])
     both = fast.merge(full, on="frame", suffixes=("", "_full"))
@@ -127,8 +127,9 @@ def test_fast_path_matches_window_search(monkeypatch):
 
 
 def test_partly_hidden_intruder_is_within_1px_or_flagged(monkeypatch):
-    # the fast path refines a partly covered intruder only when most of it is seen (0.6 of the
-    # disc, _WindowTracker.fast_min_visible); seen less, the window search takes over
+    # the fast path accepts a partly covered intruder only when most of it is seen (0.6 of the
+    # disc, _WindowTracker.fast_min_visible); seen less, the window search takes over, with the
+    # fast fit, flagged unreliable, as its fallback
     import flume.track
     from flume.track import track_intruder
 
@@ -137,10 +138,11 @@ def test_partly_hidden_intruder_is_within_1px_or_flagged(monkeypatch):
     orig = flume.track._WindowTracker._fast_refine
 
     def spy(self, frame, px, py):
-        res = orig(self, frame, px, py)
+        res, fallback = orig(self, frame, px, py)
         if res is not None:
             accepted.append(res["visible_fraction"])
-        return res
+        assert fallback is None or not fallback["reliable"]
+        return res, fallback
 
     monkeypatch.setattr(flume.track._WindowTracker, "_fast_refine", spy)
     det = track_intruder(rec, diameter_px=d, progress=False)
@@ -149,6 +151,22 @@ def test_partly_hidden_intruder_is_within_1px_or_flagged(monkeypatch):
     assert len(m) >= 0.5 * len(truth)
     err = np.hypot(m["x_px"] - m["x_px_t"], m["y_px"] - m["y_px_t"])
     assert ((err <= 1.0) | ~m["reliable"]).all()
+
+
+def test_mostly_covered_intruder_is_kept_flagged_not_lost():
+    # occluded seed 6: from frame 45 on, front beads leave 55-66 % of the intruder visible and
+    # break the window search's dark mask; the ray fit at the prediction still finds the visible
+    # arc, and is kept, flagged unreliable (it was a 65-frame gap)
+    from flume.track import track_intruder
+
+    rec, truth, d = _rendered("occluded", 60, 6)
+    det = track_intruder(rec, diameter_px=d, progress=False)
+    m = truth.merge(det, on="frame", suffixes=("_t", ""))
+    assert len(m) >= 58
+    err = np.hypot(m["x_px"] - m["x_px_t"], m["y_px"] - m["y_px_t"])
+    assert ((err <= 1.0) | ~m["reliable"]).all()
+    late = m[m["frame"] >= 45]
+    assert len(late) >= 14 and not late["reliable"].any()
 
 
 def test_opencv_thread_count_restored():
