@@ -3,6 +3,7 @@ synthetic recording.
 
     python benchmarks/bench_velocity.py                 # speed, 40 pairs of 1024x500 frames
     python benchmarks/bench_velocity.py --long 2048     # + multi-gap vs single gap figure
+    python benchmarks/bench_velocity.py --long 2048 --jitter-px 0.05  # with camera vibration
 
 Speed: the bare loop is Shi-Tomasi + one forward pyramidal LK on the same pairs, nothing else; the
 full method adds the backward check, the filters and the grid accumulation. Both run in this
@@ -56,7 +57,36 @@ def speed(n_pairs: int, repeats: int = 5) -> None:
     print(f"cost ratio full/bare = {f / b:.2f} (target <= 1.5)")
 
 
-def long_run(n_frames: int, out: str) -> None:
+def jittered(frame_of, jitter_px: float, seed: int = 0):
+    """Frames shifted rigidly by an independent random sub-pixel offset each (std ``jitter_px``
+    per axis): camera or flume vibration, the absolute floor of real sub-pixel velocimetry that
+    averaging many vectors of one frame pair cannot remove."""
+    if jitter_px <= 0:
+        return frame_of
+
+    def frame(i: int) -> np.ndarray:
+        img = frame_of(i)
+        jx, jy = np.random.default_rng([seed, i]).normal(0.0, jitter_px, 2)
+        m = np.float32([[1, 0, jx], [0, 1, jy]])
+        size = img.shape[::-1]
+        return cv2.warpAffine(img, m, size, flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE)
+
+    return frame
+
+
+def followed_to(prof, truth, min_depth_mm: float, tol: float = 0.2):
+    """Deepest row [mm] and its velocity [m/s] down to which every finite row deeper than
+    ``min_depth_mm`` is within ``tol`` of the truth (None if the first one is not)."""
+    ok = prof[np.isfinite(prof.u_m_s) & (prof.depth_mm >= min_depth_mm)].sort_values("depth_mm")
+    bad = ((ok.u_m_s / truth(ok.depth_mm) - 1).abs() > tol).to_numpy()
+    n = int(np.argmax(bad)) if bad.any() else len(ok)
+    if n == 0:
+        return None
+    last = ok.iloc[n - 1]
+    return float(last.depth_mm), float(last.u_m_s)
+
+
+def long_run(n_frames: int, out: str, jitter_px: float = 0.0) -> None:
     from flume.plots._style import new_figure, save_figure
     from flume.profile import fit_exponential
 
@@ -67,7 +97,7 @@ def long_run(n_frames: int, out: str) -> None:
     fp = FlowParams(isolated_radius_px=p.d_s_px, max_displacement_px=p.d_s_px)
     t0 = time.perf_counter()
     acc = accumulate_vectors(
-        ArrayRecording(scene.frame, n_frames),
+        ArrayRecording(jittered(scene.frame, jitter_px), n_frames),
         fp,
         gaps=default_gaps(n_frames, min_pairs=8),
         progress=True,
@@ -89,17 +119,18 @@ def long_run(n_frames: int, out: str) -> None:
     single = merge_gaps(pg[pg.gap_frames == 1], support_px=16 + p.d_s_px)
     single["depth_mm"] = cal.h_b_mm - single["z_mm"]
     raw1 = pg[pg.gap_frames == 1]
-    for name, prof in (("single gap (trusted rows)", single), ("multi-gap", multi)):
-        ok = prof[np.isfinite(prof.u_m_s) & (prof.depth_mm > 0)]
-        rel = (ok.u_m_s / p.velocity_m_s(ok.depth_mm) - 1).abs()
-        good = ok[rel < 0.2]
-        print(
-            f"{name:26s}: within 20 % down to u = {good.u_m_s.min():.2e} m/s "
-            f"(depth {good.depth_mm.max() / p.d_s_mm:.1f} d_s)"
-        )
-    rel1 = (raw1.u_m_s / p.velocity_m_s(raw1.depth_mm) - 1).abs()
-    fail = raw1[(raw1.depth_mm > 0) & (rel1 > 0.2)].depth_mm.min()
-    print(f"raw gap-1 profile first exceeds 20 % error at depth {fail / p.d_s_mm:.1f} d_s")
+    # from half a grain down (the fit range; the surface band is bench_velocity_accuracy's)
+    print(f"every row from 0.5 d_s down within 20 % of the law (jitter {jitter_px} px/frame):")
+    for name, prof in (
+        ("raw gap 1 (every row)", raw1),
+        ("single gap (trusted rows)", single),
+        ("multi-gap", multi),
+    ):
+        reach = followed_to(prof, p.velocity_m_s, 0.5 * p.d_s_mm)
+        if reach is None:
+            print(f"  {name:26s}: not even at 0.5 d_s")
+        else:
+            print(f"  {name:26s}: to {reach[0] / p.d_s_mm:.1f} d_s, u = {reach[1]:.2e} m/s")
     fit = fit_exponential(multi, depth_range_mm=(0.5 * p.d_s_mm, np.inf), min_vectors_row=20)
     print(f"multi-gap lambda = {fit.lambda_mm:.3f} mm (truth {p.lambda_mm:.3f})")
     fig, ax = new_figure(figsize=(4.5, 5.0))
@@ -120,10 +151,16 @@ def main() -> None:
     ap.add_argument("--pairs", type=int, default=40)
     ap.add_argument("--long", type=int, default=0, metavar="N_FRAMES")
     ap.add_argument("--out", default="bench_velocity_multigap")
+    ap.add_argument(
+        "--jitter-px",
+        type=float,
+        default=0.0,
+        help="random rigid shift of each frame of the long run, std per axis [px]",
+    )
     args = ap.parse_args()
     speed(args.pairs)
     if args.long:
-        long_run(args.long, args.out)
+        long_run(args.long, args.out, args.jitter_px)
 
 
 if __name__ == "__main__":
