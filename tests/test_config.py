@@ -25,6 +25,15 @@ def test_good_file_loads_with_defaults_and_si(write_experiment):
 def test_processing_table_overrides(write_experiment):
     exp = load_experiment(write_experiment(extra="[processing.lines]\nn_frames = 50\n"))
     assert exp.processing.lines.n_frames == 50
+    assert exp.processing.velocity.vector_position == "feature"
+    extra = '[processing.velocity]\nvector_position = "window-centroid"\n'
+    assert load_experiment(write_experiment(extra=extra)).processing.velocity.vector_position == (
+        "window-centroid"
+    )
+    with pytest.raises(ConfigError, match=r"vector_position = 'centre'; expected one of"):
+        load_experiment(
+            write_experiment(extra='[processing.velocity]\nvector_position = "centre"\n')
+        )
 
 
 @pytest.mark.parametrize(
