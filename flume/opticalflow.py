@@ -202,9 +202,9 @@ def window_centroid_rows(
     r0 = int(max(0, yi.min() - half - 1))
     r1 = int(min(h, yi.max() + half + 2))
     # Scharr, as LK differentiates with it (one row of margin for the derivative)
-    m0_, m1_ = min(r0, 1), min(h - r1, 1)
-    band = frame[r0 - m0_ : r1 + m1_]
-    gx = cv2.Scharr(band, cv2.CV_16S, 1, 0)[m0_ : m0_ + r1 - r0]
+    pad_top, pad_bottom = min(r0, 1), min(h - r1, 1)
+    band = frame[r0 - pad_top : r1 + pad_bottom]
+    gx = cv2.Scharr(band, cv2.CV_16S, 1, 0)[pad_top : pad_top + r1 - r0]
     e = cv2.multiply(gx, gx, dtype=cv2.CV_32F)
     # zeroth and first row moments by integral images: four look-ups per point and moment
     s0 = cv2.integral(e, sdepth=cv2.CV_64F).ravel()
