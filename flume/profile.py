@@ -141,8 +141,8 @@ def default_gaps(n_frames: int, max_gap: int | None = None, min_pairs: int = 4) 
         raise ValueError(f"recording has {n_frames} frame(s); the optical flow needs at least 2")
     top = n_frames - 1 if max_gap is None else min(int(max_gap), n_frames - 1)
     gaps = [1]
-    # gap g has len(range(0, n - g, g)) non-overlapping pairs
-    while gaps[-1] * 2 <= top and len(range(0, n_frames - 2 * gaps[-1], 2 * gaps[-1])) >= min_pairs:
+    # gap g has (n - 1) // g non-overlapping pairs (0, g), (g, 2g), ...
+    while gaps[-1] * 2 <= top and (n_frames - 1) // (2 * gaps[-1]) >= min_pairs:
         gaps.append(gaps[-1] * 2)
     return gaps
 
