@@ -9,13 +9,20 @@ and fit of the streamwise drift.
 """
 
 from model.closures import CLOSURES, ModelParameters
-from model.equations import BedFields, ConstantFields, Prediction, integrate, predict
-from model.fit import FitResult, TrajectoryData, fit_trajectories, trajectory_data_from_run
-from model.inputs import (
+from model.intruder import (
+    BedFields,
+    ConstantFields,
     ExponentialProfile,
+    FitResult,
     MeasuredProfile,
+    Prediction,
+    TrajectoryData,
     fit_exponential,
+    fit_trajectories,
+    integrate,
     load_run,
+    predict,
+    trajectory_data_from_run,
 )
 
 __all__ = [

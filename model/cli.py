@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from model.closures import CLOSURES, ModelParameters
-from model.equations import METHODS, SOLVERS
+from model.intruder.equations import METHODS, SOLVERS
 
 __all__ = ["build_parser", "main"]
 
@@ -263,7 +263,7 @@ def _measured_slope(run_dir: Path, track: pd.DataFrame | None) -> float | None:
 
 
 def _load(run: str, args, need_intruder: bool):
-    from model.inputs import ExponentialProfile, load_run  # noqa: F401
+    from model.intruder.inputs import ExponentialProfile, load_run  # noqa: F401
 
     inputs = load_run(run, config=args.config, need_intruder=need_intruder)
     if args.profile == "fit":
@@ -272,10 +272,10 @@ def _load(run: str, args, need_intruder: bool):
 
 
 def _predict_command(args) -> int:
-    from model.equations import predict
-    from model.fit import predict_for, trajectory_data_from_run
-    from model.inputs import initial_position, load_run
-    from model.plots import plot_trajectory_zt, plot_trajectory_zx
+    from model.intruder.equations import predict
+    from model.intruder.fit import predict_for, trajectory_data_from_run
+    from model.intruder.inputs import initial_position, load_run
+    from model.intruder.plots import plot_trajectory_zt, plot_trajectory_zx
 
     out = _out_dir(args, args.run)
     outputs = [
@@ -373,8 +373,8 @@ def _predict_command(args) -> int:
 
 
 def _fit_command(args) -> int:
-    from model.fit import fit_trajectories, trajectory_data_from_run
-    from model.plots import plot_trajectory_zt, plot_trajectory_zx
+    from model.intruder.fit import fit_trajectories, trajectory_data_from_run
+    from model.intruder.plots import plot_trajectory_zt, plot_trajectory_zx
 
     out = _out_dir(args, args.runs[0])
     out.check_writable(["fit.json", "figures/fit_z_x.png", "figures/fit_z_t.png"], force=args.force)

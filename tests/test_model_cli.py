@@ -11,7 +11,7 @@ import pytest
 
 from model import ExponentialProfile, MeasuredProfile, ModelParameters, predict
 from model.cli import main
-from model.fit import TrajectoryData, fit_trajectories
+from model.intruder.fit import TrajectoryData, fit_trajectories
 
 GRAINS = {"d_s_m": 2e-3, "d_l_m": 5e-3, "rho_p": 2500.0, "rho_f": 1000.0, "phi_max": 0.61}
 Z_BED_MM = 30.0
@@ -192,8 +192,8 @@ def test_fit_recovers_beta_on_one_run(tmp_path, exp_path, capsys):
 
 
 def test_fit_beta_and_sr0_with_bootstrap_over_repetitions(tmp_path, exp_path):
-    from model.fit import trajectory_data_from_run
-    from model.inputs import load_run
+    from model.intruder.fit import trajectory_data_from_run
+    from model.intruder.inputs import load_run
 
     runs = [
         trajectory_data_from_run(

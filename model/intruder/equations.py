@@ -53,7 +53,7 @@ from model.closures import (
     lift_function,
     lift_function_scalar,
 )
-from model.inputs import ExponentialProfile, MeasuredProfile
+from model.intruder.inputs import ExponentialProfile, MeasuredProfile
 
 __all__ = [
     "BedFields",

@@ -35,8 +35,8 @@ import pandas as pd
 from scipy.optimize import least_squares
 
 from model.closures import ModelParameters
-from model.equations import Prediction, predict
-from model.inputs import ExponentialProfile, MeasuredProfile, RunInputs, initial_position
+from model.intruder.equations import Prediction, predict
+from model.intruder.inputs import ExponentialProfile, MeasuredProfile, RunInputs, initial_position
 
 __all__ = ["FitResult", "TrajectoryData", "fit_trajectories", "trajectory_data_from_run"]
 

@@ -1,0 +1,31 @@
+"""The intruder model (thesis II.1, IV.6-IV.11): equations of motion and solver, inputs from a
+run directory, fit of the streamwise drift beta, figures against the experiments.
+
+- :mod:`model.intruder.equations`: the dimensionless equations, the fields they see
+  (:class:`BedFields`) and the solver (:func:`integrate`, :func:`predict`);
+- :mod:`model.intruder.inputs`: bed velocity profiles and run-directory readers;
+- :mod:`model.intruder.fit`: least-squares fit of beta (and S_r0) on measured trajectories;
+- :mod:`model.intruder.plots`: z(x) and z(t) figures.
+
+The closures (F_l, c, St) it uses live in :mod:`model.closures`, shared with the continuum models.
+"""
+
+from model.intruder.equations import BedFields, ConstantFields, Prediction, integrate, predict
+from model.intruder.fit import FitResult, TrajectoryData, fit_trajectories, trajectory_data_from_run
+from model.intruder.inputs import ExponentialProfile, MeasuredProfile, fit_exponential, load_run
+
+__all__ = [
+    "BedFields",
+    "ConstantFields",
+    "ExponentialProfile",
+    "FitResult",
+    "MeasuredProfile",
+    "Prediction",
+    "TrajectoryData",
+    "fit_exponential",
+    "fit_trajectories",
+    "integrate",
+    "load_run",
+    "predict",
+    "trajectory_data_from_run",
+]
