@@ -37,7 +37,7 @@ def ensure_recording(
     # slow advection so that the intruder stays in the ROI for the whole recording (an hour-long
     # experiment sees it all the time): streamwise speed = 80 % of the ROI width over the recording
     p = preset(preset_name, n_frames=n_frames, seed=seed)
-    u = 0.8 * p.width_px * p.mm_per_px * 1e-3 / (n_frames / p.fps_hz)
+    u = 0.8 * p.width_px * p.mm_per_px * 1e-3 / (n_frames / p.fps)
     p = preset(preset_name, n_frames=n_frames, seed=seed, intruder_u_m_s=u, start_x_frac=0.1)
     out = cache_dir() / f"bench_track_{preset_name}_{n_frames}_s{seed}_slow"
     frames = out / "frames"

@@ -199,7 +199,7 @@ def run_synthetic(seeds, n_frames, max_speed=None) -> pd.DataFrame:
         tracks, search = track_all(
             frames,
             diameter_px=d,
-            fps=p.fps_hz,
+            fps=p.fps,
             mm_per_px=p.mm_per_px,
             d_s_mm=p.d_s_mm,
             max_row=p.bottom_row_px,

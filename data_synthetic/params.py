@@ -42,7 +42,7 @@ class SceneParams:
 
     # --- identity and experiment description (written to experiment.toml) ---
     name: str = _f("synthetic", "recording name (experiment.toml `name`)", "")
-    fps_hz: float = _f(260.0, "frame rate", "frames/s")
+    fps: float = _f(260.0, "frame rate (experiment.toml recording.fps)", "frames/s")
     mm_per_px: float = _f(0.1, "image scale", "mm/px")
     flow: str = _f("left-to-right", "streamwise direction in the image", "")
     flume_width_mm: float = _f(15.0, "flume width W (transverse, along the camera axis)", "mm")
@@ -123,8 +123,41 @@ class SceneParams:
     )
     noise_sigma_grey: float = _f(2.0, "Gaussian sensor noise (8-bit grey levels)", "grey")
     blur_sigma_px: float = _f(0.6, "Gaussian optical blur", "px")
-    bead_interior_transmission: float = _f(0.93, "transmission of a transparent bead's centre", "1")
+    bead_interior_transmission: float = _f(
+        0.93,
+        "transmission of a transparent bead's centre (solved from layer_transmission when that "
+        "is set)",
+        "1",
+    )
     bead_rim_transmission: float = _f(0.55, "transmission at the darkest point of the rim", "1")
+    bead_rim_width: float = _f(
+        0.15, "width of a bead's dark refracting rim (and of its inward fade)", "radius"
+    )
+    layer_transmission: float | None = _f(
+        0.89,
+        "mean transmission of one transverse layer of bed beads (at bed_area_fraction); the "
+        "bead interior is solved from it, and light crossing n layers multiplies n such "
+        "transmissions (None: use bead_interior_transmission as given)",
+        "1",
+    )
+    bed_mean_transmission: float | None = _f(
+        None,
+        "mean transmission of the whole bed across the flume width; overrides "
+        "layer_transmission with its n_layers-th root (None: layer_transmission^n_layers)",
+        "1",
+    )
+    intruder_contacts: bool = _f(
+        True,
+        "3D exclusion around the intruder: bed beads that would overlap it in 3D are pushed "
+        "radially to contact, so neighbours touch it in every layer",
+        "",
+    )
+    front_overlap: bool = _f(
+        True,
+        "beads between the front wall and the intruder's equator plane whose disc overlaps the "
+        "intruder's silhouette are drawn in front of it (False: behind it, hidden)",
+        "",
+    )
     front_direct_fraction: float = _f(
         0.6,
         "share of a front bead's light that comes straight from behind it (the rest is refracted "
@@ -135,7 +168,7 @@ class SceneParams:
 
     def __post_init__(self) -> None:
         checks = [
-            ("fps_hz", self.fps_hz > 0, "> 0"),
+            ("fps", self.fps > 0, "> 0"),
             ("mm_per_px", self.mm_per_px > 0, "> 0"),
             ("d_s_mm", self.d_s_mm > 0, "> 0"),
             ("d_l_mm", self.d_l_mm > 0, "> 0"),
@@ -156,6 +189,18 @@ class SceneParams:
             ("subpixel_phases", 1 <= self.subpixel_phases <= 128, "in [1, 128]"),
             ("n_waves", self.n_waves >= 0, ">= 0"),
             ("front_direct_fraction", 0 <= self.front_direct_fraction <= 1, "in [0, 1]"),
+            ("bead_rim_width", 0.02 <= self.bead_rim_width <= 0.5, "in [0.02, 0.5]"),
+            ("bead_rim_transmission", 0 <= self.bead_rim_transmission <= 1, "in [0, 1]"),
+            (
+                "layer_transmission",
+                self.layer_transmission is None or 0 < self.layer_transmission <= 1,
+                "None or in (0, 1]",
+            ),
+            (
+                "bed_mean_transmission",
+                self.bed_mean_transmission is None or 0 < self.bed_mean_transmission <= 1,
+                "None or in (0, 1]",
+            ),
         ]
         for name, ok, expected in checks:
             if not ok:
@@ -204,6 +249,13 @@ class SceneParams:
         if self.n_layers is not None:
             return int(self.n_layers)
         return max(1, round(self.flume_width_mm / self.d_s_mm))
+
+    @property
+    def layer_mean_transmission(self) -> float | None:
+        """Mean transmission of one bead layer [1] (None: from the bead profile as given)."""
+        if self.bed_mean_transmission is not None:
+            return float(self.bed_mean_transmission) ** (1.0 / self.layers)
+        return self.layer_transmission
 
     @property
     def lambda_mm(self) -> float:

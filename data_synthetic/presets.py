@@ -66,7 +66,7 @@ def _thesis(name, d_s, w_ratio, d_l, q_s, q_w) -> SceneParams:
     h_w = _h_w(name)
     return SceneParams(
         name=name,
-        fps_hz=130.0 if d_s >= 4 else 260.0,
+        fps=130.0 if d_s >= 4 else 260.0,
         mm_per_px=mpp,
         flume_width_mm=round(w_ratio * d_s, 6),
         slope=0.10,
@@ -99,7 +99,7 @@ def _presets() -> dict[str, SceneParams]:
     h_b, h_w = 40.0, 12.0
     out["bimodal2d"] = SceneParams(
         name="bimodal2d",
-        fps_hz=130.0,
+        fps=130.0,
         mm_per_px=mpp,
         flow="right-to-left",
         flume_width_mm=6.5,
@@ -132,7 +132,7 @@ def list_presets() -> dict[str, str]:
     for name, p in _presets().items():
         out[name] = (
             f"d_s={p.d_s_mm:g} mm, d_l={p.d_l_mm:g} mm, W/d_s={p.flume_width_mm / p.d_s_mm:g} "
-            f"({p.layers} layers), fps={p.fps_hz:g}, {p.mm_per_px:g} mm/px "
+            f"({p.layers} layers), fps={p.fps:g}, {p.mm_per_px:g} mm/px "
             f"(d_s={p.d_s_px:.0f} px), h_w={p.h_w_mm:g} mm, u_b={p.u_b_m_s:g} m/s, "
             f"bottom {'visible' if p.bottom_visible else 'below the frame'}, flow {p.flow}"
         )

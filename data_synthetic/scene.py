@@ -106,7 +106,7 @@ class Scene:
         self.bed_row = p.bed_row_px
         self.bottom_row = p.bottom_row_px
         self.origin_row = p.origin_row_px
-        self.px_per_frame_per_m_s = 1000.0 / (p.mm_per_px * p.fps_hz)
+        self.px_per_frame_per_m_s = 1000.0 / (p.mm_per_px * p.fps)
         d_opq = p.opaque_diameter_mm / p.mm_per_px if p.opaque_fraction > 0 else 0.0
         self.d_opq_px = d_opq
         spread = p.d_s_spread
@@ -310,7 +310,7 @@ class Scene:
     def _intruder_path(self, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Exact intruder centre ``(x_px, y_px, depth_mm)`` at ``frames`` (see module docstring)."""
         p = self.params
-        t = np.asarray(frames, float) / p.fps_hz
+        t = np.asarray(frames, float) / p.fps
         lam = p.lambda_mm
         d0 = p.start_depth_ds * p.d_s_mm
         if p.intruder_u_m_s is None:
@@ -360,7 +360,7 @@ class Scene:
         p = self.params
         cols = np.arange(self.W, dtype=float)
         s_mm = (cols if p.flow_sign > 0 else (self.W - 1 - cols)) * p.mm_per_px
-        t = i / p.fps_hz
+        t = i / p.fps
         eta = np.full(self.W, p.water_row_px, float)
         for a, lw, c, ph in zip(
             self.wave_amp_px, self.wave_len_mm, self.wave_speed_mm_s, self.wave_phase
@@ -534,7 +534,7 @@ class Scene:
             )
         else:
             vis = self._visible(x, y, d, None)
-        t = f / p.fps_hz
+        t = f / p.fps
         stage = np.where(t <= p.plateau_s, "plateau", np.where(depth > 1e-9, "rise", "surface"))
         return pd.DataFrame(
             {

@@ -53,7 +53,7 @@ def experiment_toml(p: SceneParams, source: str) -> str:
         "",
         "[recording]",
         f"source = {json.dumps(source)}",
-        f"fps = {f(p.fps_hz)}",
+        f"fps = {f(p.fps)}",
         f"mm_per_px = {f(p.mm_per_px)}",
         f"flow = {json.dumps(p.flow)}",
         f"roi = [0, 0, {int(p.width_px)}, {int(p.height_px)}]",
@@ -113,7 +113,7 @@ class _FrameSink:
             # FFV1 is lossless; MJPG is the fallback if this OpenCV build lacks it
             for code in ("FFV1", "MJPG"):
                 vw = cv2.VideoWriter(
-                    str(out / "frames.avi"), cv2.VideoWriter_fourcc(*code), p.fps_hz, size, False
+                    str(out / "frames.avi"), cv2.VideoWriter_fourcc(*code), p.fps, size, False
                 )
                 if vw.isOpened():
                     self.codec = code

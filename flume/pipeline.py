@@ -154,8 +154,8 @@ def demo(
     with open(toml, "a", encoding="utf-8") as fh:
         fh.write(
             "\n[processing.stats]\n"
-            f"position_step_s = {5.0 / params.fps_hz!r}\n"
-            f"initial_window_s = {10.0 / params.fps_hz!r}\n"
+            f"position_step_s = {5.0 / params.fps!r}\n"
+            f"initial_window_s = {10.0 / params.fps!r}\n"
             "approach_window_s = 1.0\n"
         )
     summary = process(toml, out / "run", force=True, progress=progress)

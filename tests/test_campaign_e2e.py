@@ -65,7 +65,7 @@ def render_campaign(root: Path) -> dict[str, dict]:
                 "plateau_s": plateau_s,
                 "depth_ds": depth_ds,
                 "t_end_frame": int(ti.loc[surface[0] - 1, "frame"]) if len(surface) else None,
-                "fps": p.fps_hz,
+                "fps": p.fps,
                 "r": p.d_l_mm / p.d_s_mm,
             }
     return truth

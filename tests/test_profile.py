@@ -181,7 +181,7 @@ def synthetic():
     lines = scene.truth_lines()
     cal = Calibration(
         p.mm_per_px,
-        p.fps_hz,
+        p.fps,
         p.flow_sign,
         p.width_px,
         origin_row_px=lines["bottom_row"] if p.bottom_visible else lines["bed_row"],

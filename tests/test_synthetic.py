@@ -88,7 +88,7 @@ def test_presets_cover_table_iv1():
         assert p.d_s_mm == d_s and p.d_l_mm == d_l
         assert p.flume_width_mm / p.d_s_mm == pytest.approx(w_ratio)
         assert p.sediment_discharge_kg_h == q_s and p.water_discharge_l_s == q_w
-        assert p.fps_hz == (130.0 if d_s >= 4 else 260.0)
+        assert p.fps == (130.0 if d_s >= 4 else 260.0)
         assert 16 <= p.d_s_px <= 40
         assert 0 < p.water_row_px < p.bed_row_px < p.height_px - p.d_l_px
         assert (p.bed_row_px - p.water_row_px) * p.mm_per_px == pytest.approx(p.h_w_mm)
@@ -159,7 +159,7 @@ def test_beads_advected_exactly_by_profile():
     scene = Scene(p)
     p0, pi = scene.positions(0), scene.positions(299)
     depth_mm = (p0.y_px - scene.bed_row) * p.mm_per_px
-    v = p.velocity_m_s(depth_mm) * 1000 / (p.mm_per_px * p.fps_hz)  # px/frame
+    v = p.velocity_m_s(depth_mm) * 1000 / (p.mm_per_px * p.fps)  # px/frame
     np.testing.assert_allclose(p0.u_px_frame, v, rtol=1e-12)
     dx = np.mod(pi.x_px - p0.x_px - v * 299 + scene.period / 2, scene.period) - scene.period / 2
     assert np.abs(dx).max() < 1e-6
@@ -300,7 +300,7 @@ def test_bimodal2d_every_opaque_bead():
     b = tb[tb.bead_id > 0]
     both = b[b.frame == 0].merge(b[b.frame == 10], on="bead_id", suffixes=("0", "1"))
     depth = (both.y_px0 - scene.bed_row) * p.mm_per_px
-    v = -p.velocity_m_s(depth) * 1000 / (p.mm_per_px * p.fps_hz)
+    v = -p.velocity_m_s(depth) * 1000 / (p.mm_per_px * p.fps)
     wrapped = np.abs(both.x_px1 - both.x_px0 - 10 * v) > 1
     assert wrapped.mean() < 0.1
     np.testing.assert_allclose((both.x_px1 - both.x_px0)[~wrapped], 10 * v[~wrapped], atol=1e-9)
@@ -334,7 +334,7 @@ def test_write_recording_formats(tmp_path, fmt):
     toml = write_recording(scene, tmp_path / "rec", fmt=fmt, progress=False)
     data = _load(toml)
     rec = data["recording"]
-    assert rec["fps"] == p.fps_hz and rec["mm_per_px"] == p.mm_per_px
+    assert rec["fps"] == p.fps and rec["mm_per_px"] == p.mm_per_px
     assert rec["flow"] == "right-to-left" and rec["roi"] == [0, 0, 240, 180]
     assert rec["bottom_row"] == pytest.approx(p.bottom_row_px)
     src = toml.parent / rec["source"]
