@@ -27,11 +27,19 @@ import os
 from pathlib import Path
 
 from .params import SceneParams
-from .presets import list_presets, preset
+from .presets import list_presets, preset, sweep_names
 from .scene import Scene
 from .writer import write_recording
 
-__all__ = ["Scene", "SceneParams", "cache_dir", "list_presets", "preset", "write_recording"]
+__all__ = [
+    "Scene",
+    "SceneParams",
+    "cache_dir",
+    "list_presets",
+    "preset",
+    "sweep_names",
+    "write_recording",
+]
 
 
 def cache_dir() -> Path:

@@ -129,9 +129,9 @@ class SceneParams:
         "is set)",
         "1",
     )
-    bead_rim_transmission: float = _f(0.55, "transmission at the darkest point of the rim", "1")
+    bead_rim_transmission: float = _f(0.4, "transmission at the darkest point of the rim", "1")
     bead_rim_width: float = _f(
-        0.15, "width of a bead's dark refracting rim (and of its inward fade)", "radius"
+        0.07, "width of a bead's dark refracting rim (and of its inward fade)", "radius"
     )
     layer_transmission: float | None = _f(
         0.89,
@@ -153,9 +153,10 @@ class SceneParams:
         "",
     )
     front_overlap: bool = _f(
-        True,
+        False,
         "beads between the front wall and the intruder's equator plane whose disc overlaps the "
-        "intruder's silhouette are drawn in front of it (False: behind it, hidden)",
+        "intruder's silhouette are drawn in front of it (False: behind it, hidden, so the "
+        "intruder is fully visible)",
         "",
     )
     front_direct_fraction: float = _f(
@@ -163,6 +164,13 @@ class SceneParams:
         "share of a front bead's light that comes straight from behind it (the rest is refracted "
         "backlight, which makes beads in front of an opaque object visible)",
         "1",
+    )
+    front_refracted_from: str = _f(
+        "backlight",
+        "where the refracted share of a front bead's light comes from: 'backlight' (the panel, "
+        "through the bed) or 'behind' (the local mean of what lies behind it over one d_s: a "
+        "weak lens, so a bead in front of the intruder in a grey bed stays dark)",
+        "",
     )
     subpixel_phases: int = _f(32, "sub-pixel phases of the precomputed bead sprites", "1/px")
 
@@ -207,6 +215,11 @@ class SceneParams:
                 raise ValueError(
                     f"SceneParams.{name} = {getattr(self, name)!r}; expected {expected}"
                 )
+        if self.front_refracted_from not in ("backlight", "behind"):
+            raise ValueError(
+                f"SceneParams.front_refracted_from = {self.front_refracted_from!r}; expected "
+                "'backlight' or 'behind'"
+            )
         if self.flow not in FLOWS:
             raise ValueError(f"SceneParams.flow = {self.flow!r}; expected one of {FLOWS}")
         if self.n_layers is not None and self.n_layers < 1:

@@ -1,4 +1,5 @@
-"""Presets: the thesis configurations (Table IV.1) plus ``occluded`` and ``bimodal2d``.
+"""Presets: the thesis configurations (Table IV.1), ``occluded``, ``bimodal2d`` and the nuisance
+sweep ``sweep0``-``sweep7``.
 
 Each thesis row gives d_s, W/d_s (W = 15 mm), d_l, Q_s and Q_w; the frame rate is the thesis'
 (130 frames/s for d_s = 4-5 mm, 260 for 2 mm, section IV.5) and the mean water depth h_w that of
@@ -11,6 +12,9 @@ Velocities are physical but chosen so that the intruder visibly moves within a f
 
 - ``occluded``: Sh2W2r2.5 with the intruder one bead diameter away from the front wall, so that
   sparse beads in the gap partly cover it (``visible_fraction`` < 1 in some frames).
+- ``sweep0``-``sweep7``: Table IV.1 configurations with other optics (:data:`NUISANCE_SWEEP`): bed
+  mean transmission 0.3-0.8, rim darkness and width, blur, noise, beads in front of the
+  intruder's edge, another scale.
 - ``bimodal2d``: a one-bead-wide flume like the BeadTracking frames in ``shared/real`` (0.2056
   mm/px, 130 frames/s, black 6 mm beads among transparent 4 mm ones, flow right to left), with
   truth for every opaque bead.
@@ -22,7 +26,7 @@ import dataclasses
 
 from .params import SceneParams
 
-__all__ = ["THESIS_TABLE_IV1", "list_presets", "preset"]
+__all__ = ["NUISANCE_SWEEP", "THESIS_TABLE_IV1", "list_presets", "preset", "sweep_names"]
 
 # Table IV.1: name, d_s [mm], W/d_s, d_l [mm], Q_s [kg/h], Q_w [L/s]
 THESIS_TABLE_IV1 = (
@@ -123,7 +127,65 @@ def _presets() -> dict[str, SceneParams]:
         start_depth_ds=2.0,
         saltating_beads_per_m=40.0,
     )
+    _sweep(out)
     return out
+
+
+# Nuisance sweep: what a camera looking through the flume width may show beyond the geometry of
+# Table IV.1 (name, base configuration, bed mean transmission across the width, rim transmission,
+# rim width [radius], blur [px], noise [grey], other overrides). Bed transmission 0.3-0.8 of the
+# backlight, dark to faint rims, thin to wide ones, sharp to soft optics, clean to noisy sensors;
+# some with beads in front of the intruder's edge (the wall wedge, W/d_s = 7.5) refracting what
+# lies behind them, one at the 0.07 mm/px of a 1024 px field of view over 72 mm. A bed of many
+# layers can only be bright with faint rims: where the bead interior would have to pass more than
+# the backlight, the renderer lightens the rim instead (Scene.bead_levels, truth/params.json).
+NUISANCE_SWEEP = (
+    ("sweep0", "Sh2W2r2.5", 0.30, 0.20, 0.06, 0.6, 2.0, {}),
+    ("sweep1", "Sh2W2r2.5", 0.45, 0.35, 0.05, 1.5, 1.0, {}),
+    ("sweep2", "Sh2W2r2.5", 0.60, 0.50, 0.04, 0.4, 4.0, {}),
+    ("sweep3", "Sh2W2r2.5", 0.80, 0.30, 0.06, 1.0, 3.0, {}),
+    (
+        "sweep4",
+        "Sh2W2r3",
+        0.35,
+        0.15,
+        0.05,
+        1.2,
+        2.5,
+        {"front_overlap": True, "front_refracted_from": "behind"},
+    ),
+    ("sweep5", "Sh2W2r5.3", 0.50, 0.25, 0.05, 0.8, 2.0, {"front_overlap": True}),
+    ("sweep6", "Sh1W1r1", 0.40, 0.30, 0.08, 0.9, 3.0, {}),
+    (
+        "sweep7",
+        "Sh2W2r2.5",
+        0.40,
+        0.30,
+        0.055,
+        0.7,
+        2.0,
+        {"mm_per_px": 0.07, "front_overlap": True, "front_refracted_from": "behind"},
+    ),
+)
+
+
+def _sweep(out: dict[str, SceneParams]) -> None:
+    for name, base, t_bed, rim, width, blur, noise, extra in NUISANCE_SWEEP:
+        out[name] = dataclasses.replace(
+            out[base],
+            name=name,
+            bed_mean_transmission=t_bed,
+            bead_rim_transmission=rim,
+            bead_rim_width=width,
+            blur_sigma_px=blur,
+            noise_sigma_grey=noise,
+            **extra,
+        )
+
+
+def sweep_names() -> list[str]:
+    """Names of the nuisance-sweep presets (``sweep0``, ...; see :data:`NUISANCE_SWEEP`)."""
+    return [row[0] for row in NUISANCE_SWEEP]
 
 
 def list_presets() -> dict[str, str]:

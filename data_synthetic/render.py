@@ -38,6 +38,7 @@ __all__ = [
     "illumination",
     "make_sprites",
     "opaque_coverage",
+    "rim_share",
     "splat",
     "splat_sprites",
     "water_band",
@@ -49,21 +50,34 @@ def coverage(rho: np.ndarray, radius: float | np.ndarray) -> np.ndarray:
     return np.clip(radius - rho + 0.5, 0.0, 1.0)
 
 
-def bead_profile(s: np.ndarray, interior: float, rim: float) -> np.ndarray:
+def bead_profile(s: np.ndarray, interior: float, rim: float, width: float = 0.15) -> np.ndarray:
     """Transmission ``g`` of a transparent bead at relative radius ``s = rho / r``.
 
     Bright interior (``interior`` at the centre, a faint lens brightening), a dark rim whose
-    minimum ``rim`` spans the outer 15 % of the radius and fades inward over ~15 % (the look of
-    backlit glass beads in water, as in the BeadTracking frames).
+    minimum ``rim`` spans the outer ``width`` of the radius and fades inward over as much (the
+    look of backlit glass beads in water, as in the BeadTracking frames: near its edge a sphere
+    refracts the backlight out of the camera's aperture).
     """
     s = np.asarray(s, dtype=float)
-    inner = np.maximum(0.85 - s, 0.0)
-    g = interior - (interior - rim) * np.exp(-((inner / 0.15) ** 2))
+    inner = np.maximum(1.0 - width - s, 0.0)
+    g = interior - (interior - rim) * np.exp(-((inner / width) ** 2))
     return g * (1.0 + 0.02 * np.clip(1.0 - s * s, 0.0, 1.0))
 
 
+def rim_share(width: float) -> float:
+    """Area mean over the disc of the rim weight of :func:`bead_profile` (0 interior, 1 rim).
+
+    A bead's mean transmission is then ``interior (1 - E) + rim E`` (to the 1 % of the lens term),
+    which lets the interior be solved from a prescribed mean.
+    """
+    s = np.linspace(0.0, 1.0, 4001)
+    inner = np.maximum(1.0 - width - s, 0.0)
+    e = np.exp(-((inner / width) ** 2))
+    return float(np.sum(e * s) / np.sum(s))
+
+
 def make_sprites(
-    diameters_px: np.ndarray, phases: int, interior: float, rim: float
+    diameters_px: np.ndarray, phases: int, interior: float, rim: float, width: float = 0.15
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Precompute transparent-bead sprites per size class and sub-pixel phase.
 
@@ -91,7 +105,7 @@ def make_sprites(
     for c, dc in enumerate(d):
         r = dc / 2.0
         a = coverage(rho, r)
-        g = bead_profile(rho / r, interior, rim)
+        g = bead_profile(rho / r, interior, rim, width)
         cov[c] = a
         cov_g[c] = a * g
         log_t[c] = np.log(1.0 - a * (1.0 - g))

@@ -49,6 +49,7 @@ import math
 import threading
 from functools import cached_property
 
+import cv2
 import numpy as np
 import pandas as pd
 
@@ -136,18 +137,41 @@ class Scene:
 
     def _sprites(self) -> None:
         p = self.params
-        # light through n layers is diffused as well as absorbed: soften each layer's contrast
-        # as 1/sqrt(n) beyond two layers so a 3D bed stays mid-grey and textured
-        soft = min(1.0, math.sqrt(2.0 / self.n_layers))
+        interior, rim = self.bead_levels = self._bead_levels()
         self.log_t, self.cov, self.cov_g, self.sprite_offsets = render.make_sprites(
-            self.class_d_px,
-            p.subpixel_phases,
-            1.0 - soft * (1.0 - p.bead_interior_transmission),
-            1.0 - soft * (1.0 - p.bead_rim_transmission),
+            self.class_d_px, p.subpixel_phases, interior, rim, p.bead_rim_width
         )
         self._log_t_fixed = np.rint(self.log_t / _FIXED_SCALE).astype(np.int32)
         off = self.sprite_offsets
         self._flat_off = (off[:, 0] * self.canvas[1] + off[:, 1]).astype(np.int32)
+
+    def _bead_levels(self) -> tuple[float, float]:
+        """Interior and rim transmission of a bed bead.
+
+        Light crossing the flume meets ``n_layers`` layers of beads and the transmissions
+        multiply, so the bed's mean transmission is ``T_layer ** n_layers`` (a W/d_s = 7.5 bed is
+        much darker than a W/d_s = 3 one). With ``layer_transmission`` (or
+        ``bed_mean_transmission``) set, the interior is solved so that one layer, at its area
+        fraction, passes ``T_layer`` on average: ``T_layer = 1 - phi (1 - g_mean)`` with
+        ``g_mean = interior (1 - E) + rim E`` (``E``: the rim's area share). The interior is
+        capped at 1 (a weak lens: glass in water); beyond, the rim is lightened.
+        """
+        p = self.params
+        t_layer = p.layer_mean_transmission
+        interior, rim = p.bead_interior_transmission, p.bead_rim_transmission
+        phi = p.bed_area_fraction
+        if t_layer is None or phi <= 0:
+            return interior, rim
+        g_mean = 1.0 - (1.0 - t_layer) / phi
+        e = render.rim_share(p.bead_rim_width)
+        interior = (g_mean - rim * e) / (1.0 - e)
+        if interior > 1.0:
+            interior = 1.0
+            rim = min(1.0, (g_mean - (1.0 - e)) / e)
+            log.info("scene %s: bed too bright for its rims; rim lightened to %.2f", p.name, rim)
+        if interior < rim:
+            interior = rim = max(g_mean, 0.0)
+        return float(interior), float(rim)
 
     def _populate(self) -> None:
         p, rng = self.params, self._rng
@@ -205,10 +229,9 @@ class Scene:
         self.opaque_idx = np.flatnonzero(self.bopaque)
         # fixed per-bead rendering data of the transparent beads behind the opaque plane
         self.back_idx = np.flatnonzero(~self.bopaque & ~self.bfront)
-        self._back_iy, self._back_py = render._phase_index(
-            self.by[self.back_idx] + self.pad, p.subpixel_phases
-        )
         self._back_cls = self.bcls[self.back_idx]
+        # transverse offset of every bead's layer from the intruder's centre plane [px]
+        self._dt_px = (self.layer_y_mm[self.blayer] - self.intruder_y_mm) / p.mm_per_px
         self._acc = None
         self._lock = threading.Lock()  # frame() updates the incremental canvas
         log.debug(
@@ -369,18 +392,69 @@ class Scene:
         return eta
 
     # ------------------------------------------------------------------ rendering
+    def contacts(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Bead centres at frame ``i`` after the 3D exclusion around the intruder, which beads
+        are seen in front of it and which are not drawn.
+
+        Returns ``(x_px, y_px, in_front, gone)`` for every bead of the population. A transparent
+        bead whose sphere would overlap the intruder's (centre distance below ``(d_l + d) / 2``
+        in 3D, with the transverse offset of its layer) by less than its radius is pushed
+        radially, in the image plane, to contact (the first shell of neighbours, touching the
+        intruder in every layer); one deeper inside has been moved out of the way by the
+        intruder and is not drawn (``gone``), so the shell does not pile up. ``in_front`` marks
+        the beads between the front wall and the intruder's centre plane whose disc overlaps its
+        silhouette (drawn in front of it when ``front_overlap``), plus the beads of the wall gap
+        (``front_layers``).
+        """
+        p = self.params
+        x = self.bead_x(i)
+        y = self.by.copy()
+        front = self.bfront.copy()
+        gone = np.zeros(x.size, bool)
+        if not (p.intruder and p.intruder_contacts):
+            return x, y, front, gone
+        xi, yi, _ = self._intruder_all
+        cx, cy = float(xi[i]), float(yi[i])
+        reach = 0.5 * (p.d_l_px + self.bd)  # contact distance of the centres in 3D [px]
+        dx, dy = x - cx, y - cy
+        near = (np.abs(dx) < reach) & (np.abs(dy) < reach) & ~self.bopaque
+        j = np.flatnonzero(near)
+        if j.size == 0:
+            return x, y, front, gone
+        rmin2 = reach[j] ** 2 - self._dt_px[j] ** 2
+        rho = np.hypot(dx[j], dy[j])
+        inside = (rmin2 > 0) & (rho * rho < rmin2)
+        deep = inside & (rho < np.sqrt(np.maximum(rmin2, 0)) - 0.5 * self.bd[j])
+        gone[j[deep]] = True
+        push = inside & ~deep
+        if np.any(push):
+            k = j[push]
+            rmin = np.sqrt(rmin2[push])
+            r = np.maximum(rho[push], 1e-9)
+            ux = np.where(rho[push] > 1e-9, dx[k] / r, 0.0)
+            uy = np.where(rho[push] > 1e-9, dy[k] / r, 1.0)
+            x[k] = cx + ux * rmin
+            y[k] = cy + uy * rmin
+            rho[push] = rmin
+        if p.front_overlap:
+            over = (self._dt_px[j] < 0) & (rho < 0.5 * (p.d_l_px + self.bd[j])) & ~deep
+            front[j[over]] = True
+        front &= ~gone
+        return x, y, front, gone
+
     def frame(self, i: int) -> np.ndarray:
         """Render frame ``i``: a (height_px, width_px) uint8 (uint16 if ``bit_depth == 16``) image."""
         i = int(self._check_frames(i)[0])
         p, pad, shape = self.params, self.pad, self.canvas
         H, W = self.H, self.W
-        x = self.bead_x(i)
+        x, y, front, gone = self.contacts(i)
         crop = (slice(pad, pad + H), slice(pad, pad + W))
+        b = self.back_idx
         with self._lock:
-            logt = self._log_transmission(x[self.back_idx]).reshape(shape)[crop]
+            logt = self._log_transmission(x[b], y[b], ~front[b] & ~gone[b]).reshape(shape)[crop]
             img = self.backlight * np.exp(logt * np.float32(_FIXED_SCALE))
         # opaque plane: intruder and black bed beads
-        ox, oy, od = [x[self.opaque_idx]], [self.by[self.opaque_idx]], [self.bd[self.opaque_idx]]
+        ox, oy, od = [x[self.opaque_idx]], [y[self.opaque_idx]], [self.bd[self.opaque_idx]]
         if p.intruder:
             xi, yi, _ = self._intruder_all
             ox.append(xi[i : i + 1])
@@ -392,50 +466,82 @@ class Scene:
         if np.any(inside):
             a_op = render.opaque_coverage(shape, ox[inside], oy[inside], od[inside], pad)
             img *= 1.0 - a_op[crop]
-        # beads in the wall gap, in front of the opaque plane (back to front)
-        kappa = p.front_direct_fraction
-        for k in sorted(self.front_layers, key=lambda k: -self.layer_y_mm[k]):
-            sel = self.bfront & (self.blayer == k)
-            args = (shape, x[sel], self.by[sel], self.bcls[sel])
-            a = render.splat_sprites(*args, self.cov, self.sprite_offsets, pad)[crop]
-            ag = render.splat_sprites(*args, self.cov_g, self.sprite_offsets, pad)[crop]
-            img = img * (1.0 - a + kappa * ag) + (1.0 - kappa) * ag * self.backlight
+        img = self._composite_front(img, x, y, front)
         img = self._apply_water(img, self.water_line_rows(i))
         img *= self.bottom_mult
         rng = np.random.default_rng([p.seed, 7, i])
         return render.finish(img, p.blur_sigma_px, p.noise_sigma_grey, rng, p.bit_depth)
 
-    def _log_transmission(self, x_back: np.ndarray) -> np.ndarray:
+    def _composite_front(self, img, x, y, front) -> np.ndarray:
+        """Beads in front of the opaque plane, layer by layer from the back.
+
+        A transparent bead passes ``kappa`` of its light straight from behind it and refracts the
+        rest: from the backlight (``front_refracted_from = "backlight"``: beads in front of the
+        intruder show as grey patches on it) or from the local mean of what lies behind it over
+        one bed-bead diameter (``"behind"``: a weak lens, glass in water, so a bead in front of
+        the intruder in a grey bed stays dark).
+        """
+        p, pad, shape = self.params, self.pad, self.canvas
+        H, W = self.H, self.W
+        if not np.any(front):
+            return img
+        crop = (slice(pad, pad + H), slice(pad, pad + W))
+        kappa = p.front_direct_fraction
+        k_mean = max(3, round(p.d_s_px) | 1)
+        for k in sorted(set(self.blayer[front].tolist()), key=lambda k: -self.layer_y_mm[k]):
+            sel = front & (self.blayer == k)
+            xs, ys = x[sel], y[sel]
+            margin = 0.5 * self.bd[sel] + 2
+            vis = (xs > -margin) & (xs < W - 1 + margin) & (ys > -margin) & (ys < H - 1 + margin)
+            if not np.any(vis):
+                continue
+            args = (shape, xs[vis], ys[vis], self.bcls[sel][vis])
+            a = render.splat_sprites(*args, self.cov, self.sprite_offsets, pad)[crop]
+            ag = render.splat_sprites(*args, self.cov_g, self.sprite_offsets, pad)[crop]
+            if p.front_refracted_from == "behind":
+                behind = cv2.blur(img, (k_mean, k_mean), borderType=cv2.BORDER_REFLECT)
+            else:
+                behind = self.backlight
+            img = img * (1.0 - a + kappa * ag) + (1.0 - kappa) * ag * behind
+        return img
+
+    def _log_transmission(self, x_back: np.ndarray, y_back: np.ndarray, on: np.ndarray):
         """Summed log-transmission of the transparent beads behind the opaque plane (canvas, flat).
 
-        Sums are kept in fixed point (int32, 2^-22 per unit): integer addition is exact, so the
-        canvas can be updated incrementally, only for beads whose quantised position changed
-        since the previous frame (most of a bed's beads are deep and slow), and still equal a
-        fresh sum bit for bit: random access and sequential rendering give identical frames.
+        ``on`` is False for the beads drawn in front of the intruder in this frame. Sums are kept
+        in fixed point (int32, 2^-22 per unit): integer addition is exact, so the canvas can be
+        updated incrementally, only for beads whose quantised position (or ``on``) changed since
+        the previous frame (most of a bed's beads are deep and slow), and still equal a fresh sum
+        bit for bit: random access and sequential rendering give identical frames.
         """
         phases = self.params.subpixel_phases
         ix, px = render._phase_index(x_back + self.pad, phases)
+        iy, py = render._phase_index(y_back + self.pad, phases)
+        cls = self._back_cls
         st = self._acc
         n = ix.size
         if st is not None:
-            changed = np.flatnonzero((ix != st["ix"]) | (px != st["px"]))
+            changed = np.flatnonzero(
+                (ix != st["ix"])
+                | (px != st["px"])
+                | (iy != st["iy"])
+                | (py != st["py"])
+                | (on != st["on"])
+            )
             if changed.size < 0.5 * n:
                 acc = st["acc"]
-                iy, py, cls = (
-                    self._back_iy[changed],
-                    self._back_py[changed],
-                    self._back_cls[changed],
-                )
-                vals_old = self._log_t_fixed[cls, py, st["px"][changed]]
-                vals_new = self._log_t_fixed[cls, py, px[changed]]
-                self._scatter(acc, iy, st["ix"][changed], -vals_old)
-                self._scatter(acc, iy, ix[changed], vals_new)
-                st["ix"], st["px"] = ix, px
+                c = changed
+                old_on, new_on = st["on"][c], on[c]
+                vals_old = self._log_t_fixed[cls[c], st["py"][c], st["px"][c]] * old_on[:, None]
+                vals_new = self._log_t_fixed[cls[c], py[c], px[c]] * new_on[:, None]
+                self._scatter(acc, st["iy"][c], st["ix"][c], -vals_old)
+                self._scatter(acc, iy[c], ix[c], vals_new)
+                st.update(ix=ix, px=px, iy=iy, py=py, on=on)
                 return acc
         acc = np.zeros(self.canvas[0] * self.canvas[1], np.int32)
-        vals = self._log_t_fixed[self._back_cls, self._back_py, px]
-        self._scatter(acc, self._back_iy, ix, vals)
-        self._acc = {"ix": ix, "px": px, "acc": acc}
+        vals = self._log_t_fixed[cls, py, px] * on[:, None]
+        self._scatter(acc, iy, ix, vals)
+        self._acc = {"ix": ix, "px": px, "iy": iy, "py": py, "on": on.copy(), "acc": acc}
         return acc
 
     def _scatter(self, acc: np.ndarray, iy: np.ndarray, ix: np.ndarray, vals: np.ndarray) -> None:
@@ -464,17 +570,19 @@ class Scene:
         return (x if p.flow_sign > 0 else (self.W - 1 - x)) * p.mm_per_px
 
     def _visible(
-        self, x: np.ndarray, y: np.ndarray, d: np.ndarray, bx, fine: bool = False
+        self, x: np.ndarray, y: np.ndarray, d: np.ndarray, front=None, fine: bool = False
     ) -> np.ndarray:
-        """Visible fraction of discs: frame-edge clipping (analytic) and cover by front-gap
-        beads (sampled on a grid of ~1800 points per disc if ``fine``, else ~450)."""
+        """Visible fraction of discs: frame-edge clipping (analytic) and cover by the beads in
+        front of them, ``front = (x_px, y_px, in_front)`` of :meth:`contacts` (sampled on a grid
+        of ~1800 points per disc if ``fine``, else ~450)."""
         x, y, d = (np.asarray(a, float) for a in (x, y, d))
         r = d / 2
         vis = _inside_fraction(x + 0.5, r) * _inside_fraction(self.W - 0.5 - x, r)
         vis *= _inside_fraction(y + 0.5, r) * _inside_fraction(self.H - 0.5 - y, r)
-        if not np.any(self.bfront):
+        if front is None or not np.any(front[2]):
             return vis
-        fx, fy, fr = bx[self.bfront], self.by[self.bfront], self.bd[self.bfront] / 2
+        sel = front[2]
+        fx, fy, fr = front[0][sel], front[1][sel], self.bd[sel] / 2
         near_all = (np.abs(fx[None, :] - x[:, None]) < fr + r[:, None]) & (
             np.abs(fy[None, :] - y[:, None]) < fr + r[:, None]
         )
@@ -525,10 +633,12 @@ class Scene:
         f = np.arange(p.n_frames)
         x, y, depth = self._intruder_all
         d = np.full(f.size, p.d_l_px)
-        if np.any(self.bfront):
+        if np.any(self.bfront) or (p.intruder_contacts and p.front_overlap):
             vis = np.array(
                 [
-                    self._visible(x[i : i + 1], y[i : i + 1], d[:1], self.bead_x(i), fine=True)[0]
+                    self._visible(
+                        x[i : i + 1], y[i : i + 1], d[:1], self.contacts(i)[:3], fine=True
+                    )[0]
                     for i in f
                 ]
             )
@@ -585,7 +695,10 @@ class Scene:
                 vis = np.zeros(x.shape)
             elif front:
                 vis = np.stack(
-                    [self._visible(x[k], y, d, self.bead_x(int(fk))) for k, fk in enumerate(f)]
+                    [
+                        self._visible(x[k], y, d, self.contacts(int(fk))[:3])
+                        for k, fk in enumerate(f)
+                    ]
                 )
             else:
                 vis = self._visible(x, yy, dd, None)

@@ -229,6 +229,8 @@ def write_recording(
         lambda_mm=p.lambda_mm,
         d_s_px=p.d_s_px,
         d_l_px=p.d_l_px,
+        bead_interior_realised=scene.bead_levels[0],
+        bead_rim_realised=scene.bead_levels[1],
         format=fmt,
     )
     if fmt == "avi":

@@ -461,3 +461,59 @@ def test_bimodal2d_grey_levels_like_real_frames():
     assert line_s / bg_s == pytest.approx(line_r / bg_r, abs=0.1)  # darkest point of the line
     assert black_s <= 5 and black_r <= 5
     assert frac_s == pytest.approx(frac_r, abs=0.2)  # share of the bed covered by black beads
+
+
+# ------------------------------------------------------------------ light through the flume width
+
+
+def test_bed_transmission_multiplies_across_the_width():
+    """Light crosses W/d_s layers of beads: a W/d_s = 7.5 bed passes about T_layer^8, much less
+    than a W/d_s = 3 one (T_layer^3); a prescribed bed mean transmission is met."""
+    means = {}
+    for name in ("Sh1W1r2.5", "Sh2W2r2.5"):
+        p = small(name, intruder=False, n_frames=2, height_px=320, noise_sigma_grey=0.0)
+        img = Scene(p).frame(0).astype(float)
+        bed = img[int(p.bed_row_px) + 2 * int(p.d_s_px) : min(p.height_px, int(p.bottom_row_px))]
+        means[name] = bed.mean() / p.background_grey
+        expected = p.layer_transmission**p.layers
+        assert means[name] == pytest.approx(expected, rel=0.15)
+    assert means["Sh2W2r2.5"] < 0.6 * means["Sh1W1r2.5"]
+    assert 0.3 <= means["Sh2W2r2.5"] <= 0.6
+    for target in (0.3, 0.8):
+        p = small(intruder=False, n_frames=2, height_px=320, bed_mean_transmission=target)
+        img = Scene(p).frame(0).astype(float)
+        bed = img[int(p.bed_row_px) + 40 : int(p.bed_row_px) + 140]
+        assert bed.mean() / p.background_grey == pytest.approx(target, rel=0.15)
+
+
+def test_neighbours_touch_the_intruder_and_front_beads_cover_its_edge():
+    p = small("Sh2W2r2.5", n_frames=6, front_overlap=True)
+    scene = Scene(p)
+    t = scene.truth_intruder()
+    for i in range(p.n_frames):
+        x, y, front, gone = scene.contacts(i)
+        cx, cy = t.loc[i, ["x_px", "y_px"]]
+        dt = scene._dt_px
+        d3 = np.sqrt((x - cx) ** 2 + (y - cy) ** 2 + dt**2)
+        drawn = ~gone & ~scene.bopaque
+        # no drawn bead overlaps the intruder in 3D; some touch it
+        assert (d3[drawn] >= 0.5 * (p.d_l_px + scene.bd[drawn]) - 1e-6).all()
+        touching = drawn & (d3 < 0.5 * (p.d_l_px + scene.bd) + 0.5)
+        assert touching.sum() >= 3
+        # the beads in front of the intruder's edge are between it and the front wall
+        assert (dt[front] < 0).all() and front.any()
+    assert (t["visible_fraction"] < 1).all() and (t["visible_fraction"] > 0.6).all()
+    hidden = Scene(dataclasses.replace(p, front_overlap=False)).truth_intruder()
+    assert (hidden["visible_fraction"] == 1).all()
+
+
+def test_nuisance_sweep_presets():
+    from data_synthetic import sweep_names
+
+    names = sweep_names()
+    assert len(names) >= 6
+    ps = [preset(n) for n in names]
+    t_bed = [q.bed_mean_transmission for q in ps]
+    assert min(t_bed) <= 0.3 and max(t_bed) >= 0.8
+    assert len({q.blur_sigma_px for q in ps}) >= 4 and len({q.noise_sigma_grey for q in ps}) >= 4
+    assert any(q.front_overlap for q in ps) and any(q.mm_per_px != ps[0].mm_per_px for q in ps)
