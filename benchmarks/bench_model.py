@@ -22,9 +22,10 @@ from scipy.integrate import solve_ivp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
 
-from model import BedFields, MeasuredProfile, predict
+from flume.material import Material
+from model import BedFields, MeasuredProfile, Start, predict
 
-GRAINS = {"d_s_m": 2e-3, "d_l_m": 5e-3, "rho_p": 2500.0, "rho_f": 1000.0, "phi_max": 0.61}
+MATERIAL = Material(d_s_m=2e-3, d_l_m=5e-3, rho_p=2500.0, rho_f=1000.0, phi_max=0.61)
 
 
 def median_time(fn, repeat: int) -> float:
@@ -49,7 +50,7 @@ def main() -> None:
     prof = MeasuredProfile.from_arrays(depth, u)
 
     base_ode = median_time(lambda: solve_ivp(lambda t, y: -y, (0, 10), [1.0]), args.repeat)
-    fields = BedFields(prof, **GRAINS)
+    fields = BedFields(prof, MATERIAL)
     zs = -np.linspace(0.01, 1.2, 1000)
     base_fields = median_time(lambda: fields(zs), args.repeat)
     print(f"baseline solve_ivp(RK45, y'=-y): {base_ode * 1e3:.3f} ms")
@@ -57,7 +58,7 @@ def main() -> None:
     for closure, beta in (("rousseau", 0.9), ("rousseau", 0.0), ("guillard", 0.0)):
 
         def run(closure=closure, beta=beta):
-            return predict(prof, depth0_m=6e-3, closure=closure, beta=beta, **GRAINS)
+            return predict(prof, MATERIAL, Start(6e-3), closure=closure, beta=beta)
 
         t = median_time(run, args.repeat)
         p = run()
@@ -71,7 +72,7 @@ def main() -> None:
     n = 64
     tic = time.perf_counter()
     for i in range(n):
-        predict(prof, depth0_m=(4 + 4 * i / n) * 1e-3, beta=0.9, **GRAINS)
+        predict(prof, MATERIAL, Start((4 + 4 * i / n) * 1e-3), beta=0.9)
     print(f"64-repetition campaign (starts 4-8 mm): {time.perf_counter() - tic:.2f} s")
 
 

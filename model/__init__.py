@@ -1,13 +1,23 @@
-"""The intruder equations of motion (thesis II.1, IV.6-IV.11): prediction against experiments
-and fit of the streamwise drift.
+"""Models of size segregation in bedload transport, the thesis' upscaling chain.
 
->>> from model import ExponentialProfile, predict
->>> pred = predict(ExponentialProfile(0.05, 1.5e-3), depth0_m=6e-3, d_s_m=2e-3, d_l_m=5e-3,
-...                rho_p=2500.0, rho_f=1000.0, phi_max=0.61, closure="rousseau", beta=0.9)
+- :mod:`model.closures`: the particle-scale closures (lift F_l, drag c, Stokes-like St), shared;
+- :mod:`model.intruder`: the Lagrangian model of one large intruder (thesis II.1, IV.6-IV.11):
+  prediction against experiments and fit of the streamwise drift beta;
+- :mod:`model.continuum`: the continuum models of a layer of large grains (thesis II.2, III);
+- :mod:`model.cli`: ``python -m model ...``.
+
+The material (grains, intruder, fluid) is :class:`flume.material.Material`, shared with ``flume``.
+The intruder model's public API is re-exported here:
+
+>>> from flume.material import Material
+>>> from model import ExponentialProfile, Start, predict
+>>> m = Material(d_s_m=2e-3, d_l_m=5e-3, rho_p=2500.0, rho_f=1000.0, phi_max=0.61)
+>>> pred = predict(ExponentialProfile(0.05, 1.5e-3), m, Start(depth0_m=6e-3), beta=0.9)
 >>> round(pred.slope, 1)
 0.3
 """
 
+from flume.material import Material
 from model.closures import CLOSURES, ModelParameters
 from model.intruder import (
     BedFields,
@@ -16,12 +26,15 @@ from model.intruder import (
     FitResult,
     MeasuredProfile,
     Prediction,
+    SolverOptions,
+    Start,
     TrajectoryData,
-    fit_exponential,
+    fit_runs,
     fit_trajectories,
     integrate,
     load_run,
     predict,
+    predict_run,
     trajectory_data_from_run,
 )
 
@@ -31,14 +44,18 @@ __all__ = [
     "ConstantFields",
     "ExponentialProfile",
     "FitResult",
+    "Material",
     "MeasuredProfile",
     "ModelParameters",
     "Prediction",
+    "SolverOptions",
+    "Start",
     "TrajectoryData",
-    "fit_exponential",
+    "fit_runs",
     "fit_trajectories",
     "integrate",
     "load_run",
     "predict",
+    "predict_run",
     "trajectory_data_from_run",
 ]

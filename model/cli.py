@@ -1,24 +1,20 @@
 """Command line: ``python -m model predict|fit ...`` (also the ``flume-model`` console script).
 
-A thin parser over :func:`model.predict` and :func:`model.fit_trajectories`.
+A thin parser over :func:`model.intruder.predict_run` and :func:`model.intruder.fit_runs`.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import sys
-import time
 from collections.abc import Sequence
-from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
-
+from flume.rundir import read_json
 from model.closures import CLOSURES, ModelParameters
-from model.intruder.equations import METHODS, SOLVERS
+from model.intruder.equations import METHODS, SOLVERS, SolverOptions
+from model.intruder.run import PROFILES, fit_runs, predict_run
 
 __all__ = ["build_parser", "main"]
 
@@ -115,7 +111,7 @@ def _add_model_options(p: argparse.ArgumentParser) -> None:
     )
     i.add_argument(
         "--profile",
-        choices=("measured", "fit"),
+        choices=PROFILES,
         default="measured",
         help="bed velocity: the measured profile (log-linear interpolation) or its "
         "fitted exponential [default: measured]",
@@ -137,13 +133,10 @@ def _params(args) -> ModelParameters:
     return ModelParameters(**kw)
 
 
-def _solver_options(args) -> dict:
-    return {
-        "method": args.method,
-        "solver": args.solver,
-        "rtol": args.rtol,
-        "eps_switch": args.eps_switch,
-    }
+def _solver_options(args) -> SolverOptions:
+    return SolverOptions(
+        method=args.method, solver=args.solver, rtol=args.rtol, eps_switch=args.eps_switch
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -237,178 +230,61 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _out_dir(args, default_run: str):
-    from flume.rundir import RunDir
-
-    return RunDir(args.out if args.out else Path(default_run) / "model")
-
-
-def _measured_slope(run_dir: Path, track: pd.DataFrame | None) -> float | None:
-    """tan_alpha of summary.json, else a least-squares slope of the rise (depth > 0)."""
-    summary = run_dir / "summary.json"
-    if summary.is_file():
-        v = json.loads(summary.read_text()).get("tan_alpha")
-        if v is not None and np.isfinite(v):
-            return float(v)
-    if track is None:
-        return None
-    from flume.stats import fit_rise_slope
-
-    above = np.flatnonzero(track["depth_mm"].to_numpy() <= 0)  # rise: until the bed line
-    rise = track.iloc[: above[0]] if above.size else track
-    try:
-        return fit_rise_slope(rise["x_mm"], rise["z_mm"]).tan_alpha
-    except ValueError:
-        return None
-
-
-def _load(run: str, args, need_intruder: bool):
-    from model.intruder.inputs import ExponentialProfile, load_run  # noqa: F401
-
-    inputs = load_run(run, config=args.config, need_intruder=need_intruder)
-    if args.profile == "fit":
-        inputs = replace(inputs, profile=inputs.profile.fit)
-    return inputs
-
-
 def _predict_command(args) -> int:
-    from model.intruder.equations import predict
-    from model.intruder.fit import predict_for, trajectory_data_from_run
-    from model.intruder.inputs import initial_position, load_run
-    from model.intruder.plots import plot_trajectory_zt, plot_trajectory_zx
-
-    out = _out_dir(args, args.run)
-    outputs = [
-        "prediction.csv",
-        "prediction.json",
-        "figures/model_z_x.png",
-        "figures/model_z_t.png",
-    ]
-    out.check_writable(outputs, force=args.force)
-    inputs = _load(args.run, args, need_intruder=args.depth0_mm is None)
-    params, opts = _params(args), _solver_options(args)
-    tic = time.perf_counter()
-    if args.depth0_mm is None:
-        data = trajectory_data_from_run(inputs, n_start=args.n_start)
-        pred = predict_for(data, closure=args.closure, beta=args.beta, params=params, **opts)
-        start = {"source": "measured", **data.start(), "n_start": args.n_start}
-    else:
-        g, fl = inputs.experiment.grains, inputs.experiment.fluid
-        x0 = initial_position(inputs.intruder)["x_mm"] if inputs.intruder is not None else 0.0
-        pred = predict(
-            inputs.profile,
-            depth0_m=args.depth0_mm * 1e-3,
-            d_s_m=g.d_s_m,
-            d_l_m=g.d_l_m,
-            rho_p=g.rho_p,
-            rho_f=fl.rho_f,
-            phi_max=g.phi_max,
-            closure=args.closure,
-            beta=args.beta,
-            params=params,
-            x0_m=x0 * 1e-3,
-            z_bed_m=inputs.z_bed_mm * 1e-3,
-            **opts,
-        )
-        start = {"source": "--depth0-mm", "depth_mm": args.depth0_mm, "x_mm": x0}
-    elapsed = time.perf_counter() - tic
-    measured, rises, slopes = [], [], []
-    for run in [args.run, *args.compare]:
-        try:
-            other = inputs if run == args.run else load_run(run, config=args.config)
-        except (FileNotFoundError, ValueError) as exc:
-            log.warning("%s: not drawn (%s)", run, exc)
-            continue
-        if other.intruder is not None:
-            t0 = initial_position(other.intruder, args.n_start)["t_s"]
-            tr = other.intruder[other.intruder["t_s"] >= t0]
-            measured.append((Path(run).name, tr))
-            above = np.flatnonzero(tr["depth_mm"].to_numpy() <= 0)
-            rises.append((Path(run).name, tr.iloc[: above[0] + 1] if above.size else tr))
-            s = _measured_slope(Path(run), other.intruder)
-            if s is not None:
-                slopes.append(s)
-    mean_slope = (
-        args.mean_slope
-        if args.mean_slope is not None
-        else (float(np.mean(slopes)) if slopes else None)
+    pred = predict_run(
+        args.run,
+        closure=args.closure,
+        beta=args.beta,
+        params=_params(args),
+        out_dir=args.out,
+        force=args.force,
+        depth0_mm=args.depth0_mm,
+        profile=args.profile,
+        config=args.config,
+        n_start=args.n_start,
+        compare=args.compare,
+        mean_slope=args.mean_slope,
+        options=_solver_options(args),
     )
-    x0, z0 = float(pred.trajectory["x_mm"].iloc[0]), float(pred.trajectory["z_mm"].iloc[0])
-    label = f"{args.closure}, beta={args.beta:g}"
-    plot_trajectory_zx(
-        [(label, pred)],
-        measured,
-        z_bed_mm=inputs.z_bed_mm,
-        mean_slope=mean_slope,
-        slope_origin_mm=(x0, z0),
-        path_without_suffix=out.figures_dir / "model_z_x",
-    )
-    plot_trajectory_zt(
-        [(label, pred)],
-        measured,
-        z_bed_mm=inputs.z_bed_mm,
-        path_without_suffix=out.figures_dir / "model_z_t",
-    )
-    out.write_csv("prediction.csv", pred.trajectory)
-    info = pred.summary()
-    info["inputs"] = {
-        "run": str(Path(args.run).resolve()),
-        "experiment_file": str(inputs.experiment_file),
-        "profile": args.profile,
-        "start": start,
-        "measured_slopes_dz_dx": slopes,
-        "mean_measured_slope_dz_dx": mean_slope,
-    }
-    info["prediction_wall_time_s"] = elapsed
-    out.write_json("prediction.json", info)
+    out = Path(args.out) if args.out else Path(args.run) / "model"
+    info = read_json(out / "prediction.json")
+    mean_slope = info["inputs"]["mean_measured_slope_dz_dx"]
     print(
         f"{args.closure} beta={args.beta:g}: slope dz/dx = {pred.slope:.4g}, duration "
-        f"{pred.duration_s:.4g} s ({pred.solver['method_used']}, {elapsed * 1e3:.1f} ms)"
+        f"{pred.duration_s:.4g} s ({pred.solver['method_used']}, "
+        f"{info['prediction_wall_time_s'] * 1e3:.1f} ms)"
         + (f"; mean measured slope {mean_slope:.4g}" if mean_slope is not None else "")
     )
     for w in pred.warnings:
         print(f"warning: {w}", file=sys.stderr)
-    print(f"wrote {out.path}")
+    print(f"wrote {out.expanduser().resolve()}")
     return 0
 
 
 def _fit_command(args) -> int:
-    from model.intruder.fit import fit_trajectories, trajectory_data_from_run
-    from model.intruder.plots import plot_trajectory_zt, plot_trajectory_zx
-
-    out = _out_dir(args, args.runs[0])
-    out.check_writable(["fit.json", "figures/fit_z_x.png", "figures/fit_z_t.png"], force=args.force)
-    data = [trajectory_data_from_run(_load(r, args, True), n_start=args.n_start) for r in args.runs]
-    params = _params(args)
-    res = fit_trajectories(
-        data,
+    res = fit_runs(
+        args.runs,
         closure=args.closure,
         fit_sr0=args.fit == "sr0",
         beta0=args.beta0,
-        params=params,
+        params=_params(args),
+        out_dir=args.out,
+        force=args.force,
+        profile=args.profile,
+        config=args.config,
+        n_start=args.n_start,
         n_bootstrap=args.bootstrap,
         seed=args.seed,
+        options=_solver_options(args),
         progress=True,
-        **_solver_options(args),
     )
-    info = res.summary()
-    info["runs"] = [str(Path(r).resolve()) for r in args.runs]
-    info["constants"] = params.to_dict()
-    out.write_json("fit.json", info)
-    preds = [(f"model {Path(r).name}", p) for r, p in zip(args.runs, res.predictions)]
-    meas = [(Path(d.name).name, d.track) for d in data]
-    plot_trajectory_zx(
-        preds, meas, z_bed_mm=data[0].z_bed_mm, path_without_suffix=out.figures_dir / "fit_z_x"
-    )
-    plot_trajectory_zt(
-        preds, meas, z_bed_mm=data[0].z_bed_mm, path_without_suffix=out.figures_dir / "fit_z_t"
-    )
+    out = Path(args.out) if args.out else Path(args.runs[0]) / "model"
     text = ", ".join(f"{k} = {v:.4g} ± {res.stderr[k]:.2g}" for k, v in res.estimates.items())
     print(
         f"{args.closure}: {text} ({res.uncertainty_method}; rms residual "
         f"{res.rms_residual_mm:.3g} mm over {res.n_points} points, {res.n_runs} run(s))"
     )
-    print(f"wrote {out.path}")
+    print(f"wrote {out.expanduser().resolve()}")
     return 0
 
 

@@ -8,17 +8,21 @@ import numpy as np
 import pytest
 
 from flume import rheology
+from flume.material import Material
 from model import (
     BedFields,
     ConstantFields,
     ExponentialProfile,
     MeasuredProfile,
     ModelParameters,
+    SolverOptions,
+    Start,
     integrate,
     predict,
 )
 
-GRAINS = {"d_s_m": 2e-3, "d_l_m": 5e-3, "rho_p": 2500.0, "rho_f": 1000.0, "phi_max": 0.61}
+MATERIAL = Material(d_s_m=2e-3, d_l_m=5e-3, rho_p=2500.0, rho_f=1000.0, phi_max=0.61)
+START = Start(depth0_m=6e-3)
 PROFILE = ExponentialProfile(u_b_m_s=0.05, lambda_m=0.75 * 2e-3)
 
 
@@ -43,9 +47,7 @@ def test_constant_fields_match_closed_form(solver):
         x0=0.2,
         u0=0.0,
         w0=0.01,
-        method="full",
-        solver=solver,
-        rtol=1e-10,
+        options=SolverOptions(method="full", solver=solver, rtol=1e-10),
     )
     assert stats["reached_bed_line"]
     x, z, u, w = closed_form(
@@ -58,7 +60,7 @@ def test_constant_fields_match_closed_form(solver):
 
 def test_constant_fields_on_manifold_uses_exact_quadrature():
     cst = ConstantFields(u_s=0.3, k=500.0, f=0.5)  # W = 1e-3, U = 0.06
-    traj, stats = integrate(cst, -1.0, beta=0.8, method="auto")
+    traj, stats = integrate(cst, -1.0, beta=0.8, options=SolverOptions(method="auto"))
     assert stats["method_used"] == "slow"
     t_end = 1.0 / 1e-3
     assert traj["t"].iloc[-1] == pytest.approx(t_end, rel=1e-9)
@@ -77,7 +79,12 @@ def test_rousseau_slow_manifold_slope_formula():
     # zeroth-order reduction (method="slow"): exact; auto (first-order manifold): O(eps) < 1e-3
     for beta, method, rtol in ((0.0, "slow", 1e-10), (0.9, "slow", 1e-10), (0.9, "auto", 1e-3)):
         pred = predict(
-            PROFILE, depth0_m=6e-3, closure="rousseau", beta=beta, method=method, **GRAINS
+            PROFILE,
+            MATERIAL,
+            START,
+            closure="rousseau",
+            beta=beta,
+            options=SolverOptions(method=method),
         )
         tr = pred.trajectory
         tr = tr[(tr["regime"] == "slow") & (tr["depth_mm"] > 1.0)]
@@ -90,16 +97,16 @@ def test_rousseau_slow_manifold_slope_formula():
 
 
 def test_beta_09_makes_slope_ten_times_beta_0():
-    s0 = predict(PROFILE, depth0_m=6e-3, beta=0.0, **GRAINS)
-    s9 = predict(PROFILE, depth0_m=6e-3, beta=0.9, **GRAINS)
+    s0 = predict(PROFILE, MATERIAL, START, beta=0.0)
+    s9 = predict(PROFILE, MATERIAL, START, beta=0.9)
     assert s9.slope / s0.slope == pytest.approx(10.0, rel=1e-4)
     assert s9.chord_slope / s0.chord_slope == pytest.approx(10.0, rel=1e-4)
     assert s9.duration_s == pytest.approx(s0.duration_s, rel=1e-6)  # z(t) does not see beta
 
 
 def test_guillard_rises_faster_than_rousseau():
-    g = predict(PROFILE, depth0_m=6e-3, closure="guillard", **GRAINS)
-    r = predict(PROFILE, depth0_m=6e-3, closure="rousseau", **GRAINS)
+    g = predict(PROFILE, MATERIAL, START, closure="guillard")
+    r = predict(PROFILE, MATERIAL, START, closure="rousseau")
     assert g.reached_bed_line and r.reached_bed_line
     assert g.duration_s < 0.5 * r.duration_s
     t = np.linspace(0, g.duration_s, 50)[1:-1]
@@ -110,7 +117,7 @@ def test_guillard_rises_faster_than_rousseau():
 
 def test_thesis_synthetic_case_slope_near_034():
     """u_b = 0.05 m/s, lambda = 0.75 d_s, d_s = 2 mm, d_l = 5 mm, start 6 mm deep, beta = 0.9."""
-    pred = predict(PROFILE, depth0_m=6e-3, closure="rousseau", beta=0.9, **GRAINS)
+    pred = predict(PROFILE, MATERIAL, START, closure="rousseau", beta=0.9)
     tr = pred.trajectory
     t = np.linspace(0, pred.duration_s, 500)
     x, z = np.interp(t, tr["t_s"], tr["x_mm"]), np.interp(t, tr["t_s"], tr["z_mm"])
@@ -125,17 +132,16 @@ def test_thesis_synthetic_case_slope_near_034():
 def test_result_independent_of_tolerances_and_method(closure):
     ref = predict(
         PROFILE,
-        depth0_m=6e-3,
+        MATERIAL,
+        START,
         closure=closure,
         beta=0.9,
-        method="full",
-        solver="Radau",
-        rtol=1e-10,
-        **GRAINS,
+        options=SolverOptions(method="full", solver="Radau", rtol=1e-10),
     )
     variants = ({}, {"rtol": 1e-8}, {"solver": "Radau"}, {"solver": "BDF"}, {"eps_switch": 1e-3})
     for kw in variants:
-        p = predict(PROFILE, depth0_m=6e-3, closure=closure, beta=0.9, **kw, **GRAINS)
+        opts = SolverOptions(**kw)
+        p = predict(PROFILE, MATERIAL, START, closure=closure, beta=0.9, options=opts)
         assert p.duration_s == pytest.approx(ref.duration_s, rel=2e-5), kw
         assert p.chord_slope == pytest.approx(ref.chord_slope, rel=5e-5), kw
         assert p.slope == pytest.approx(ref.slope, rel=2e-5), kw
@@ -143,13 +149,13 @@ def test_result_independent_of_tolerances_and_method(closure):
 
 
 def test_auto_chooses_slow_manifold_deep_and_full_near_bed_line():
-    p = predict(PROFILE, depth0_m=6e-3, closure="rousseau", **GRAINS)
+    p = predict(PROFILE, MATERIAL, START, closure="rousseau")
     assert p.solver["method_used"] == "slow+full"
     assert -p.solver["z_switch"] * 5.0 < 1.0  # switch within 1 mm of the bed line
     assert p.solver["full"]["nfev"] < 400
     assert p.solver["slow"]["rel_change_last_refinement"] < 1e-6
     # a given start velocity off the manifold: the full equations from the start
-    q = predict(PROFILE, depth0_m=6e-3, initial_velocity=(0.0, 0.0), **GRAINS)
+    q = predict(PROFILE, MATERIAL, Start(6e-3, initial_velocity_m_s=(0.0, 0.0)))
     assert q.solver["method_used"] == "full"
     assert q.duration_s == pytest.approx(p.duration_s, rel=1e-4)
 
@@ -164,7 +170,7 @@ def test_scalar_fast_path_matches_array_path(closure, mode):
         0.05 * np.exp(-np.linspace(0, 5e-3, 11) / 1.4e-3) * (1 + 0.02 * np.sin(np.arange(11))),
     )
     for profile in (PROFILE, prof):
-        f = BedFields(profile, closure=closure, params=ModelParameters(C_0_mode=mode), **GRAINS)
+        f = BedFields(profile, MATERIAL, closure=closure, params=ModelParameters(C_0_mode=mode))
         z = -depth / 5e-3
         arr = f(z)
         for i, zi in enumerate(z):
@@ -174,7 +180,7 @@ def test_scalar_fast_path_matches_array_path(closure, mode):
 
 
 def test_jacobian_matches_finite_differences():
-    f = BedFields(PROFILE, closure="guillard", **GRAINS)
+    f = BedFields(PROFILE, MATERIAL, closure="guillard")
     z, h = -0.7, 1e-6
     up, dn = f.scalar(z + h), f.scalar(z - h)
     c = f.scalar(z)
@@ -186,7 +192,7 @@ def test_jacobian_matches_finite_differences():
 def test_local_C0_gives_S_r0_I_l_085():
     """With C_0 = sqrt(p~) I_l^0.15 / mu (IV.9), w~ = S_r0 I_l^0.85 on the slow manifold."""
     pr = ModelParameters(C_0_mode="local")
-    pred = predict(PROFILE, depth0_m=6e-3, params=pr, method="slow", **GRAINS)
+    pred = predict(PROFILE, MATERIAL, START, params=pr, options=SolverOptions(method="slow"))
     tr = pred.trajectory
     tr = tr[(tr["regime"] == "slow") & (tr["depth_mm"] > 1.0)]
     I_l = tr["I_s"] * 2.5
@@ -199,13 +205,13 @@ def test_measured_profile_matches_exponential_and_flags_extrapolation():
     u = PROFILE.evaluate(depth).u_m_s
     prof = MeasuredProfile.from_arrays(depth, u)
     assert prof.fit.lambda_m == pytest.approx(PROFILE.lambda_m, rel=1e-9)
-    ref = predict(PROFILE, depth0_m=6e-3, beta=0.9, **GRAINS)
-    p = predict(prof, depth0_m=6e-3, beta=0.9, **GRAINS)
+    ref = predict(PROFILE, MATERIAL, START, beta=0.9)
+    p = predict(prof, MATERIAL, START, beta=0.9)
     assert p.extrapolated and p.trajectory["extrapolated"].any()
     assert any("extrapolated" in w for w in p.warnings)
     assert p.duration_s == pytest.approx(ref.duration_s, rel=1e-5)
     assert p.slope == pytest.approx(ref.slope, rel=1e-4)
-    inside = predict(prof, depth0_m=3.5e-3, beta=0.9, **GRAINS)
+    inside = predict(prof, MATERIAL, Start(3.5e-3), beta=0.9)
     assert not inside.extrapolated and inside.warnings == []
 
 
@@ -249,14 +255,14 @@ def test_initial_depth_outside_profile_is_an_error():
     depth = np.linspace(0, 4e-3, 9)
     prof = MeasuredProfile.from_arrays(depth, PROFILE.evaluate(depth).u_m_s)
     with pytest.raises(ValueError, match=r"outside the profile.*deepest usable depth"):
-        predict(prof, depth0_m=30e-3, **GRAINS)
+        predict(prof, MATERIAL, Start(30e-3))
     with pytest.raises(ValueError, match="below the bed line"):
-        predict(prof, depth0_m=-1e-3, **GRAINS)
+        Start(depth0_m=-1e-3)
 
 
 def test_unknown_closure_is_an_error():
     with pytest.raises(ValueError, match=r"unknown closure 'savage'.*guillard, rousseau"):
-        predict(PROFILE, depth0_m=6e-3, closure="savage", **GRAINS)
+        predict(PROFILE, MATERIAL, START, closure="savage")
 
 
 def test_bad_parameters_are_errors():
@@ -265,11 +271,49 @@ def test_bad_parameters_are_errors():
     with pytest.raises(ValueError, match="S_r0"):
         ModelParameters(S_r0=-1.0)
     with pytest.raises(ValueError, match="method"):
-        predict(PROFILE, depth0_m=6e-3, method="euler", **GRAINS)
+        SolverOptions(method="euler")
+    with pytest.raises(ValueError, match="rtol"):
+        SolverOptions(rtol=0.5)
     with pytest.raises(ValueError, match="rho_p"):
-        predict(PROFILE, depth0_m=6e-3, **{**GRAINS, "rho_f": 3000.0})
+        dataclasses.replace(MATERIAL, rho_f=3000.0)
+    with pytest.raises(ValueError, match=r"phi_max = 1\.2"):
+        dataclasses.replace(MATERIAL, phi_max=1.2)
+    with pytest.raises(ValueError, match=r"d_l_m = nan"):
+        dataclasses.replace(MATERIAL, d_l_m=float("nan"))
+    with pytest.raises(TypeError, match="Material"):
+        BedFields(PROFILE, {"d_s_m": 2e-3})
+    with pytest.raises(ValueError, match="x0_m"):
+        Start(6e-3, x0_m=float("inf"))
 
 
 def test_parameters_are_documented():
     for f in dataclasses.fields(ModelParameters):
         assert f.metadata["doc"] and "unit" in f.metadata
+
+
+# ---------------------------------------------------------------------------------------------
+# the shared material
+
+
+def test_material_from_experiment_is_si(write_experiment):
+    from flume.config import load_experiment
+
+    exp = load_experiment(write_experiment(extra_recording="", extra=""))
+    m = Material.from_experiment(exp)
+    assert m == Material(d_s_m=2e-3, d_l_m=5e-3, rho_p=2500.0, rho_f=1000.0, phi_max=0.61)
+    assert m.size_ratio == pytest.approx(2.5)
+    assert m.pressure_gradient == pytest.approx(0.61 * 1500.0 / 2500.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.d_l_m = 6e-3  # type: ignore[misc]
+    assert {n for n, _, _ in Material.describe()} == set(m.to_dict())
+
+
+def test_exponential_profile_from_arrays_recovers_the_exponential():
+    depth = np.linspace(0, 4e-3, 9)
+    fit = ExponentialProfile.from_arrays(depth, PROFILE.evaluate(depth).u_m_s)
+    assert fit.lambda_m == pytest.approx(PROFILE.lambda_m, rel=1e-12)
+    assert fit.u_b_m_s == pytest.approx(PROFILE.u_b_m_s, rel=1e-12)
+    with pytest.raises(ValueError, match="does not decrease"):
+        ExponentialProfile.from_arrays(depth, np.exp(depth))
+    with pytest.raises(ValueError, match="need at least 2"):
+        ExponentialProfile.from_arrays(depth[:1], [0.05])

@@ -9,11 +9,22 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from model import ExponentialProfile, MeasuredProfile, ModelParameters, predict
+from flume.material import Material
+from model import (
+    ExponentialProfile,
+    MeasuredProfile,
+    ModelParameters,
+    Start,
+    TrajectoryData,
+    fit_trajectories,
+    predict,
+    predict_run,
+    trajectory_data_from_run,
+)
 from model.cli import main
-from model.intruder.fit import TrajectoryData, fit_trajectories
+from model.intruder.inputs import load_run
 
-GRAINS = {"d_s_m": 2e-3, "d_l_m": 5e-3, "rho_p": 2500.0, "rho_f": 1000.0, "phi_max": 0.61}
+MATERIAL = Material(d_s_m=2e-3, d_l_m=5e-3, rho_p=2500.0, rho_f=1000.0, phi_max=0.61)
 Z_BED_MM = 30.0
 FPS = 20.0  # coarse on purpose: fast tests
 
@@ -32,12 +43,10 @@ def _profile_table(u_b=0.05, lam_mm=1.5, rng=None):
 def _synthetic_track(profile, *, beta, depth0_mm=6.0, x0_mm=12.0, S_r0=0.005, noise_mm=0.05, rng):
     pred = predict(
         profile,
-        depth0_m=depth0_mm * 1e-3,
+        MATERIAL,
+        Start(depth0_mm * 1e-3, x0_m=x0_mm * 1e-3, z_bed_m=Z_BED_MM * 1e-3),
         beta=beta,
-        x0_m=x0_mm * 1e-3,
-        z_bed_m=Z_BED_MM * 1e-3,
         params=ModelParameters(S_r0=S_r0),
-        **GRAINS,
     )
     tr = pred.trajectory
     t = np.arange(0, tr["t_s"].iloc[-1] + 5.0, 1 / FPS)
@@ -192,9 +201,6 @@ def test_fit_recovers_beta_on_one_run(tmp_path, exp_path, capsys):
 
 
 def test_fit_beta_and_sr0_with_bootstrap_over_repetitions(tmp_path, exp_path):
-    from model.intruder.fit import trajectory_data_from_run
-    from model.intruder.inputs import load_run
-
     runs = [
         trajectory_data_from_run(
             load_run(_write_run(tmp_path / f"r{i}", exp_path, beta=0.8, S_r0=0.004, seed=i))
@@ -213,7 +219,7 @@ def test_fit_on_exponential_trajectory_data():
     rng = np.random.default_rng(3)
     prof = ExponentialProfile(0.05, 1.5e-3)
     track = _synthetic_track(prof, beta=0.9, rng=rng)
-    data = TrajectoryData(prof, track, Z_BED_MM, **GRAINS)
+    data = TrajectoryData(prof, track, Z_BED_MM, MATERIAL)
     res = fit_trajectories([data], beta0=0.3)
     assert res.success and res.estimates["beta"] == pytest.approx(0.9, abs=0.005)
 
@@ -221,3 +227,27 @@ def test_fit_on_exponential_trajectory_data():
 def test_help_lists_units():
     with pytest.raises(SystemExit):
         main(["predict", "--help"])
+
+
+def test_predict_run_is_the_cli_without_argv(tmp_path, exp_path):
+    """The library entry point writes what `model predict` writes, with the same numbers."""
+    run = _write_run(tmp_path / "run", exp_path)
+    assert main(["predict", str(run), "--beta", "0.9", "--out", str(tmp_path / "cli")]) == 0
+    pred = predict_run(run, closure="rousseau", beta=0.9, out_dir=tmp_path / "lib")
+    for name in ("prediction.csv", "figures/model_z_x.png", "figures/model_z_t.pdf"):
+        assert (tmp_path / "lib" / name).is_file(), name
+    cli = pd.read_csv(tmp_path / "cli" / "prediction.csv")
+    lib = pd.read_csv(tmp_path / "lib" / "prediction.csv")
+    pd.testing.assert_frame_equal(cli, lib)
+    a, b = (json.loads((tmp_path / d / "prediction.json").read_text()) for d in ("cli", "lib"))
+    a.pop("prediction_wall_time_s"), b.pop("prediction_wall_time_s")
+    a["solver"].pop("wall_time_s"), b["solver"].pop("wall_time_s")
+    assert a == b
+    assert b["slope_dz_dx"] == pytest.approx(pred.slope)
+    # default output folder RUN/model, and no overwrite without force
+    predict_run(run, beta=0.9)
+    assert (run / "model" / "prediction.json").is_file()
+    with pytest.raises(FileExistsError, match="force"):
+        predict_run(run, beta=0.9)
+    with pytest.raises(ValueError, match="profile"):
+        predict_run(run, profile="smoothed", force=True)

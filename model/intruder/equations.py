@@ -46,6 +46,7 @@ import pandas as pd
 from scipy.integrate import solve_ivp
 
 from flume import rheology
+from flume.material import Material
 from model.closures import (
     ModelParameters,
     check_closure,
@@ -60,6 +61,8 @@ __all__ = [
     "ConstantFields",
     "Fields",
     "Prediction",
+    "SolverOptions",
+    "Start",
     "integrate",
     "predict",
     "trajectory_slope",
@@ -69,6 +72,38 @@ log = logging.getLogger(__name__)
 
 METHODS = ("auto", "full", "slow")
 SOLVERS = ("Radau", "BDF", "LSODA")
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Numerical options of :func:`integrate` (see the module docstring).
+
+    Attributes
+    ----------
+    method : {"auto", "full", "slow"}
+        Slow-manifold quadrature and/or the full equations.
+    solver : {"Radau", "BDF", "LSODA"}
+        Implicit scheme of SciPy's solve_ivp for the full equations.
+    rtol : float
+        Relative tolerance of both the quadrature refinement and the implicit solver [-].
+    eps_switch : float
+        Slow-manifold error indicator above which ``auto`` switches to the full equations [-].
+    """
+
+    method: str = "auto"
+    solver: str = "LSODA"
+    rtol: float = 1e-6
+    eps_switch: float = 1e-2
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"method = {self.method!r}; expected one of {', '.join(METHODS)}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver = {self.solver!r}; expected one of {', '.join(SOLVERS)}")
+        if not 0 < self.rtol < 1e-2:
+            raise ValueError(f"rtol = {self.rtol!r}; expected 0 < rtol < 1e-2")
+        if not (np.isfinite(self.eps_switch) and self.eps_switch > 0):
+            raise ValueError(f"eps_switch = {self.eps_switch!r}; expected a finite number > 0")
 
 
 class Fields(NamedTuple):
@@ -105,58 +140,49 @@ class BedFields:
     """
 
     profile: ExponentialProfile | MeasuredProfile
-    d_s_m: float
-    d_l_m: float
-    rho_p: float
-    rho_f: float
-    phi_max: float
+    material: Material
     closure: str = "rousseau"
     params: ModelParameters = field(default_factory=ModelParameters)
 
     def __post_init__(self) -> None:
         check_closure(self.closure)
-        for name in ("d_s_m", "d_l_m", "rho_p", "rho_f", "phi_max"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} = {v!r}; expected a finite number > 0")
-        if self.rho_p <= self.rho_f:
-            raise ValueError(
-                f"rho_p = {self.rho_p} kg/m^3 must exceed rho_f = {self.rho_f} kg/m^3 (the lift "
-                "closures assume heavy grains)"
+        if not isinstance(self.material, Material):
+            raise TypeError(
+                f"BedFields: material = {self.material!r}; expected a flume.material.Material"
             )
 
     @property
     def W(self) -> float:
         """Velocity scale sqrt(g d_l) [m/s]."""
-        return float(np.sqrt(self.params.g * self.d_l_m))
+        return float(np.sqrt(self.params.g * self.material.d_l_m))
 
     @property
     def T(self) -> float:
         """Time scale sqrt(d_l / g) [s]."""
-        return float(np.sqrt(self.d_l_m / self.params.g))
+        return float(np.sqrt(self.material.d_l_m / self.params.g))
 
     @property
     def G(self) -> float:
         """-dp~/dz~ = phi_max (rho_p - rho_f) / rho_p [-]."""
-        return self.phi_max * (self.rho_p - self.rho_f) / self.rho_p
+        return self.material.pressure_gradient
 
     @property
     def c(self) -> float:
         return drag_coefficient(self.closure, self.params)
 
     def _local(self, depth_m: np.ndarray) -> dict[str, np.ndarray]:
-        pr = self.params
+        pr, m = self.params, self.material
         # p = 0 at the bed line makes I infinite; a floor of 1e-9 d_l keeps everything finite
         # (k -> 0 there, which is the physics: no granular drag without pressure).
-        depth = np.maximum(np.asarray(depth_m, dtype=float), 1e-9 * self.d_l_m)
+        depth = np.maximum(np.asarray(depth_m, dtype=float), 1e-9 * m.d_l_m)
         s = self.profile.evaluate(depth)
-        p = rheology.granular_pressure(depth, self.phi_max, self.rho_p, self.rho_f, pr.g)
-        I_s = rheology.inertial_number(s.shear_rate_1_s, p, self.d_s_m, self.rho_p)
+        p = rheology.granular_pressure(depth, m.phi_max, m.rho_p, m.rho_f, pr.g)
+        I_s = rheology.inertial_number(s.shear_rate_1_s, p, m.d_s_m, m.rho_p)
         mu = rheology.friction_coefficient(I_s, pr.mu_s, pr.mu_2, pr.I_0)
         eta = rheology.granular_viscosity(mu, p, s.shear_rate_1_s)
-        k = 6.0 * self.c * eta / (self.rho_p * self.d_l_m * self.W)
-        p_nd = p / (self.rho_p * pr.g * self.d_l_m)
-        I_l = I_s * self.d_l_m / self.d_s_m
+        k = 6.0 * self.c * eta / (m.rho_p * m.d_l_m * self.W)
+        p_nd = p / (m.rho_p * pr.g * m.d_l_m)
+        I_l = I_s * m.d_l_m / m.d_s_m
         F, dF_dmu, (dlnF_dlnp, dlnF_dlnI) = lift_function(
             self.closure, pr, mu=mu, p_nd=p_nd, I_l=I_l, G=self.G
         )
@@ -181,11 +207,11 @@ class BedFields:
         }
 
     def __call__(self, z: np.ndarray | float) -> Fields:
-        loc = self._local(-np.asarray(z, dtype=float) * self.d_l_m)
+        dl = self.material.d_l_m
+        loc = self._local(-np.asarray(z, dtype=float) * dl)
         s = loc["sample"]
         u_s = s.u_m_s / self.W
         # d/dz~ = -d_l d/d(depth)
-        dl = self.d_l_m
         return Fields(
             u_s,
             loc["k"],
@@ -202,17 +228,17 @@ class BedFields:
         the implicit solver evaluates single points thousands of times and NumPy's per-call
         overhead on 0-d arrays would be ~6 times the cost. Tests check both paths agree.
         """
-        pr = self.params
-        dl = self.d_l_m
+        pr, m = self.params, self.material
+        dl, rho_p = m.d_l_m, m.rho_p
         depth = max(-z * dl, 1e-9 * dl)
         u, gdot, su, sg = self.profile.evaluate_scalar(depth)
-        p = self.phi_max * (self.rho_p - self.rho_f) * pr.g * depth  # II.8
-        I_s = gdot * self.d_s_m / math.sqrt(p / self.rho_p)  # III.11
+        p = m.phi_max * (rho_p - m.rho_f) * pr.g * depth  # II.8
+        I_s = gdot * m.d_s_m / math.sqrt(p / rho_p)  # III.11
         mu = pr.mu_s + (pr.mu_2 - pr.mu_s) * I_s / (pr.I_0 + I_s)  # IV.8
-        k = 6.0 * self.c * (mu * p / gdot) / (self.rho_p * dl * self.W)  # II.23, III.12
-        p_nd = p / (self.rho_p * pr.g * dl)
+        k = 6.0 * self.c * (mu * p / gdot) / (rho_p * dl * self.W)  # II.23, III.12
+        p_nd = p / (rho_p * pr.g * dl)
         F, dF_dmu, a_p, a_I = lift_function_scalar(
-            self.closure, pr, mu, p_nd, I_s * dl / self.d_s_m, self.G
+            self.closure, pr, mu, p_nd, I_s * dl / m.d_s_m, self.G
         )
         dlnp = 1.0 / depth
         dlnI = sg - 0.5 * dlnp
@@ -440,10 +466,7 @@ def integrate(
     x0: float = 0.0,
     u0: float | None = None,
     w0: float | None = None,
-    method: str = "auto",
-    solver: str = "LSODA",
-    rtol: float = 1e-6,
-    eps_switch: float = 1e-2,
+    options: SolverOptions | None = None,
     t_max: float = 1e9,
     length_scale: float = 1.0,
     breaks: np.ndarray | None = None,
@@ -462,14 +485,8 @@ def integrate(
         Start abscissa [d_l].
     u0, w0 : float, optional
         Start velocities [W]; None (default) starts on the slow manifold.
-    method : {"auto", "full", "slow"}
-        See the module docstring.
-    solver : {"Radau", "BDF", "LSODA"}
-        Implicit scheme of SciPy's solve_ivp for the full equations.
-    rtol : float
-        Relative tolerance of both the quadrature refinement and the implicit solver.
-    eps_switch : float
-        Slow-manifold error indicator above which ``auto`` switches to the full equations.
+    options : SolverOptions, optional
+        Method, implicit scheme, tolerance and switch criterion (default ``SolverOptions()``).
     t_max : float
         Give up after this dimensionless time.
     length_scale : float
@@ -484,14 +501,10 @@ def integrate(
     stats : dict
         Solver statistics.
     """
-    if method not in METHODS:
-        raise ValueError(f"method = {method!r}; expected one of {', '.join(METHODS)}")
-    if solver not in SOLVERS:
-        raise ValueError(f"solver = {solver!r}; expected one of {', '.join(SOLVERS)}")
+    opts = SolverOptions() if options is None else options
+    method, solver, rtol, eps_switch = opts.method, opts.solver, opts.rtol, opts.eps_switch
     if not (np.isfinite(z0) and z0 < 0):
         raise ValueError(f"z0 = {z0!r} d_l: the start must be below the bed line (z0 < 0)")
-    if not 0 < rtol < 1e-2:
-        raise ValueError(f"rtol = {rtol!r}; expected 0 < rtol < 1e-2")
     breaks = np.asarray([] if breaks is None else breaks, dtype=float)
     tic = time.perf_counter()
     on_manifold = u0 is None and w0 is None
@@ -587,6 +600,38 @@ def integrate(
 
 
 @dataclass(frozen=True)
+class Start:
+    """Where the intruder starts, in the output coordinates of :func:`predict`.
+
+    Attributes
+    ----------
+    depth0_m : float
+        Start depth of the intruder centre below the bed line [m], > 0.
+    x0_m : float
+        Start abscissa [m] (streamwise, positive downstream).
+    z_bed_m : float
+        Bed-line elevation in the output z coordinate [m].
+    initial_velocity_m_s : (u0, w0), optional
+        Start velocities [m/s]; default on the slow manifold (the intruder has been buried in the
+        moving bed for much longer than St).
+    """
+
+    depth0_m: float
+    x0_m: float = 0.0
+    z_bed_m: float = 0.0
+    initial_velocity_m_s: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.depth0_m) and self.depth0_m > 0):
+            raise ValueError(
+                f"depth0_m = {self.depth0_m!r} m; the start must be below the bed line (depth > 0)"
+            )
+        for name in ("x0_m", "z_bed_m"):
+            if not np.isfinite(getattr(self, name)):
+                raise ValueError(f"{name} = {getattr(self, name)!r} m; expected a finite number")
+
+
+@dataclass(frozen=True)
 class Prediction:
     """A model trajectory and what produced it.
 
@@ -652,23 +697,13 @@ def trajectory_slope(t_s: np.ndarray, x: np.ndarray, z: np.ndarray, n: int = 100
 
 def predict(
     profile: ExponentialProfile | MeasuredProfile,
+    material: Material,
+    start: Start,
     *,
-    depth0_m: float,
-    d_s_m: float,
-    d_l_m: float,
-    rho_p: float,
-    rho_f: float,
-    phi_max: float,
     closure: str = "rousseau",
     beta: float = 0.0,
     params: ModelParameters | None = None,
-    x0_m: float = 0.0,
-    z_bed_m: float = 0.0,
-    initial_velocity: tuple[float, float] | None = None,
-    method: str = "auto",
-    solver: str = "LSODA",
-    rtol: float = 1e-6,
-    eps_switch: float = 1e-2,
+    options: SolverOptions | None = None,
     t_max_s: float = 1e5,
 ) -> Prediction:
     """Predict the intruder trajectory from a start depth to the bed line.
@@ -677,41 +712,39 @@ def predict(
     ----------
     profile : ExponentialProfile or MeasuredProfile
         Bed velocity profile u_s(depth).
-    depth0_m : float
-        Start depth of the intruder centre below the bed line [m], > 0.
-    d_s_m, d_l_m : float
-        Bed-grain and intruder diameters [m].
-    rho_p, rho_f : float
-        Grain and fluid densities [kg/m^3].
-    phi_max : float
-        Volume fraction of the bed [-].
+    material : flume.material.Material
+        Bed grains, intruder and fluid (d_s, d_l, rho_p, rho_f, phi_max).
+    start : Start
+        Start depth below the bed line, abscissa, bed-line elevation and start velocities.
     closure : {"rousseau", "guillard"}
         Lift / drag closure (see :mod:`model.closures`).
     beta : float
         Streamwise drift of IV.10 [-]; 0 gives IV.6, the thesis tuned 0.9.
     params : ModelParameters, optional
         Rheology and closure constants.
-    x0_m, z_bed_m : float
-        Start abscissa and bed-line elevation in the output coordinates [m].
-    initial_velocity : (u0_m_s, w0_m_s), optional
-        Start velocities [m/s]; default on the slow manifold (the intruder has been buried in
-        the moving bed for much longer than St).
-    method, solver, rtol, eps_switch :
-        See :func:`integrate`.
+    options : SolverOptions, optional
+        Numerical method, scheme and tolerances (see :func:`integrate`).
     t_max_s : float
         Give up after this time [s] (a warning tells).
 
     Returns
     -------
     Prediction
+
+    Examples
+    --------
+    >>> from flume.material import Material
+    >>> m = Material(d_s_m=2e-3, d_l_m=5e-3, rho_p=2500.0, rho_f=1000.0, phi_max=0.61)
+    >>> pred = predict(ExponentialProfile(0.05, 1.5e-3), m, Start(depth0_m=6e-3), beta=0.9)
+    >>> round(pred.slope, 1)
+    0.3
     """
     params = params or ModelParameters()
-    fields = BedFields(profile, d_s_m, d_l_m, rho_p, rho_f, phi_max, closure, params)
+    fields = BedFields(profile, material, closure, params)
+    d_l_m = material.d_l_m
+    depth0_m, x0_m, z_bed_m = start.depth0_m, start.x0_m, start.z_bed_m
+    initial_velocity = start.initial_velocity_m_s
     _, hi = profile.depth_limits_m()
-    if not (np.isfinite(depth0_m) and depth0_m > 0):
-        raise ValueError(
-            f"depth0_m = {depth0_m!r} m; the start must be below the bed line (depth > 0)"
-        )
     if depth0_m > hi:
         raise ValueError(
             f"depth0_m = {depth0_m * 1e3:.4g} mm is outside the profile: deepest usable depth is "
@@ -732,10 +765,7 @@ def predict(
         x0=0.0,
         u0=u0,
         w0=w0,
-        method=method,
-        solver=solver,
-        rtol=rtol,
-        eps_switch=eps_switch,
+        options=options,
         t_max=t_max_s / fields.T,
         length_scale=profile.length_scale_m / d_l_m,
         breaks=breaks,
@@ -789,8 +819,13 @@ def predict(
         "beta": float(beta),
         "constants": params.to_dict(),
         "drag_coefficient_c": fields.c,
-        "grains": {"d_s_m": d_s_m, "d_l_m": d_l_m, "rho_p": rho_p, "phi_max": phi_max},
-        "fluid": {"rho_f": rho_f},
+        "grains": {
+            "d_s_m": material.d_s_m,
+            "d_l_m": d_l_m,
+            "rho_p": material.rho_p,
+            "phi_max": material.phi_max,
+        },
+        "fluid": {"rho_f": material.rho_f},
         "profile": profile.describe(),
         "start": {
             "depth0_m": float(depth0_m),

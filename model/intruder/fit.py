@@ -33,12 +33,20 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
+from tqdm import tqdm
 
+from flume.material import Material
 from model.closures import ModelParameters
-from model.intruder.equations import Prediction, predict
+from model.intruder.equations import Prediction, SolverOptions, Start, predict
 from model.intruder.inputs import ExponentialProfile, MeasuredProfile, RunInputs, initial_position
 
-__all__ = ["FitResult", "TrajectoryData", "fit_trajectories", "trajectory_data_from_run"]
+__all__ = [
+    "FitResult",
+    "TrajectoryData",
+    "fit_trajectories",
+    "predict_for",
+    "trajectory_data_from_run",
+]
 
 log = logging.getLogger(__name__)
 
@@ -48,22 +56,24 @@ class TrajectoryData:
     """One measured repetition with what the model needs to reproduce it.
 
     ``track`` holds t_s, x_mm, z_mm, depth_mm (e.g. ``intruder.csv``); ``z_bed_mm`` is the
-    bed-line elevation in the same z coordinate.
+    bed-line elevation in the same z coordinate; ``material`` the run's grains and fluid.
     """
 
     profile: ExponentialProfile | MeasuredProfile
     track: pd.DataFrame
     z_bed_mm: float
-    d_s_m: float
-    d_l_m: float
-    rho_p: float
-    rho_f: float
-    phi_max: float
+    material: Material
     name: str = "run"
     n_start: int = 5
 
     def start(self) -> dict[str, float]:
+        """The measured start (t_s, x_mm, z_mm, depth_mm): median of the first detections."""
         return initial_position(self.track, self.n_start)
+
+    def model_start(self) -> Start:
+        """The measured start as the model's :class:`Start` (SI)."""
+        s = self.start()
+        return Start(s["depth_mm"] * 1e-3, x0_m=s["x_mm"] * 1e-3, z_bed_m=self.z_bed_mm * 1e-3)
 
     def rise(self) -> pd.DataFrame:
         """The measured points from the start until the centre reaches the bed line."""
@@ -76,16 +86,11 @@ def trajectory_data_from_run(inputs: RunInputs, n_start: int = 5) -> TrajectoryD
     """Build a :class:`TrajectoryData` from :func:`model.inputs.load_run`'s result."""
     if inputs.intruder is None:
         raise ValueError(f"{inputs.run_dir}: no intruder.csv; a fit needs a measured trajectory")
-    g, f = inputs.experiment.grains, inputs.experiment.fluid
     return TrajectoryData(
         inputs.profile,
         inputs.intruder,
         inputs.z_bed_mm,
-        g.d_s_m,
-        g.d_l_m,
-        g.rho_p,
-        f.rho_f,
-        g.phi_max,
+        inputs.material,
         name=str(inputs.run_dir),
         n_start=n_start,
     )
@@ -97,24 +102,17 @@ def predict_for(
     closure: str,
     beta: float,
     params: ModelParameters,
-    **options,
+    options: SolverOptions | None = None,
 ) -> Prediction:
     """Model trajectory started at the measured start of ``data``."""
-    s = data.start()
     return predict(
         data.profile,
-        depth0_m=s["depth_mm"] * 1e-3,
-        d_s_m=data.d_s_m,
-        d_l_m=data.d_l_m,
-        rho_p=data.rho_p,
-        rho_f=data.rho_f,
-        phi_max=data.phi_max,
+        data.material,
+        data.model_start(),
         closure=closure,
         beta=beta,
         params=params,
-        x0_m=s["x_mm"] * 1e-3,
-        z_bed_m=data.z_bed_mm * 1e-3,
-        **options,
+        options=options,
     )
 
 
@@ -181,7 +179,7 @@ def _solve(
     params: ModelParameters,
     fit_sr0: bool,
     x0: np.ndarray,
-    options: dict,
+    options: SolverOptions | None,
 ):
     def unpack(theta):
         beta = float(theta[0])
@@ -193,7 +191,9 @@ def _solve(
         return np.concatenate(
             [
                 _residuals_one(
-                    d, predict_for(d, closure=closure, beta=beta, params=pr, **options), fit_sr0
+                    d,
+                    predict_for(d, closure=closure, beta=beta, params=pr, options=options),
+                    fit_sr0,
                 )
                 for d in runs
             ]
@@ -213,10 +213,10 @@ def fit_trajectories(
     fit_sr0: bool = False,
     beta0: float = 0.5,
     params: ModelParameters | None = None,
+    options: SolverOptions | None = None,
     n_bootstrap: int = 100,
     seed: int = 0,
     progress: bool = False,
-    **options,
 ) -> FitResult:
     """Fit beta (and S_r0) by least squares on one or several measured trajectories.
 
@@ -232,14 +232,14 @@ def fit_trajectories(
         Starting value of beta.
     params : ModelParameters, optional
         Constants (S_r0 is the starting value when fitted).
+    options : SolverOptions, optional
+        Numerical options of every prediction (see :func:`model.intruder.integrate`).
     n_bootstrap : int
         Bootstrap resamples over repetitions (used when there are 3 or more; 0 disables).
     seed : int
         Seed of the bootstrap resampling.
     progress : bool
         tqdm progress bar over the bootstrap resamples.
-    **options
-        Passed to :func:`model.predict` (method, solver, rtol, eps_switch).
 
     Returns
     -------
@@ -278,8 +278,6 @@ def fit_trajectories(
         draws = []
         it = range(n_bootstrap)
         if progress:
-            from tqdm import tqdm
-
             it = tqdm(it, desc="bootstrap", unit="fit")
         for _ in it:
             pick = rng.integers(0, len(runs), len(runs))
@@ -288,7 +286,7 @@ def fit_trajectories(
             draws.append([b] + ([prb.S_r0] if fit_sr0 else []))
         se_b = dict(zip(names, np.std(np.asarray(draws), axis=0, ddof=1).tolist()))
     primary, method = (se_b, "bootstrap") if se_b else (se_a, "autocorrelation")
-    preds = [predict_for(d, closure=closure, beta=beta, params=pr, **options) for d in runs]
+    preds = [predict_for(d, closure=closure, beta=beta, params=pr, options=options) for d in runs]
     return FitResult(
         closure=closure,
         names=names,

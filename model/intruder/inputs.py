@@ -3,7 +3,9 @@
 A profile gives, at a depth below the bed line, the bed velocity u_s [m/s], the shear rate
 gdot = du_s/dz [1/s] and their logarithmic depth derivatives (for the analytic Jacobian).
 
-- :class:`ExponentialProfile`: u_s = u_b exp(-depth / lambda), gdot = u_s / lambda.
+- :class:`ExponentialProfile`: u_s = u_b exp(-depth / lambda), gdot = u_s / lambda
+  (:meth:`ExponentialProfile.from_arrays` fits one through points; the fit of a measured profile
+  table with its quality is :func:`flume.profile.fit_exponential`).
 - :class:`MeasuredProfile`: the measured u_s(z), interpolated log-linearly (ln u piecewise linear in
   depth, as the profile is exponential at first order). The shear rate at the nodes is
   u d(ln u)/dz by central differences (exact on an exponential profile) and is interpolated
@@ -15,7 +17,6 @@ gdot = du_s/dz [1/s] and their logarithmic depth derivatives (for the analytic J
 from __future__ import annotations
 
 import bisect
-import json
 import logging
 import math
 from dataclasses import dataclass, field
@@ -27,12 +28,15 @@ import pandas as pd
 from scipy.optimize import isotonic_regression
 from scipy.stats import spearmanr
 
+from flume.config import Experiment, load_experiment
+from flume.material import Material
+from flume.rundir import read_json
+
 __all__ = [
     "ExponentialProfile",
     "MeasuredProfile",
     "ProfileSample",
     "RunInputs",
-    "fit_exponential",
     "initial_position",
     "load_run",
     "read_intruder",
@@ -100,29 +104,31 @@ class ExponentialProfile:
     def describe(self) -> dict:
         return {"kind": "exponential", "u_b_m_s": self.u_b_m_s, "lambda_m": self.lambda_m}
 
+    @classmethod
+    def from_arrays(cls, depth_m: np.ndarray, u_m_s: np.ndarray) -> ExponentialProfile:
+        """Log-linear least-squares fit ln u = ln u_b - depth / lambda through the finite,
+        positive points (SI; used to extend a :class:`MeasuredProfile` beyond its nodes).
 
-def fit_exponential(depth_m: np.ndarray, u_m_s: np.ndarray) -> ExponentialProfile:
-    """Log-linear least-squares fit ln u = ln u_b - depth / lambda on the finite, positive rows.
-
-    Raises
-    ------
-    ValueError
-        Fewer than 2 usable rows, or a fitted profile that does not decrease into the bed.
-    """
-    d = np.asarray(depth_m, dtype=float)
-    u = np.asarray(u_m_s, dtype=float)
-    ok = np.isfinite(d) & np.isfinite(u) & (u > 0)
-    if ok.sum() < 2:
-        raise ValueError(
-            f"fit_exponential: {int(ok.sum())} usable rows (finite u > 0); need at least 2"
-        )
-    slope, intercept = np.polyfit(d[ok], np.log(u[ok]), 1)
-    if not slope < 0:
-        raise ValueError(
-            f"fit_exponential: fitted d ln(u)/d depth = {slope:.4g} 1/m >= 0; the profile does not "
-            "decrease into the bed"
-        )
-    return ExponentialProfile(float(np.exp(intercept)), float(-1.0 / slope))
+        Raises
+        ------
+        ValueError
+            Fewer than 2 usable points, or a fitted profile that does not decrease into the bed.
+        """
+        d = np.asarray(depth_m, dtype=float)
+        u = np.asarray(u_m_s, dtype=float)
+        ok = np.isfinite(d) & np.isfinite(u) & (u > 0)
+        if ok.sum() < 2:
+            raise ValueError(
+                f"ExponentialProfile.from_arrays: {int(ok.sum())} usable rows (finite u > 0); "
+                "need at least 2"
+            )
+        slope, intercept = np.polyfit(d[ok], np.log(u[ok]), 1)
+        if not slope < 0:
+            raise ValueError(
+                f"ExponentialProfile.from_arrays: fitted d ln(u)/d depth = {slope:.4g} 1/m >= 0; "
+                "the profile does not decrease into the bed"
+            )
+        return cls(float(np.exp(intercept)), float(-1.0 / slope))
 
 
 @dataclass(frozen=True)
@@ -243,7 +249,11 @@ class MeasuredProfile:
             raise ValueError(f"{source}: shear rate {gdot[i]:.4g} 1/s <= 0 at {d[i] * 1e3:.4g} mm")
         if fit is None:
             below = d >= 0
-            fit = fit_exponential(d[below], u[below]) if below.sum() >= 2 else fit_exponential(d, u)
+            fit = (
+                ExponentialProfile.from_arrays(d[below], u[below])
+                if below.sum() >= 2
+                else ExponentialProfile.from_arrays(d, u)
+            )
         ext = max_extrapolation_lambdas * fit.lambda_m
         # Extended knots: the fitted e-folding length continues both ends, anchored on the nodes.
         span = max(d[-1], 0.0) + ext + fit.lambda_m
@@ -351,7 +361,7 @@ def read_velocity_profile(run_dir: str | Path) -> tuple[pd.DataFrame, Exponentia
     fit = None
     summary = run / "summary.json"
     if summary.is_file():
-        vf = json.loads(summary.read_text()).get("velocity_fit")
+        vf = read_json(summary).get("velocity_fit")
         if vf:
             try:
                 fit = ExponentialProfile(float(vf["u_b_m_s"]), float(vf["lambda_mm"]) * 1e-3)
@@ -391,11 +401,16 @@ class RunInputs:
     """Everything :func:`model.predict` needs from a run directory."""
 
     run_dir: Path
-    profile: MeasuredProfile
+    profile: ExponentialProfile | MeasuredProfile
     z_bed_mm: float  #: bed-line elevation in the run's z coordinate [mm]
     intruder: pd.DataFrame | None
-    experiment: object  #: flume.config.Experiment
+    experiment: Experiment
     experiment_file: Path
+
+    @property
+    def material(self) -> Material:
+        """The experiment's grains, intruder and fluid."""
+        return Material.from_experiment(self.experiment)
 
 
 def _experiment_file(run: Path, config: str | Path | None) -> Path:
@@ -406,7 +421,7 @@ def _experiment_file(run: Path, config: str | Path | None) -> Path:
         raise FileNotFoundError(
             f"{settings}: not found; pass the experiment file explicitly (--config EXPERIMENT.toml)"
         )
-    value = json.loads(settings.read_text()).get("experiment_file")
+    value = read_json(settings).get("experiment_file")
     if not value:
         raise ValueError(
             f"{settings}: no key 'experiment_file'; pass --config EXPERIMENT.toml explicitly"
@@ -433,8 +448,6 @@ def load_run(
     need_intruder : bool
         Whether ``intruder.csv`` must exist (not needed with an explicit start depth).
     """
-    from flume.config import load_experiment
-
     run = Path(run_dir)
     if not run.is_dir():
         raise FileNotFoundError(f"{run}: run directory not found")
