@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from flume import rheology
+from flume.config import load_experiment
 from flume.material import Material
 from model import (
     BedFields,
@@ -20,6 +21,7 @@ from model import (
     integrate,
     predict,
 )
+from model.closures import drag_coefficient, stokes_number
 
 MATERIAL = Material(d_s_m=2e-3, d_l_m=5e-3, rho_p=2500.0, rho_f=1000.0, phi_max=0.61)
 START = Start(depth0_m=6e-3)
@@ -296,8 +298,6 @@ def test_parameters_are_documented():
 
 
 def test_material_from_experiment_is_si(write_experiment):
-    from flume.config import load_experiment
-
     exp = load_experiment(write_experiment(extra_recording="", extra=""))
     m = Material.from_experiment(exp)
     assert m == Material(d_s_m=2e-3, d_l_m=5e-3, rho_p=2500.0, rho_f=1000.0, phi_max=0.61)
@@ -317,3 +317,15 @@ def test_exponential_profile_from_arrays_recovers_the_exponential():
         ExponentialProfile.from_arrays(depth, np.exp(depth))
     with pytest.raises(ValueError, match="need at least 2"):
         ExponentialProfile.from_arrays(depth[:1], [0.05])
+
+
+@pytest.mark.parametrize("closure", ["rousseau", "guillard"])
+def test_intruder_stokes_number_is_the_shared_closure(closure):
+    """St^p of the intruder (II.23, from the granular viscosity) is the shared St of
+    model.closures (III.15) evaluated with the intruder's inertial number."""
+    depth = np.linspace(0.1e-3, 6e-3, 25)
+    diag = BedFields(PROFILE, MATERIAL, closure=closure).diagnostics(depth)
+    p_nd = diag["pressure_pa"] / (MATERIAL.rho_p * rheology.G * MATERIAL.d_l_m)
+    c = drag_coefficient(closure, ModelParameters())
+    shared = stokes_number(diag["I_l"], diag["mu"], p_nd, c)
+    np.testing.assert_allclose(diag["St"], shared, rtol=1e-12)

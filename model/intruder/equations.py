@@ -180,6 +180,9 @@ class BedFields:
         I_s = rheology.inertial_number(s.shear_rate_1_s, p, m.d_s_m, m.rho_p)
         mu = rheology.friction_coefficient(I_s, pr.mu_s, pr.mu_2, pr.I_0)
         eta = rheology.granular_viscosity(mu, p, s.shear_rate_1_s)
+        # k = 1/St^p with St^p = rho_p d_l W / (6 c eta) (II.23); this equals
+        # model.closures.stokes_number(I_l, mu, p~, c) (III.15) analytically, but not to the bit,
+        # and the quadrature's refinement then changes the outputs at 1e-9: kept in this form.
         k = 6.0 * self.c * eta / (m.rho_p * m.d_l_m * self.W)
         p_nd = p / (m.rho_p * pr.g * m.d_l_m)
         I_l = I_s * m.d_l_m / m.d_s_m
