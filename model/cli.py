@@ -70,10 +70,11 @@ def _add_model_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--mu-2", type=float, default=d.mu_2, help=f"mu(I): mu_2 [-] (default {d.mu_2})")
     g.add_argument("--I0", type=float, default=d.I_0, help=f"mu(I): I_0 [-] (default {d.I_0})")
     s = p.add_argument_group("solver")
+    o = SolverOptions()
     s.add_argument(
         "--method",
         choices=METHODS,
-        default="auto",
+        default=o.method,
         help="auto: slow-manifold quadrature where St is tiny, implicit ODE solver "
         "near the bed line; full: implicit solver all the way; slow: reduced "
         "ODE all the way [default: auto]",
@@ -81,21 +82,21 @@ def _add_model_options(p: argparse.ArgumentParser) -> None:
     s.add_argument(
         "--solver",
         choices=SOLVERS,
-        default="LSODA",
-        help="SciPy implicit scheme for the full equations [default: LSODA]",
+        default=o.solver,
+        help=f"SciPy implicit scheme for the full equations [default: {o.solver}]",
     )
     s.add_argument(
         "--rtol",
         type=float,
-        default=1e-6,
-        help="relative tolerance [-] of quadrature and solver (default 1e-6)",
+        default=o.rtol,
+        help=f"relative tolerance [-] of quadrature and solver (default {o.rtol:g})",
     )
     s.add_argument(
         "--eps-switch",
         type=float,
-        default=1e-2,
+        default=o.eps_switch,
         help="slow-manifold error indicator St*w/lambda [-] above which auto uses the "
-        "full equations (default 1e-2)",
+        f"full equations (default {o.eps_switch:g})",
     )
     s.add_argument(
         "--n-start",
