@@ -13,6 +13,7 @@ from pathlib import Path
 
 from flume.rundir import read_json
 from model.closures import CLOSURES, ModelParameters
+from model.continuum.cli import add_cli as add_continuum_cli
 from model.intruder.equations import METHODS, SOLVERS, SolverOptions
 from model.intruder.run import PROFILES, fit_runs, predict_run
 
@@ -228,6 +229,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--seed", type=int, default=0, help="seed of the bootstrap (default 0)")
     _add_model_options(f)
     f.set_defaults(func=_fit_command)
+    add_continuum_cli(sub)  # continuum, continuum-sweep (model/continuum/cli.py)
     return parser
 
 
