@@ -16,7 +16,6 @@ stop the others: it is reported by name in ``CampaignResult.failed``.
 
 from __future__ import annotations
 
-import argparse
 import logging
 import math
 import multiprocessing
@@ -35,7 +34,6 @@ __all__ = [
     "DEFAULT_DEPTH_WINDOWS_DS",
     "CampaignEntry",
     "CampaignResult",
-    "add_cli",
     "aggregate",
     "campaign_table",
     "discover",
@@ -697,83 +695,3 @@ def overall_slope(campaign_df: pd.DataFrame, *, r2_min: float = LINEAR_R2_MIN) -
 # --------------------------------------------------------------------------------------------------
 # Command line
 # --------------------------------------------------------------------------------------------------
-
-
-def _parse_window(text: str) -> tuple[str, tuple[float, float]]:
-    try:
-        group, rng = text.split("=", 1)
-        lo, hi = (float(v) for v in rng.split(":", 1))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(
-            f"--depth-window {text!r}; expected GROUP=MIN:MAX in d_s, e.g. Sh1=1.5:2.5"
-        ) from exc
-    if not lo < hi:
-        raise argparse.ArgumentTypeError(f"--depth-window {text!r}: MIN must be below MAX")
-    return group, (lo, hi)
-
-
-def _campaign_command(args: argparse.Namespace) -> int:
-    windows = dict(DEFAULT_DEPTH_WINDOWS_DS)
-    windows.update(dict(args.depth_window or []))
-    res = process_campaign(
-        args.directory,
-        args.out,
-        jobs=args.jobs,
-        force=args.force,
-        scheduler=args.scheduler,
-        progress=not args.no_progress,
-        depth_windows=windows,
-    )
-    lines = [
-        f"campaign: {len(res.table)} finished repetitions ({len(res.processed)} processed now, "
-        f"{len(res.skipped)} finished before) in {res.seconds:.1f} s",
-        f"tables: {res.out_dir / 'campaign.csv'}, {res.out_dir / 'configurations.csv'}",
-        f"report: {res.report}",
-    ]
-    if res.failed:
-        lines.append(f"{len(res.failed)} recording(s) FAILED:")
-        lines += [f"  {name}: {why}" for name, why in res.failed.items()]
-    print("\n".join(lines))  # noqa: T201 - the command's output
-    return 1 if res.failed else 0
-
-
-def add_cli(subparsers) -> None:
-    """Register ``python -m flume campaign DIR --out OUT [-j N] [--force] [--scheduler ADDR]``."""
-    p = subparsers.add_parser(
-        "campaign",
-        help="process every repetition of a campaign (in parallel) and aggregate the statistics",
-        description=(
-            "Process every experiment file of DIR (*.toml, */*.toml or a campaign.csv table) that "
-            "has no finished run in OUT/runs/<name>/ yet, then write OUT/campaign.csv (one row per "
-            "repetition), OUT/configurations.csv (per configuration: tan(alpha) mean/min/max/std, "
-            "t_end mean/min/max over repetitions in the initial-depth window), figures and "
-            "OUT/report.html. Exit status 1 if any recording failed (named at the end)."
-        ),
-    )
-    p.add_argument("directory", metavar="DIR", help="campaign folder or campaign.csv table")
-    p.add_argument("--out", required=True, metavar="OUT", help="campaign output folder")
-    p.add_argument(
-        "-j",
-        "--jobs",
-        type=int,
-        default=1,
-        help="local worker processes (default 1; one recording per process)",
-    )
-    p.add_argument("--force", action="store_true", help="redo recordings whose run is finished")
-    p.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        default=None,
-        help="Dask distributed scheduler address, e.g. tcp://host:8786 (pip install .[dask]; "
-        "workers must share the file system)",
-    )
-    p.add_argument(
-        "--depth-window",
-        action="append",
-        type=_parse_window,
-        metavar="GROUP=MIN:MAX",
-        help="initial-depth window in d_s below the bed line for the t_end statistics "
-        "of a Shields level (default Sh1=1.5:2.5, Sh2=2.5:3.5); repeatable",
-    )
-    p.add_argument("--no-progress", action="store_true", help="do not show progress bars")
-    p.set_defaults(func=_campaign_command)

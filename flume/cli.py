@@ -1,32 +1,28 @@
 """Command line: ``python -m flume <command> ...`` (also the ``flume`` console script).
 
-The parser is thin: each stage module registers its own sub-command (``add_cli``) and does its work
-through the library functions, so everything the command line does is also callable from Python.
+The parser is thin: one sub-command per registered stage (:data:`flume.stages.STAGES`: the common
+arguments, then the stage's own options), run through :func:`flume.pipeline.run_stage`, plus
+``process``, ``demo``, ``campaign`` and ``settings``. Everything the command line does is also
+callable from Python.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
+import functools
+import json
 import logging
 import sys
 import warnings
 from collections.abc import Sequence
+from types import ModuleType
 
-from flume import __version__
+from flume import __version__, campaign, pipeline
+from flume.config import describe, load_experiment
+from flume.rundir import RunDir
+from flume.stages import STAGES
 
 __all__ = ["add_stage_arguments", "build_parser", "main"]
-
-#: modules registering a sub-command, in the order shown by ``--help``
-STAGE_MODULES = (
-    "flume.pipeline",
-    "flume.track",
-    "flume.lines",
-    "flume.profile",
-    "flume.hydraulics",
-    "flume.stats",
-    "flume.campaign",
-)
 
 EPILOG = """\
 Coordinates: x_px, y_px are image columns and rows (rows downward) of the full frame; x_mm is
@@ -54,11 +50,7 @@ def add_stage_arguments(parser: argparse.ArgumentParser, *, out_required: bool =
 
 
 def _settings_command(args: argparse.Namespace) -> int:
-    from flume.config import describe, load_experiment
-
     if args.experiment:
-        import json
-
         exp = load_experiment(args.experiment)
         print(json.dumps(exp.to_dict(), indent=2, default=str))
         return 0
@@ -67,6 +59,124 @@ def _settings_command(args: argparse.Namespace) -> int:
         unit = f"[{unit}]" if unit else ""
         print(f"{key:<{width}}  {unit:<10} default {default:<16} {doc}")
     return 0
+
+
+def _stage_command(stage: ModuleType, args: argparse.Namespace) -> int:
+    """Run one stage (and its missing prerequisites), print its summary; 1 on a partial result."""
+    exp = load_experiment(args.experiment)
+    run_dir = RunDir(args.out)
+    result = pipeline.run_stage(
+        exp,
+        run_dir,
+        stage.NAME,
+        force=args.force,
+        progress=not args.no_progress,
+        **stage.options_from_args(args),
+    )
+    print(stage.console_summary(result, run_dir))
+    return 1 if result.get("status") == "partial" else 0
+
+
+def _process_command(args: argparse.Namespace) -> int:
+    summary = pipeline.process(
+        args.experiment, args.out, force=args.force, progress=not args.no_progress
+    )
+    for stage, err in summary.get("stage_errors", {}).items():
+        print(f"{stage}: {err}")
+    print(f"run written to {args.out}" + ("" if summary["finished"] else " (partial: see above)"))
+    return 0 if summary["finished"] else 1
+
+
+def _demo_command(args: argparse.Namespace) -> int:
+    result = pipeline.demo(
+        args.out,
+        n_frames=args.frames,
+        seed=args.seed,
+        force=args.force,
+        progress=not args.no_progress,
+    )
+    print(pipeline.format_demo(result))
+    return 0 if result["summary"].get("finished") else 1
+
+
+def _parse_window(text: str) -> tuple[str, tuple[float, float]]:
+    try:
+        group, rng = text.split("=", 1)
+        lo, hi = (float(v) for v in rng.split(":", 1))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(
+            f"--depth-window {text!r}; expected GROUP=MIN:MAX in d_s, e.g. Sh1=1.5:2.5"
+        ) from exc
+    if not lo < hi:
+        raise argparse.ArgumentTypeError(f"--depth-window {text!r}: MIN must be below MAX")
+    return group, (lo, hi)
+
+
+def _campaign_command(args: argparse.Namespace) -> int:
+    windows = dict(campaign.DEFAULT_DEPTH_WINDOWS_DS)
+    windows.update(dict(args.depth_window or []))
+    res = campaign.process_campaign(
+        args.directory,
+        args.out,
+        jobs=args.jobs,
+        force=args.force,
+        scheduler=args.scheduler,
+        progress=not args.no_progress,
+        depth_windows=windows,
+    )
+    lines = [
+        f"campaign: {len(res.table)} finished repetitions ({len(res.processed)} processed now, "
+        f"{len(res.skipped)} finished before) in {res.seconds:.1f} s",
+        f"tables: {res.out_dir / 'campaign.csv'}, {res.out_dir / 'configurations.csv'}",
+        f"report: {res.report}",
+    ]
+    if res.failed:
+        lines.append(f"{len(res.failed)} recording(s) FAILED:")
+        lines += [f"  {name}: {why}" for name, why in res.failed.items()]
+    print("\n".join(lines))
+    return 1 if res.failed else 0
+
+
+def _add_campaign(sub) -> None:
+    """``python -m flume campaign DIR --out OUT [-j N] [--force] [--scheduler ADDR]``."""
+    p = sub.add_parser(
+        "campaign",
+        help="process every repetition of a campaign (in parallel) and aggregate the statistics",
+        description=(
+            "Process every experiment file of DIR (*.toml, */*.toml or a campaign.csv table) that "
+            "has no finished run in OUT/runs/<name>/ yet, then write OUT/campaign.csv (one row per "
+            "repetition), OUT/configurations.csv (per configuration: tan(alpha) mean/min/max/std, "
+            "t_end mean/min/max over repetitions in the initial-depth window), figures and "
+            "OUT/report.html. Exit status 1 if any recording failed (named at the end)."
+        ),
+    )
+    p.add_argument("directory", metavar="DIR", help="campaign folder or campaign.csv table")
+    p.add_argument("--out", required=True, metavar="OUT", help="campaign output folder")
+    p.add_argument(
+        "-j",
+        "--jobs",
+        type=int,
+        default=1,
+        help="local worker processes (default 1; one recording per process)",
+    )
+    p.add_argument("--force", action="store_true", help="redo recordings whose run is finished")
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="Dask distributed scheduler address, e.g. tcp://host:8786 (pip install .[dask]; "
+        "workers must share the file system)",
+    )
+    p.add_argument(
+        "--depth-window",
+        action="append",
+        type=_parse_window,
+        metavar="GROUP=MIN:MAX",
+        help="initial-depth window in d_s below the bed line for the t_end statistics "
+        "of a Shields level (default Sh1=1.5:2.5, Sh2=2.5:3.5); repeatable",
+    )
+    p.add_argument("--no-progress", action="store_true", help="do not show progress bars")
+    p.set_defaults(func=_campaign_command)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -85,15 +195,36 @@ def build_parser() -> argparse.ArgumentParser:
         "-v", "--verbose", action="count", default=0, help="more log output (-vv: debug)"
     )
     parser.add_argument("-q", "--quiet", action="store_true", help="only errors")
+    parser.set_defaults(func=None)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in STAGE_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:  # a stage not installed in this build
-            if exc.name != name:
-                raise
-            continue
-        module.add_cli(sub)
+    p = sub.add_parser(
+        "process",
+        help="run every stage (lines, track, velocity, numbers, stats, report) on one recording",
+        description="Run every stage on one recording and write one run directory.",
+    )
+    add_stage_arguments(p)
+    p.set_defaults(func=_process_command)
+    d = sub.add_parser(
+        "demo",
+        help="render a short synthetic recording and run the whole toolkit on it",
+        description=(
+            f"Render a synthetic recording (preset {pipeline.DEMO_PRESET}, thesis Table IV.1) with "
+            "exact ground truth, process it, run the intruder model, and print a summary against "
+            "the truth."
+        ),
+    )
+    d.add_argument("--out", default="flume-demo", help="output folder (default: ./flume-demo)")
+    d.add_argument("--frames", type=int, default=450, help="frames to render (default 450)")
+    d.add_argument("--seed", type=int, default=0, help="random seed of the rendering (default 0)")
+    d.add_argument("--force", action="store_true", help="overwrite a previous demo in --out")
+    d.add_argument("--no-progress", action="store_true", help="do not show progress bars")
+    d.set_defaults(func=_demo_command)
+    for stage in STAGES.values():
+        p = sub.add_parser(stage.NAME, help=stage.HELP, description=stage.DESCRIPTION)
+        add_stage_arguments(p)
+        stage.add_arguments(p)
+        p.set_defaults(func=functools.partial(_stage_command, stage))
+    _add_campaign(sub)
     p = sub.add_parser(
         "settings",
         help="list every experiment-file key with unit and default, or show a file's resolved settings",
@@ -114,7 +245,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     logging.captureWarnings(True)
-    if not getattr(args, "func", None):
+    if args.func is None:
         parser.print_help()
         return 2
     try:

@@ -32,12 +32,9 @@ does not: 0.2 mm gives 0.003.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import logging
 import math
-import sys
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -49,9 +46,7 @@ __all__ = [
     "KAPPA",
     "LAMINAR_RE",
     "FlowNumbers",
-    "add_cli",
     "flow_numbers",
-    "run",
     "shields_sigma",
 ]
 
@@ -354,115 +349,3 @@ def flow_numbers(
         warnings=notes,
         inputs=inputs,
     )
-
-
-# --------------------------------------------------------------------------------------------------
-# The `numbers` stage
-# --------------------------------------------------------------------------------------------------
-
-
-def _depth_from_lines(exp, run_dir, progress: bool) -> tuple[float, float | None, str]:
-    """Water depth [mm], its std [mm] and where they came from, from lines.json."""
-    from flume import lines as lines_mod
-
-    path = run_dir.path / "lines.json"
-    data = lines_mod.ensure_lines(exp, run_dir, progress=progress)
-    h = data.get("h_w_mm")
-    if h is None or not math.isfinite(float(h)):
-        raise ValueError(f"{path}: key 'h_w_mm' is missing or not finite ({h!r}); rerun lines")
-    std = data.get("h_w_std_mm")
-    std = None if std is None or not math.isfinite(float(std)) else float(std)
-    return float(h), std, str(path)
-
-
-def run(
-    exp,
-    run_dir,
-    *,
-    water_depth_mm: float | None = None,
-    water_depth_std_mm: float | None = None,
-    force: bool = False,
-    progress: bool = True,
-) -> dict:
-    """The ``numbers`` stage: compute the flow numbers and write ``numbers.json``.
-
-    Parameters
-    ----------
-    exp : Experiment
-        The experiment (discharge, width, slope, grains, fluid).
-    run_dir : RunDir
-        The run directory.
-    water_depth_mm : float, optional
-        Water depth h_w [mm]; by default ``h_w_mm`` (and ``h_w_std_mm``) of ``lines.json``,
-        detected first if missing.
-    water_depth_std_mm : float, optional
-        Standard deviation of h_w [mm] when ``water_depth_mm`` is given.
-    force : bool
-        Overwrite an existing ``numbers.json``.
-    progress : bool
-        Show progress bars (only used if the lines have to be detected).
-
-    Returns
-    -------
-    dict
-        The content of ``numbers.json``.
-    """
-    run_dir.check_writable(["numbers.json"], force=force)
-    if water_depth_mm is None:
-        h_mm, std_mm, source = _depth_from_lines(exp, run_dir, progress)
-    else:
-        h_mm, std_mm, source = float(water_depth_mm), water_depth_std_mm, "option water_depth_mm"
-    nums = flow_numbers(
-        exp.flow.water_discharge_m3_s,
-        h_mm * 1e-3,
-        exp.flume.width_m,
-        exp.flume.slope,
-        exp.grains.d_s_m,
-        rho_p=exp.grains.rho_p,
-        rho_f=exp.fluid.rho_f,
-        nu=exp.fluid.nu,
-        water_depth_std_m=None if std_mm is None else std_mm * 1e-3,
-    )
-    out = nums.to_dict()
-    out["water_depth_source"] = source
-    run_dir.write_json("numbers.json", out)
-    run_dir.record_stage("numbers", {"water_depth_mm": h_mm, "water_depth_std_mm": std_mm}, exp)
-    return out
-
-
-def add_cli(subparsers) -> argparse.ArgumentParser:
-    """Register ``python -m flume numbers EXPERIMENT.toml --out RUN``."""
-    from flume.cli import add_stage_arguments
-
-    p = subparsers.add_parser(
-        "numbers",
-        help="flow numbers (U_w, R_hb, Re, Fr, Rouse, Shields) -> numbers.json",
-        description="Compute the hydraulic numbers of thesis IV.4 / appendix C, write numbers.json "
-        "in the run directory and print it. The water depth comes from lines.json (detected first "
-        "if missing) unless --water-depth-mm is given.",
-    )
-    add_stage_arguments(p)
-    p.add_argument("--water-depth-mm", type=float, default=None, help="water depth h_w [mm]")
-    p.add_argument(
-        "--water-depth-std-mm", type=float, default=None, help="standard deviation of h_w [mm]"
-    )
-    p.set_defaults(func=_cli_main)
-    return p
-
-
-def _cli_main(args) -> int:
-    from flume.config import load_experiment
-    from flume.rundir import RunDir
-
-    exp = load_experiment(args.experiment)
-    run_dir = RunDir(args.out)
-    out = run(
-        exp,
-        run_dir,
-        water_depth_mm=args.water_depth_mm,
-        water_depth_std_mm=args.water_depth_std_mm,
-        force=args.force,
-        progress=not args.no_progress,
-    )
-    sys.stdout.write(json.dumps(out, indent=2) + "\n")
-    return 0

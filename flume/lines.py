@@ -53,10 +53,8 @@ frames ``h_w_std_mm`` and the bed elevation ``h_b_mm`` (from ``recording.bottom_
 
 from __future__ import annotations
 
-import argparse
 import logging
 import math
-import sys
 from dataclasses import dataclass
 from typing import Any
 
@@ -69,15 +67,12 @@ from flume._opencv import single_threaded
 
 __all__ = [
     "SurfaceBand",
-    "add_cli",
     "bed_grey_level_auto",
     "bridge_gaps",
     "detect_bed_line",
     "detect_lines",
     "detect_water_line",
-    "ensure_lines",
     "estimate_surface_band",
-    "run",
 ]
 
 log = logging.getLogger(__name__)
@@ -881,116 +876,3 @@ def detect_lines(
         progress=progress,
     )
     return result
-
-
-def run(
-    exp,
-    run_dir,
-    *,
-    force: bool = False,
-    progress: bool = True,
-    n_frames: int | None = None,
-    water_grey_level: float | None = None,
-    bed_grey_level: float | None = None,
-) -> dict[str, Any]:
-    """The ``lines`` stage: detect both lines, write ``lines.json`` and the overlay figure.
-
-    Returns
-    -------
-    dict
-        The content of ``lines.json``.
-    """
-    from flume.io import open_recording
-    from flume.plots.lines import plot_lines_overlay
-
-    run_dir.check_writable([LINES_FILE], force=force)
-    s = exp.processing.lines
-    opts = {
-        "n_frames": s.n_frames if n_frames is None else int(n_frames),
-        "water_grey_level": s.water_grey_level if water_grey_level is None else water_grey_level,
-        "bed_grey_level": s.bed_grey_level if bed_grey_level is None else bed_grey_level,
-        "bed_occupancy": s.bed_occupancy,
-        "n_blocks": s.n_blocks,
-    }
-    with open_recording(exp) as rec:
-        result, mean_img, _ = _detect(rec, exp, progress=progress, **opts)
-    run_dir.write_json(LINES_FILE, result)
-    plot_lines_overlay(mean_img, result, run_dir.figures_dir / "lines_overlay", exp=exp)
-    run_dir.record_stage("lines", opts, exp)
-    log.info(
-        "lines: water row %.1f, bed row %.1f, h_w = %.2f mm",
-        result["water_line"]["row_mean"],
-        result["bed_line"]["row_mean"],
-        result["h_w_mm"],
-    )
-    return result
-
-
-def ensure_lines(exp, run_dir, *, progress: bool = True) -> dict[str, Any]:
-    """``lines.json`` of the run directory, detecting the lines first if it is missing."""
-    if run_dir.exists(LINES_FILE):
-        data = run_dir.read_json(LINES_FILE)
-        for key in ("water_line", "bed_line", "h_w_mm"):
-            if key not in data:
-                raise ValueError(
-                    f"{run_dir / LINES_FILE}: key {key!r} is missing; rerun 'python -m flume lines "
-                    "--force'"
-                )
-        return data
-    return run(exp, run_dir, progress=progress)
-
-
-def add_cli(subparsers) -> argparse.ArgumentParser:
-    """Register ``python -m flume lines EXPERIMENT.toml --out RUN``."""
-    from flume.cli import add_stage_arguments
-
-    p = subparsers.add_parser(
-        "lines",
-        help="water line and bed line -> lines.json, figures/lines_overlay",
-        description="Detect the water line (per frame, watershed, averaged) and the bed line "
-        "(time-averaged image) of a recording; write lines.json and the overlay figure.",
-    )
-    add_stage_arguments(p)
-    p.add_argument(
-        "--n-frames",
-        type=int,
-        default=None,
-        help="frames averaged, spread over the recording [frames] (default 1000)",
-    )
-    p.add_argument(
-        "--water-grey-level",
-        type=float,
-        default=None,
-        help="grey level highlighting the water surface [grey] (default automatic)",
-    )
-    p.add_argument(
-        "--bed-grey-level",
-        type=float,
-        default=None,
-        help="grey level below which beads are in enduring contact [grey] "
-        "(default automatic from the mean and variance images)",
-    )
-    p.set_defaults(func=_cli_main)
-    return p
-
-
-def _cli_main(args) -> int:
-    from flume.config import load_experiment
-    from flume.rundir import RunDir
-
-    exp = load_experiment(args.experiment)
-    res = run(
-        exp,
-        RunDir(args.out),
-        force=args.force,
-        progress=not args.no_progress,
-        n_frames=args.n_frames,
-        water_grey_level=args.water_grey_level,
-        bed_grey_level=args.bed_grey_level,
-    )
-    sys.stdout.write(
-        f"h_w = {res['h_w_mm']:.2f} mm (std {res['h_w_std_mm']:.2f} mm), water line row "
-        f"{res['water_line']['row_mean']:.1f}, bed line row {res['bed_line']['row_mean']:.1f} "
-        f"-> {RunDir(args.out) / LINES_FILE}\n"
-    )
-    return 0

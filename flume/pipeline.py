@@ -1,4 +1,8 @@
-"""Every stage in order (``process``) and the end-to-end demonstration (``demo``).
+"""The stages in order: prerequisites (``run_stage``), every stage (``process``), the ``demo``.
+
+The stage order is resolved from the stages' ``NEEDS`` (:func:`resolve`); a stage never runs
+another, the pipeline does. :func:`run_stage` runs a stage after those of its prerequisites whose
+outputs are missing from the run directory (what a stage sub-command does).
 
 ``process`` runs lines -> track -> velocity -> numbers -> stats -> report on one experiment file and
 writes one run directory. A stage that fails on bad input (no intruder, no usable profile, ...) does not
@@ -9,18 +13,22 @@ stages all succeeded is marked ``"finished": true`` last, which is what campaign
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
+
+import data_synthetic
+from flume import report
 from flume.config import Experiment, load_experiment
 from flume.rundir import OutputExistsError, RunDir
+from flume.stages import STAGES, needs_of
 
-__all__ = ["DEMO_PRESET", "add_cli", "demo", "process"]
+__all__ = ["DEMO_PRESET", "demo", "format_demo", "process", "resolve", "run_stage"]
 
 log = logging.getLogger(__name__)
 
@@ -28,19 +36,80 @@ log = logging.getLogger(__name__)
 DEMO_PRESET = "Sh2W2r2.5"
 
 
-def _stages(
-    progress: bool,
-) -> list[tuple[str, tuple[str, ...], Callable[[Experiment, RunDir, bool], Any]]]:
-    """(name, stages it needs, callable) in processing order."""
-    from flume import hydraulics, lines, profile, stats, track
+def resolve(names: Iterable[str]) -> list[str]:
+    """The stages ``names`` and every stage they need, directly or not, each after its needs.
 
-    return [
-        ("lines", (), lambda e, r, f: lines.run(e, r, force=f, progress=progress)),
-        ("track", ("lines",), lambda e, r, f: track.run(e, r, force=f, progress=progress)),
-        ("velocity", ("lines",), lambda e, r, f: profile.run(e, r, force=f, progress=progress)),
-        ("numbers", ("lines",), lambda e, r, f: hydraulics.run(e, r, force=f)),
-        ("stats", ("track", "velocity"), lambda e, r, f: stats.run(e, r, force=f)),
-    ]
+    Among stages that do not depend on each other the order is that of the registry
+    (:data:`flume.stages.STAGES`).
+
+    Raises
+    ------
+    ValueError
+        For an unknown stage name, or needs that form a cycle.
+    """
+    names = list(names)
+    unknown = [n for n in names if n not in STAGES]
+    if unknown:
+        raise ValueError(
+            f"unknown stage(s) {', '.join(unknown)}; expected one of {', '.join(STAGES)}"
+        )
+    wanted: set[str] = set()
+    todo = list(names)
+    while todo:
+        name = todo.pop()
+        if name not in wanted:
+            wanted.add(name)
+            todo.extend(STAGES[name].NEEDS)
+    order: list[str] = []
+    pending = [n for n in STAGES if n in wanted]
+    while pending:
+        ready = [n for n in pending if set(STAGES[n].NEEDS) <= set(order)]
+        if not ready:
+            raise ValueError(f"the needs of the stages {', '.join(pending)} form a cycle")
+        order.append(ready[0])
+        pending.remove(ready[0])
+    return order
+
+
+def _done(run_dir: RunDir, name: str) -> bool:
+    return all(run_dir.exists(f) for f in STAGES[name].OUTPUTS)
+
+
+def run_stage(
+    exp: Experiment,
+    run_dir: RunDir,
+    name: str,
+    *,
+    force: bool = False,
+    progress: bool = True,
+    **options: Any,
+) -> dict[str, Any]:
+    """Run the stage ``name``, after the prerequisites whose outputs are missing in ``run_dir``.
+
+    Parameters
+    ----------
+    exp : Experiment
+    run_dir : RunDir
+    name : str
+        A stage of :data:`flume.stages.STAGES`.
+    force : bool
+        Overwrite the stage's existing outputs (prerequisites run only where theirs are missing,
+        and never overwrite).
+    progress : bool
+        Show progress bars.
+    **options
+        Keyword arguments of the stage's ``run()``.
+
+    Returns
+    -------
+    dict
+        What the stage's ``run()`` returns.
+    """
+    for pre in resolve(needs_of(name, options)):
+        if not _done(run_dir, pre):
+            log.info("%s: running the %s stage first (%s needs it)", exp.name, pre, name)
+            STAGES[pre].run(exp, run_dir, progress=progress)
+    return STAGES[name].run(exp, run_dir, force=force, progress=progress, **options)
 
 
 def process(
@@ -88,14 +157,14 @@ def process(
     warnings_: dict[str, str] = {}
     seconds: dict[str, float] = {}
     done: set[str] = set()
-    for name, needs, func in _stages(progress):
-        missing = [n for n in needs if n not in done]
+    for name in resolve(STAGES):
+        missing = [n for n in needs_of(name) if n not in done]
         if missing:
             errors[name] = f"skipped: needs {', '.join(missing)}"
             continue
         t0 = time.perf_counter()
         try:
-            result = func(exp, run, force)
+            result = STAGES[name].run(exp, run, force=force, progress=progress)
         except OutputExistsError:
             raise
         except (ValueError, OSError, RuntimeError) as exc:
@@ -115,8 +184,6 @@ def process(
     }
     run.update_summary(entries)
     # The report comes last so that it shows the final state of the run.
-    from flume import report
-
     try:
         report.write_run_report(run)
     except (ValueError, OSError, RuntimeError) as exc:
@@ -139,10 +206,6 @@ def demo(
     Writes ``OUT/recording/`` (frames, experiment.toml, truth/), ``OUT/run/`` (the run directory) and
     ``OUT/run/model/`` (the model prediction). Returns a dict of the main results with their truth.
     """
-    import pandas as pd
-
-    import data_synthetic
-
     out = Path(out_dir).expanduser().resolve()
     rec_dir = out / "recording"
     if rec_dir.exists() and any(rec_dir.iterdir()) and not force:
@@ -160,25 +223,21 @@ def demo(
         )
     summary = process(toml, out / "run", force=True, progress=progress)
     result: dict[str, Any] = {"summary": summary, "run_dir": str(out / "run")}
-    try:
-        from model import cli as model_cli
+    from model import cli as model_cli  # lazy: model builds on flume; only the demo runs it
 
-        status = model_cli.main(
-            [
-                "predict",
-                str(out / "run"),
-                "--closure",
-                "rousseau",
-                "--beta",
-                "0.9",
-                "--out",
-                str(out / "run" / "model"),
-                "--force",
-            ]
-        )
-        result["model_status"] = status
-    except ModuleNotFoundError:  # pragma: no cover - model not installed
-        result["model_status"] = None
+    result["model_status"] = model_cli.main(
+        [
+            "predict",
+            str(out / "run"),
+            "--closure",
+            "rousseau",
+            "--beta",
+            "0.9",
+            "--out",
+            str(out / "run" / "model"),
+            "--force",
+        ]
+    )
     truth_params = out / "recording" / "truth" / "params.json"
     if truth_params.exists():
         result["truth"] = json.loads(truth_params.read_text(encoding="utf-8"))
@@ -194,7 +253,8 @@ def demo(
     return result
 
 
-def _format_demo(result: dict[str, Any]) -> str:
+def format_demo(result: dict[str, Any]) -> str:
+    """The console summary of :func:`demo`."""
     s = result["summary"]
     lines = [f"run directory: {result['run_dir']}"]
     if "intruder_frames_found" in result:
@@ -223,50 +283,3 @@ def _format_demo(result: dict[str, Any]) -> str:
     lines.append("figures: " + str(Path(result["run_dir"]) / "figures"))
     lines.append("report:  " + str(Path(result["run_dir"]) / "report.html"))
     return "\n".join(lines)
-
-
-def _process_command(args: argparse.Namespace) -> int:
-    summary = process(args.experiment, args.out, force=args.force, progress=not args.no_progress)
-    for stage, err in summary.get("stage_errors", {}).items():
-        print(f"{stage}: {err}")
-    print(f"run written to {args.out}" + ("" if summary["finished"] else " (partial: see above)"))
-    return 0 if summary["finished"] else 1
-
-
-def _demo_command(args: argparse.Namespace) -> int:
-    result = demo(
-        args.out,
-        n_frames=args.frames,
-        seed=args.seed,
-        force=args.force,
-        progress=not args.no_progress,
-    )
-    print(_format_demo(result))
-    return 0 if result["summary"].get("finished") else 1
-
-
-def add_cli(subparsers) -> None:
-    from flume.cli import add_stage_arguments
-
-    p = subparsers.add_parser(
-        "process",
-        help="run every stage (lines, track, velocity, numbers, stats, report) on one recording",
-        description="Run every stage on one recording and write one run directory.",
-    )
-    add_stage_arguments(p)
-    p.set_defaults(func=_process_command)
-
-    d = subparsers.add_parser(
-        "demo",
-        help="render a short synthetic recording and run the whole toolkit on it",
-        description=(
-            f"Render a synthetic recording (preset {DEMO_PRESET}, thesis Table IV.1) with exact ground "
-            "truth, process it, run the intruder model, and print a summary against the truth."
-        ),
-    )
-    d.add_argument("--out", default="flume-demo", help="output folder (default: ./flume-demo)")
-    d.add_argument("--frames", type=int, default=450, help="frames to render (default 450)")
-    d.add_argument("--seed", type=int, default=0, help="random seed of the rendering (default 0)")
-    d.add_argument("--force", action="store_true", help="overwrite a previous demo in --out")
-    d.add_argument("--no-progress", action="store_true", help="do not show progress bars")
-    d.set_defaults(func=_demo_command)

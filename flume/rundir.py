@@ -10,6 +10,7 @@ settings that made it.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import math
 import os
@@ -29,50 +30,56 @@ __all__ = [
     "OutputExistsError",
     "RunDir",
     "atomic_write",
-    "json_default",
     "package_versions",
     "read_json",
+    "sanitize_json",
     "write_csv",
     "write_json",
 ]
 
 _LOCK = threading.Lock()
+#: "no default given" for :meth:`RunDir.read_json`
+_REQUIRED = object()
 
 
 class OutputExistsError(FileExistsError):
     """An output that exists already and would be overwritten without ``force``."""
 
 
-def json_default(obj: Any):
-    """JSON encoder for NumPy scalars and arrays, paths and dataclass-like objects."""
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.floating):
-        return None if not np.isfinite(obj) else float(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
-    if isinstance(obj, Path):
-        return str(obj)
-    if hasattr(obj, "to_dict"):
-        return obj.to_dict()
-    if hasattr(obj, "__dataclass_fields__"):
-        import dataclasses
+def sanitize_json(value: Any) -> Any:
+    """``value`` as plain JSON types: the one JSON sanitiser of the toolkit.
 
-        return dataclasses.asdict(obj)
-    raise TypeError(f"cannot write {type(obj).__name__} to JSON")
+    NumPy scalars and arrays become Python numbers and lists, tuples lists, paths strings, objects
+    with ``to_dict()`` and dataclasses dicts; NaN and infinities (not JSON) become None.
 
-
-def _clean(value):
-    """NaN and infinities are not JSON: write them as null."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
+    Raises
+    ------
+    TypeError
+        For a value JSON cannot hold, naming its type.
+    """
+    if value is None or isinstance(value, str | bool):
+        return value
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
     if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
+        return {
+            (int(k) if isinstance(k, np.integer) else k): sanitize_json(v) for k, v in value.items()
+        }
     if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    return value
+        return [sanitize_json(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return sanitize_json(value.tolist())
+    if isinstance(value, Path):
+        return str(value)
+    if hasattr(value, "to_dict"):
+        return sanitize_json(value.to_dict())
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return sanitize_json(dataclasses.asdict(value))
+    raise TypeError(f"cannot write {type(value).__name__} to JSON")
 
 
 @contextlib.contextmanager
@@ -95,7 +102,7 @@ def atomic_write(path: str | Path, mode: str = "w", **kwargs):
 
 def write_json(path: str | Path, data: Any) -> Path:
     """Write ``data`` as indented JSON, atomically; NaN becomes null."""
-    text = json.dumps(_clean(data), indent=2, default=json_default, allow_nan=False)
+    text = json.dumps(sanitize_json(data), indent=2, allow_nan=False)
     with atomic_write(path, "w", encoding="utf-8") as fh:
         fh.write(text + "\n")
     return Path(path)
@@ -149,6 +156,8 @@ class RunDir:
 
     def __init__(self, path: str | Path):
         self.path = Path(path).expanduser().resolve()
+        #: the path as it was given, for messages
+        self.display = str(path)
         self.path.mkdir(parents=True, exist_ok=True)
 
     def __repr__(self) -> str:
@@ -186,8 +195,36 @@ class RunDir:
     def write_json(self, name: str, data: Any) -> Path:
         return write_json(self.path / name, data)
 
-    def read_json(self, name: str) -> Any:
-        return read_json(self.path / name)
+    def read_json(self, name: str, default: Any = _REQUIRED) -> Any:
+        """The content of ``name``; ``default`` when the file does not exist (if given).
+
+        Raises
+        ------
+        FileNotFoundError
+            If the file is missing and no default is given.
+        ValueError
+            If the file is not valid JSON, naming it.
+        """
+        path = self.path / name
+        if default is not _REQUIRED and not path.exists():
+            return default
+        return read_json(path)
+
+    def require(self, name: str, stage: str) -> Path:
+        """The path of ``name``, which the stage ``stage`` writes.
+
+        Raises
+        ------
+        FileNotFoundError
+            If it does not exist, naming the file and the stage to run first.
+        """
+        path = self.path / name
+        if not path.exists():
+            raise FileNotFoundError(
+                f"{path} not found; it is written by the {stage} stage "
+                f"(python -m flume {stage} EXPERIMENT --out {self.display})"
+            )
+        return path
 
     def write_csv(self, name: str, df: pd.DataFrame) -> Path:
         return write_csv(self.path / name, df)
@@ -218,9 +255,7 @@ class RunDir:
 
     def _load(self, name: str) -> dict[str, Any]:
         path = self.path / name
-        if not path.exists():
-            return {}
-        data = read_json(path)
+        data = self.read_json(name, default={})
         if not isinstance(data, dict):
             raise ValueError(f"{path}: expected a JSON object")
         return data

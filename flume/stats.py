@@ -46,7 +46,6 @@ initial depth and regime
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import logging
 import math
@@ -60,7 +59,6 @@ from scipy import optimize, stats
 
 if TYPE_CHECKING:  # pragma: no cover
     from flume.config import Experiment
-    from flume.rundir import RunDir
 
 __all__ = [
     "Plateau",
@@ -76,7 +74,6 @@ __all__ = [
     "msd_slopes",
     "regime_at_depth",
     "rescaled_approach",
-    "run",
     "t_end",
     "trajectory_summary",
 ]
@@ -732,105 +729,3 @@ def trajectory_summary(
 ) -> dict[str, Any]:
     """The ``summary.json`` statistics of one trajectory (see :func:`analyse_trajectory`)."""
     return analyse_trajectory(intruder_df, lines, profile_summary, exp).summary
-
-
-# --------------------------------------------------------------------------------------------------
-# Stage
-# --------------------------------------------------------------------------------------------------
-
-
-def _read_optional_csv(path) -> pd.DataFrame | None:
-    return pd.read_csv(path) if path.is_file() else None
-
-
-def run(
-    exp: Experiment,
-    run_dir: RunDir,
-    *,
-    force: bool = False,
-    progress: bool = True,
-    figures: bool = True,
-) -> dict:
-    """The ``stats`` stage: read intruder.csv, lines.json, summary.json; write statistics.
-
-    Writes ``trajectory.csv`` (display-step positions with plateau / fit flags), ``msd.csv``,
-    ``approach.csv``, the per-run figures (unless ``figures=False``, e.g. for a quick notebook
-    pass) and merges the statistics into ``summary.json``.
-
-    Raises
-    ------
-    FileNotFoundError
-        If ``intruder.csv`` or ``lines.json`` is missing.
-    flume.rundir.OutputExistsError
-        If the outputs exist and ``force`` is False.
-    """
-    from flume.plots import stats as plots_stats
-
-    root = run_dir.path
-    intruder_path = root / "intruder.csv"
-    if not intruder_path.is_file():
-        raise FileNotFoundError(f"{intruder_path} not found; run the track stage first")
-    run_dir.check_writable(OUTPUT_FILES, force=force)
-    lines_path = root / "lines.json"
-    if not lines_path.is_file():
-        from flume import lines as lines_stage
-
-        lines_stage.ensure_lines(exp, run_dir)
-    lines = run_dir.read_json("lines.json")
-    summary = run_dir.read_json("summary.json") if (root / "summary.json").is_file() else {}
-    profile = _read_optional_csv(root / "velocity_profile.csv")
-    intruder = pd.read_csv(intruder_path)
-    tracks_last = None
-    if (root / "tracks.csv").is_file():
-        tracks_last = int(pd.read_csv(root / "tracks.csv", usecols=["frame"])["frame"].max())
-    an = analyse_trajectory(intruder, lines, summary, exp, profile=profile, last_frame=tracks_last)
-    run_dir.write_csv("trajectory.csv", an.positions)
-    run_dir.write_csv("msd.csv", an.msd)
-    run_dir.write_csv("approach.csv", an.approach)
-    numbers = run_dir.read_json("numbers.json") if (root / "numbers.json").is_file() else {}
-    if figures:
-        plots_stats.run_figures(
-            run_dir.figures_dir, intruder, an, lines, summary, exp, numbers=numbers
-        )
-    run_dir.update_summary(an.summary)
-    run_dir.record_stage("stats", dataclasses.asdict(exp.processing.stats), exp)
-    return {
-        k: an.summary[k]
-        for k in (
-            "t_end_s",
-            "reached_bed_line",
-            "plateau_end_s",
-            "tan_alpha",
-            "tan_alpha_se",
-            "initial_depth_ds",
-        )
-    }
-
-
-def _stats_command(args) -> int:
-    import json
-
-    from flume.config import load_experiment
-    from flume.rundir import RunDir
-
-    exp = load_experiment(args.experiment)
-    out = run(exp, RunDir(args.out), force=args.force, progress=not args.no_progress)
-    print(json.dumps(_finite_or_none(out), indent=2))  # noqa: T201 - the command's output
-    return 0
-
-
-def add_cli(subparsers) -> None:
-    """Register ``python -m flume stats EXPERIMENT.toml --out RUN``."""
-    from flume.cli import add_stage_arguments
-
-    p = subparsers.add_parser(
-        "stats",
-        help="trajectory statistics: t_end, plateau, tan(alpha), MSD, rescaled approach",
-        description=(
-            "Read RUN/intruder.csv, lines.json and summary.json; write trajectory.csv (display-step "
-            "positions, s and mm), msd.csv (tau in s, MSD in mm^2), approach.csv, figures, and merge "
-            "the statistics into summary.json. Tunables: [processing.stats] of the experiment file."
-        ),
-    )
-    add_stage_arguments(p)
-    p.set_defaults(func=_stats_command)

@@ -15,9 +15,10 @@ import pandas as pd
 import pytest
 
 from flume import campaign as C
-from flume import pipeline, report, stats
+from flume import pipeline, report
 from flume.config import load_experiment
 from flume.rundir import RunDir
+from flume.stages import stats
 from tests.test_stats import H_B, rising_trajectory
 
 # configuration -> (d_s_mm, d_l_mm, tan_alpha, plateau_s per repetition, depth0_mm per repetition,

@@ -174,8 +174,8 @@ def test_real_frames_water_line_on_the_visible_surface(real_frames):
 
 def test_real_frames_lines_stage(real_frame_glob, tmp_path):
     from flume.config import experiment_from_dict
-    from flume.lines import ensure_lines, run
     from flume.rundir import OutputExistsError, RunDir
+    from flume.stages.lines import run
 
     exp = experiment_from_dict(
         {
@@ -206,9 +206,9 @@ def test_real_frames_lines_stage(real_frame_glob, tmp_path):
     assert (run_dir.figures_dir / "lines_overlay.png").stat().st_size > 10_000
     with pytest.raises(OutputExistsError):
         run(exp, run_dir, progress=False)
-    assert ensure_lines(exp, run_dir)["h_w_mm"] == pytest.approx(res["h_w_mm"])
+    assert run_dir.read_json("lines.json")["h_w_mm"] == pytest.approx(res["h_w_mm"])
     # the numbers stage takes h_w from lines.json
-    from flume.hydraulics import run as numbers_run
+    from flume.stages.numbers import run as numbers_run
 
     nums = numbers_run(exp, run_dir)
     assert nums["inputs"]["water_depth_m"] == pytest.approx(res["h_w_mm"] * 1e-3)

@@ -70,3 +70,78 @@ def test_process_refuses_to_overwrite_a_finished_run(demo_result, capsys):
 def test_demo_refuses_to_overwrite(demo_result):
     out, _ = demo_result
     assert main(["demo", "--out", str(out), "--frames", "10", "--no-progress"]) == 2
+
+
+# -- the stage registry and the dependency resolution ---------------------------------------------
+
+STAGE_INTERFACE = (
+    "NAME",
+    "NEEDS",
+    "OUTPUTS",
+    "HELP",
+    "DESCRIPTION",
+    "add_arguments",
+    "options_from_args",
+    "run",
+    "console_summary",
+)
+
+
+def test_every_stage_defines_the_interface_and_its_needs_are_stages():
+    from flume.stages import STAGES
+
+    assert list(STAGES) == ["lines", "track", "velocity", "numbers", "stats"]
+    for name, stage in STAGES.items():
+        missing = [a for a in STAGE_INTERFACE if not hasattr(stage, a)]
+        assert not missing, (name, missing)
+        assert stage.NAME == name and stage.OUTPUTS
+        assert set(stage.NEEDS) <= set(STAGES) - {name}
+
+
+def test_resolve_orders_the_needs_once():
+    from flume.pipeline import resolve
+    from flume.stages import STAGES
+
+    assert resolve(["lines"]) == ["lines"]
+    assert resolve(["stats"]) == ["lines", "track", "velocity", "stats"]
+    assert resolve(["numbers", "track"]) == ["lines", "track", "numbers"]
+    assert resolve(STAGES) == list(STAGES)
+    with pytest.raises(ValueError, match=r"unknown stage.*trak"):
+        resolve(["trak"])
+
+
+def _numbers_exp(tmp_path):
+    from flume.config import experiment_from_dict
+
+    return experiment_from_dict(
+        {
+            "name": "no-frames",
+            "recording": {"source": str(tmp_path / "missing" / "*.png"), "fps": 130.0,
+                          "mm_per_px": 0.2},
+            "flume": {"width_mm": 15.0, "slope": 0.1},
+            "flow": {"water_discharge_l_s": 0.075},
+            "grains": {"d_s_mm": 5.0, "d_l_mm": 6.0},
+        }
+    )  # fmt: skip
+
+
+def test_run_stage_runs_only_missing_prerequisites(tmp_path):
+    from flume.pipeline import run_stage
+    from flume.rundir import RunDir
+    from flume.stages import numbers
+
+    exp = _numbers_exp(tmp_path)
+    # the stage itself never runs another: without lines.json it names the file and its stage
+    with pytest.raises(FileNotFoundError, match=r"lines\.json.*lines stage"):
+        numbers.run(exp, RunDir(tmp_path / "a"))
+    # a given depth needs no lines: the missing recording is not even opened
+    out = run_stage(exp, RunDir(tmp_path / "b"), "numbers", water_depth_mm=11.0)
+    assert round(out["Re"]) == 8108
+    # lines.json present: the lines stage is not run again
+    run_dir = RunDir(tmp_path / "c")
+    run_dir.write_json("lines.json", {"h_w_mm": 11.0, "h_w_std_mm": None})
+    assert round(run_stage(exp, run_dir, "numbers")["Re"]) == 8108
+    # lines.json missing: the lines stage runs first, and its error (no frames) is not hidden
+    with pytest.raises((FileNotFoundError, ValueError), match="missing"):
+        run_stage(exp, RunDir(tmp_path / "d"), "numbers")
+    assert not (tmp_path / "d" / "numbers.json").exists()

@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flume import report, stats
+from flume import report
 from flume.rundir import RunDir
+from flume.stages import stats
 from tests.test_stats import H_B, make_exp, rising_trajectory
 
 ROOT = Path(__file__).resolve().parents[1]

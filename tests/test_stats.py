@@ -11,6 +11,7 @@ import pytest
 from flume import stats as S
 from flume.config import experiment_from_dict
 from flume.rundir import OutputExistsError, RunDir
+from flume.stages import stats as stats_stage
 
 FPS = 130.0
 H_B = 30.0  # bed line elevation (mm)
@@ -235,7 +236,7 @@ def test_run_merges_summary_and_writes_outputs(tmp_path):
     prof = pd.DataFrame({"depth_mm": np.linspace(0, 20, 41)})
     prof["I_s"] = 0.1 * np.exp(-prof["depth_mm"] / 3.5)
     run.write_csv("velocity_profile.csv", prof)
-    out = S.run(exp, run)
+    out = stats_stage.run(exp, run)
     summary = json.loads((run.path / "summary.json").read_text())
     for key in (
         "t_end_s",
@@ -262,5 +263,5 @@ def test_run_merges_summary_and_writes_outputs(tmp_path):
         assert (run.path / "figures" / f"{fig}.png").is_file()
         assert (run.path / "figures" / f"{fig}.pdf").is_file()
     with pytest.raises(OutputExistsError):
-        S.run(exp, run)
-    S.run(exp, run, force=True)
+        stats_stage.run(exp, run)
+    stats_stage.run(exp, run, force=True)

@@ -8,8 +8,10 @@ import pytest
 
 from flume.config import load_experiment
 from flume.io import ArrayRecording
+from flume.pipeline import run_stage
 from flume.rundir import OutputExistsError, RunDir
-from flume.track import TRACK_COLUMNS, run
+from flume.stages.track import run
+from flume.track import TRACK_COLUMNS
 
 data_synthetic = pytest.importorskip("data_synthetic")
 
@@ -22,7 +24,7 @@ def _recording(tmp_path, name="Sh1W1r1", **overrides):
 
 def test_track_intruder_recovers_truth(tmp_path):
     exp, truth = _recording(tmp_path, n_frames=20, seed=3)
-    summary = run(exp, RunDir(tmp_path / "run"), progress=False)
+    summary = run_stage(exp, RunDir(tmp_path / "run"), "track", progress=False)
     assert summary["status"] == "ok"
     out = pd.read_csv(tmp_path / "run" / "intruder.csv")
     assert list(out.columns[: len(TRACK_COLUMNS)]) == TRACK_COLUMNS
@@ -43,9 +45,9 @@ def test_track_intruder_recovers_truth(tmp_path):
 @pytest.fixture
 def no_lines(monkeypatch):
     """Skip the bed-line stage where a test does not need depth_mm (it is tested on its own)."""
-    import flume.track
+    import flume.stages.track
 
-    monkeypatch.setattr(flume.track, "_bed_row", lambda exp, run_dir, progress=True: None)
+    monkeypatch.setattr(flume.stages.track, "_bed_row", lambda exp, run_dir, progress=True: None)
 
 
 def test_every_nth_frame(tmp_path, no_lines):

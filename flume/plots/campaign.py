@@ -1,6 +1,6 @@
 """Campaign figures (thesis figures IV.5-IV.10 and the MSD, over every repetition).
 
-Each figure reads the per-run tables written by :func:`flume.stats.run` (``trajectory.csv``,
+Each figure reads the per-run tables written by :func:`flume.stages.stats.run` (``trajectory.csv``,
 ``approach.csv``, ``msd.csv``, ``summary.json``, ``lines.json``) from ``runs/<name>/``.
 """
 

@@ -1,0 +1,265 @@
+"""The ``velocity`` stage: the granular velocity profile of a recording -> ``velocity_profile.csv``,
+``ptv_profile.csv`` (with many tracked beads), the fit and inertial band in ``summary.json``, figures.
+
+The measurement is :func:`flume.profile.measure_profile` (see :mod:`flume.profile` for the method);
+the bed line comes from ``lines.json`` (the ``lines`` stage).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from collections.abc import Sequence
+from dataclasses import asdict, replace
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from flume.calibration import Calibration
+from flume.config import Experiment
+from flume.io import open_recording
+from flume.plots.profile import plot_profile, plot_roi_profile
+from flume.profile import (
+    MIN_PTV_TRACKS,
+    PROFILE_COLUMNS,
+    derived_profiles,
+    flow_params,
+    inertial_band,
+    kernel_sigma_px,
+    measure_profile,
+)
+from flume.ptv import compare_profiles, ptv_profile, track_steps
+from flume.rundir import RunDir
+
+NAME = "velocity"
+NEEDS: tuple[str, ...] = ("lines",)
+#: the file that means "done" (ptv_profile.csv is only written when many beads were tracked)
+OUTPUTS: tuple[str, ...] = ("velocity_profile.csv",)
+#: every file run() writes, refused without ``force`` when present
+WRITES = (
+    "velocity_profile.csv",
+    "ptv_profile.csv",
+    "figures/velocity_profile.png",
+    "figures/velocity_roi.png",
+)
+HELP = "granular velocity profile u(z), exponential fit, shear rate and inertial number"
+DESCRIPTION = (
+    "Optical flow (Shi-Tomasi + pyramidal Lucas-Kanade) accumulated over the recording, "
+    "Gaussian-kernel interpolation, row means; multi-gap flow measures deep slow layers. "
+    "Writes velocity_profile.csv, summary.json (velocity_fit, inertial_band) and figures."
+)
+
+log = logging.getLogger(__name__)
+
+
+def _parse_gaps(text: str) -> list[int]:
+    try:
+        gaps = [int(t) for t in text.replace(" ", "").split(",") if t]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(
+            f"--gaps {text!r}: expected comma-separated whole frame gaps, e.g. 1,2,4,8"
+        ) from exc
+    if not gaps or min(gaps) < 1:
+        raise argparse.ArgumentTypeError(f"--gaps {text!r}: expected gaps >= 1 frame")
+    return gaps
+
+
+def _bed_and_water_rows(
+    exp: Experiment, run_dir, progress: bool = True
+) -> tuple[float, float | None]:
+    """Mean bed-line and water-line rows (full frame) from lines.json (the ``lines`` stage)."""
+    run_dir.require("lines.json", "lines")
+    data = run_dir.read_json("lines.json")
+    try:
+        bed = float(data["bed_line"]["row_mean"])
+    except (KeyError, TypeError) as exc:
+        raise ValueError(
+            f"{run_dir / 'lines.json'}: no bed_line.row_mean; expected the output of the lines stage"
+        ) from exc
+    water = data.get("water_line") or {}
+    w = water.get("row_mean")
+    return bed, None if w is None else float(w)
+
+
+def run(
+    exp: Experiment,
+    run_dir: RunDir,
+    *,
+    pairs: int | None = None,
+    gaps: Sequence[int] | None = None,
+    force: bool = False,
+    progress: bool = True,
+    bed_row_px: float | None = None,
+) -> dict[str, Any]:
+    """The ``velocity`` stage: writes ``velocity_profile.csv``, the fit and the inertial band in
+    ``summary.json`` and the figures.
+
+    Parameters
+    ----------
+    exp : Experiment
+    run_dir : RunDir
+    pairs : int, optional
+        At most this many pairs per gap (default ``processing.velocity.pairs``; 0: every frame).
+    gaps : sequence of int, optional
+        Frame gaps (default: ``processing.velocity.gaps``, else 1, 2, 4, ... from the length).
+    force : bool
+        Overwrite existing outputs.
+    progress : bool
+        Show progress bars.
+    bed_row_px : float, optional
+        Mean bed-line row (full frame); default from ``lines.json``.
+
+    Returns
+    -------
+    dict
+        ``velocity_fit``, ``inertial_band``, ``n_rows``, ``gaps``, ``n_pairs``.
+    """
+    run_dir.check_writable(WRITES, force=force)
+    s = exp.processing.velocity
+    if pairs is not None:
+        s = replace(s, pairs=int(pairs))
+    if gaps is not None:
+        s = replace(s, gaps=[int(g) for g in gaps])
+    water_row = None
+    if bed_row_px is None:
+        bed_row_px, water_row = _bed_and_water_rows(exp, run_dir, progress)
+    with open_recording(exp) as rec:
+        m = measure_profile(exp, rec, bed_row_px=bed_row_px, settings=s, progress=progress)
+    acc, cal, prof, fit = m.accumulation, m.calibration, m.profile, m.fit
+    params, sigma, dmin = flow_params(exp, s), kernel_sigma_px(exp, s), s.min_displacement_px
+    per_gap = prof.attrs.get("per_gap")
+    der = derived_profiles(prof, exp, settings=s)
+    lo, hi = fit.depth_range_mm
+    der["in_fit"] = (
+        der["reliable"].to_numpy(bool)
+        & (der["depth_mm"] >= lo)
+        & (der["depth_mm"] <= hi)
+        & (der["n_vectors"] >= s.min_vectors_row)
+        & (der["u_m_s"] > 0)
+    )
+    band = inertial_band(der)
+    run_dir.write_csv("velocity_profile.csv", der[PROFILE_COLUMNS])
+    summary = {
+        "velocity_fit": fit.to_dict(),
+        "inertial_band": band,
+        "velocity_n_pairs": {str(g): int(n) for g, n in acc.n_pairs.items()},
+    }
+    ptv = _ptv_check(exp, run_dir, cal, der)
+    if ptv is not None:
+        run_dir.write_csv("ptv_profile.csv", ptv[0])
+        summary["ptv_check"] = ptv[1]
+    run_dir.update_summary(summary)
+    plot_profile(
+        der,
+        fit=fit,
+        per_gap=per_gap,
+        ptv=None if ptv is None else ptv[0],
+        save_to=run_dir.figures_dir / "velocity_profile",
+    )
+    plot_roi_profile(
+        acc.mean_image,
+        der,
+        cal,
+        roi_offset=acc.roi_offset,
+        bed_row_px=bed_row_px,
+        water_row_px=water_row,
+        fit=fit,
+        save_to=run_dir.figures_dir / "velocity_roi",
+    )
+    options = {
+        "pairs": s.pairs,
+        "min_pairs_gap": s.min_pairs_gap,
+        "fit_min_depth_ds": s.fit_min_depth_ds,
+        "gaps": acc.gaps,
+        "n_pairs": acc.n_pairs,
+        "kernel_sigma_px": sigma,
+        "min_displacement_px": dmin,
+        "fb_median_px": acc.fb_median_px,
+        "flow_params": asdict(params),
+        "bed_row_px": bed_row_px,
+    }
+    run_dir.record_stage("velocity", options, exp)
+    log.info(
+        "%s: u_b = %.3g m/s, lambda = %.3g mm over depths %.2f-%.2f mm (%d rows)",
+        exp.name,
+        fit.u_b_m_s,
+        fit.lambda_mm,
+        *fit.depth_range_mm,
+        fit.n_rows,
+    )
+    return {
+        **summary,
+        "n_rows": int(np.isfinite(prof["u_m_s"]).sum()),
+        "gaps": acc.gaps,
+        "n_pairs": acc.n_pairs,
+    }
+
+
+def _ptv_check(
+    exp: Experiment, run_dir, cal: Calibration, profile: pd.DataFrame
+) -> tuple[pd.DataFrame, dict] | None:
+    """PTV profile of the opaque beads in ``tracks.csv`` and its agreement with the flow profile.
+
+    Only when the track stage followed many beads (``--mode all``, mixtures): at least
+    :data:`MIN_PTV_TRACKS` tracks. Heights are recomputed from ``y_px`` with this stage's
+    calibration, so both profiles share one z origin. Bins are half an opaque-bead diameter high.
+    """
+    if not run_dir.exists("tracks.csv"):
+        return None
+    tracks = run_dir.read_csv("tracks.csv")
+    if "particle" not in tracks or tracks["particle"].nunique() < MIN_PTV_TRACKS:
+        return None
+    tracks = tracks.assign(z_mm=cal.z_mm(tracks["y_px"].to_numpy(float)))
+    try:
+        steps = track_steps(tracks, h_b_mm=cal.h_b_mm)
+    except ValueError as exc:
+        log.warning("%s: no PTV check of the profile: %s", exp.name, exc)
+        return None
+    ptv = ptv_profile(steps, bin_mm=0.5 * exp.grains.d_l_mm, h_b_mm=cal.h_b_mm)
+    # below 5 px per second the few steps of a bin are dominated by the centre noise
+    slow = 5.0 * exp.recording.mm_per_px / 1000.0
+    cmp = compare_profiles(profile, ptv, min_u_m_s=slow)
+    lr = np.log(cmp["ratio"].to_numpy(float)) if len(cmp) else np.zeros(0)
+    lr = lr[np.isfinite(lr)]
+    check = {
+        "n_tracks": int(tracks["particle"].nunique()),
+        "n_bins_compared": int(lr.size),
+        "bin_mm": 0.5 * exp.grains.d_l_mm,
+        "min_u_m_s": slow,
+        "median_ratio_flow_over_ptv": float(np.exp(np.median(lr))) if lr.size else None,
+        "max_abs_log_ratio": float(np.abs(lr).max()) if lr.size else None,
+    }
+    return ptv, check
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``python -m flume velocity``."""
+    parser.add_argument(
+        "--pairs",
+        type=int,
+        metavar="N",
+        help="at most N frame pairs per gap, start frames spread over the recording; 0: every "
+        "frame [pairs] (default processing.velocity.pairs, 2000)",
+    )
+    parser.add_argument(
+        "--gaps",
+        type=_parse_gaps,
+        metavar="G1,G2,...",
+        help="frame gaps for multi-gap flow [frames] (default 1,2,4,... up to a quarter of the "
+        "recording)",
+    )
+
+
+def options_from_args(args: argparse.Namespace) -> dict[str, Any]:
+    return {"pairs": args.pairs, "gaps": args.gaps}
+
+
+def console_summary(result: dict[str, Any], run_dir: RunDir) -> str:
+    fit = result["velocity_fit"]
+    name = run_dir.read_json("settings.json")["experiment"]["name"]
+    return (
+        f"{name}: u_b = {fit['u_b_m_s']:.4g} m/s, lambda = {fit['lambda_mm']:.3g} mm "
+        f"(depths {fit['depth_range_mm'][0]:.2f}-{fit['depth_range_mm'][1]:.2f} mm, "
+        f"r2 = {fit['r2']:.3f}); gaps {result['gaps']} frames; {result['n_rows']} profile rows"
+    )
