@@ -38,6 +38,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from flume.material import Material
+
 __all__ = [
     "BLASIUS_COEFF",
     "BLASIUS_RE_RANGE",
@@ -182,7 +184,7 @@ def shields_sigma(
     Parameters
     ----------
     discharge_m3_s, water_depth_m, width_m, slope, d_s_m, rho_p, rho_f, nu, g
-        As in :func:`flow_numbers`.
+        As in :func:`flow_numbers` (d_s_m, rho_p, rho_f, nu: the fields of its ``material``).
     water_depth_std_m : float
         Standard deviation of the water depth [m], >= 0.
 
@@ -211,11 +213,8 @@ def flow_numbers(
     water_depth_m: float,
     width_m: float,
     slope: float,
-    d_s_m: float,
+    material: Material,
     *,
-    rho_p: float = 2500.0,
-    rho_f: float = 1000.0,
-    nu: float = 1e-6,
     g: float = 9.81,
     water_depth_std_m: float | None = None,
 ) -> FlowNumbers:
@@ -231,12 +230,9 @@ def flow_numbers(
         Flume width W [m].
     slope : float
         Bed slope S = tan(theta) [1].
-    d_s_m : float
-        Bed bead diameter d_s [m].
-    rho_p, rho_f : float
-        Grain and fluid densities [kg/m^3].
-    nu : float
-        Kinematic viscosity [m^2/s].
+    material : flume.material.Material
+        Grains and fluid: the bed bead diameter d_s [m], the densities rho_p, rho_f [kg/m^3] and
+        the kinematic viscosity nu [m^2/s] enter (``Material.from_experiment(exp)``).
     g : float
         Gravity [m/s^2].
     water_depth_std_m : float, optional
@@ -251,34 +247,33 @@ def flow_numbers(
     Raises
     ------
     ValueError
-        If an input is not a positive finite number, grains are not denser than the fluid, or the
-        sidewall correction gives a non-positive bed hydraulic radius (depth too large for the
-        discharge: the smooth-wall friction exceeds the global one).
+        If an input is not a positive finite number, or the sidewall correction gives a
+        non-positive bed hydraulic radius (depth too large for the discharge: the smooth-wall
+        friction exceeds the global one). :class:`~flume.material.Material` itself checks that the
+        grains are denser than the fluid.
 
     Examples
     --------
-    Row Sh1W1 of table IV.2 (Q_w = 0.075 L/s, h_w = 11 mm, W = 15 mm, S = 0.1, d_s = 5 mm):
+    Row Sh1W1 of table IV.2 (Q_w = 0.075 L/s, h_w = 11 mm, W = 15 mm, S = 0.1, d_s = 5 mm; d_l
+    does not enter):
 
-    >>> n = flow_numbers(0.075e-3, 11e-3, 15e-3, 0.10, 5e-3)
+    >>> m = Material(d_s_m=5e-3, d_l_m=12.7e-3, rho_p=2500.0, rho_f=1000.0, phi_max=0.61)
+    >>> n = flow_numbers(0.075e-3, 11e-3, 15e-3, 0.10, m)
     >>> round(n.U_w, 2), round(n.R_hb * 1e3, 1), round(n.Re), round(n.Fr, 2), round(n.Shields, 2)
     (0.45, 9.6, 8108, 1.38, 0.13)
     """
+    if not isinstance(material, Material):
+        raise TypeError(
+            f"flow_numbers: material = {material!r}; expected a flume.material.Material"
+        )
     _check_positive(
         discharge_m3_s=discharge_m3_s,
         water_depth_m=water_depth_m,
         width_m=width_m,
         slope=slope,
-        d_s_m=d_s_m,
-        rho_p=rho_p,
-        rho_f=rho_f,
-        nu=nu,
         g=g,
     )
-    if rho_p <= rho_f:
-        raise ValueError(
-            f"flow_numbers: rho_p = {rho_p} kg/m^3 is not larger than rho_f = {rho_f} kg/m^3; the "
-            "Shields and settling formulas need grains denser than the fluid"
-        )
+    d_s_m, rho_p, rho_f, nu = material.d_s_m, material.rho_p, material.rho_f, material.nu
     c = _core(discharge_m3_s, water_depth_m, width_m, slope, d_s_m, rho_p, rho_f, nu, g)
     if c["R_hb"] <= 0:
         raise ValueError(

@@ -8,6 +8,7 @@ import math
 import pytest
 
 from flume.hydraulics import KAPPA, FlowNumbers, flow_numbers, shields_sigma
+from flume.material import Material
 
 W = 15e-3
 S = 0.10
@@ -21,8 +22,13 @@ TABLE_IV2 = {
 }
 
 
+def _glass(d_s_m: float) -> Material:
+    """Glass beads in water (tables IV.1, IV.3); d_l does not enter the flow numbers."""
+    return Material(d_s_m=d_s_m, d_l_m=2.5 * d_s_m, rho_p=2500.0, rho_f=1000.0, phi_max=0.61)
+
+
 def _numbers(Q_l_s, h_mm, d_s_mm, **kw) -> FlowNumbers:
-    return flow_numbers(Q_l_s * 1e-3, h_mm * 1e-3, W, S, d_s_mm * 1e-3, **kw)
+    return flow_numbers(Q_l_s * 1e-3, h_mm * 1e-3, W, S, _glass(d_s_mm * 1e-3), **kw)
 
 
 @pytest.mark.parametrize("row", sorted(TABLE_IV2))
@@ -77,7 +83,7 @@ def test_ferguson_church_settling_velocity():
     expected = R * g * d**2 / (18 * nu + math.sqrt(0.75 * 0.4 * R * g * d**3))
     assert math.isclose(n.w_s, expected)
     # Stokes limit for a tiny grain: w_s -> R g d^2 / (18 nu)
-    tiny = flow_numbers(0.065e-3, 8.9e-3, W, S, 1e-6)
+    tiny = flow_numbers(0.065e-3, 8.9e-3, W, S, _glass(1e-6))
     assert math.isclose(tiny.w_s, R * g * 1e-12 / (18 * nu), rel_tol=1e-2)
 
 
@@ -109,14 +115,16 @@ def test_warnings_reynolds_ranges():
 
 def test_errors_name_the_bad_input():
     with pytest.raises(ValueError, match=r"water_depth_m = -0\.01"):
-        flow_numbers(0.075e-3, -0.01, W, S, 5e-3)
+        flow_numbers(0.075e-3, -0.01, W, S, _glass(5e-3))
     with pytest.raises(ValueError, match="discharge_m3_s"):
-        flow_numbers(float("nan"), 0.01, W, S, 5e-3)
+        flow_numbers(float("nan"), 0.01, W, S, _glass(5e-3))
     with pytest.raises(ValueError, match="rho_p"):
-        flow_numbers(0.075e-3, 0.011, W, S, 5e-3, rho_p=900.0)
+        dataclasses.replace(_glass(5e-3), rho_p=900.0)
+    with pytest.raises(TypeError, match="Material"):
+        flow_numbers(0.075e-3, 0.011, W, S, 5e-3)
     # a depth far too small for the discharge (5 m/s): smooth-wall friction exceeds the global one
     with pytest.raises(ValueError, match=r"bed hydraulic radius R_hb = -2.73 mm <= 0"):
-        flow_numbers(0.075e-3, 1e-3, W, S, 5e-3)
+        flow_numbers(0.075e-3, 1e-3, W, S, _glass(5e-3))
 
 
 def test_to_dict_is_json_ready():

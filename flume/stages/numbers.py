@@ -11,6 +11,7 @@ from typing import Any
 
 from flume.config import Experiment
 from flume.hydraulics import flow_numbers
+from flume.material import Material
 from flume.rundir import RunDir
 
 NAME = "numbers"
@@ -102,10 +103,7 @@ def run(
         h_mm * 1e-3,
         exp.flume.width_m,
         exp.flume.slope,
-        exp.grains.d_s_m,
-        rho_p=exp.grains.rho_p,
-        rho_f=exp.fluid.rho_f,
-        nu=exp.fluid.nu,
+        Material.from_experiment(exp),
         water_depth_std_m=None if std_mm is None else std_mm * 1e-3,
     )
     out = nums.to_dict()
