@@ -214,7 +214,7 @@ def lift_function_scalar(
 # f(r) = 0.45 (exp((r - 1)/1.59) - 1) is Chassagne et al.'s (2020b) fit of the size-ratio
 # dependence of S_r. S_r0 = 0.049 was fitted at r = 1.5, so the closures use the NORMALISED factor
 # f_n(r) = f(r) / f(1.5): f_n(1.5) = 1 keeps S_r0 as fitted, and f_n scales it to other ratios
-# (f_n(1.25) = 0.45, f_n(2) = 2.30, f_n(2.25) = 3.17). Set ``r_ref`` to change the reference.
+# (f_n(1.25) = 0.461, f_n(2) = 2.370, f_n(2.25) = 3.234). Set ``r_ref`` to change the reference.
 #
 # mu_c of ``guillard``: the DEM fits of III.1 give mu = |tau~|/p~ from 0.45 at z~ = 8.5 down to
 # 0.250 at the bottom (z~ = 0), everywhere below mu_s = 0.35 for z~ < 7.4. With mu_c = mu_s, F_l

@@ -172,5 +172,5 @@ def plot_sweep(
     b.set_xlabel(r"$\phi^s$ at the last time")
     b.set_ylabel(r"$\tilde z$")
     b.set_ylim(0, results[0].config.h_tilde)
-    b.legend()
+    b.legend(loc="upper right")
     return save_figure(fig, path_without_suffix)
