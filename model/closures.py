@@ -35,6 +35,7 @@ __all__ = [
     "CONTINUUM_CLOSURES",
     "CONTINUUM_FORCE_CLOSURES",
     "ContinuumParameters",
+    "DocumentedFields",
     "ModelParameters",
     "check_closure",
     "check_continuum_closure",
@@ -231,8 +232,28 @@ CONTINUUM_CLOSURES = ("guillard", "constant", "rousseau", "chassagne")
 CONTINUUM_FORCE_CLOSURES = ("guillard", "constant", "rousseau")
 
 
+class DocumentedFields:
+    """Mixin of the continuum's frozen settings dataclasses: ``to_dict`` and ``describe``.
+
+    Fields carry ``metadata={"unit": ..., "doc": ...}`` (see ``_param``); ``describe`` lists the
+    fields with a plain default (not those built by a default factory).
+    """
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def describe(cls) -> list[tuple[str, str, str, str]]:
+        """(name, default, unit, doc) of every plain field, for --help texts and docs."""
+        return [
+            (f.name, repr(f.default), f.metadata["unit"], f.metadata["doc"])
+            for f in dataclasses.fields(cls)
+            if f.default is not dataclasses.MISSING
+        ]
+
+
 @dataclass(frozen=True)
-class ContinuumParameters:
+class ContinuumParameters(DocumentedFields):
     """Constants of the continuum closures (every one overridable and documented).
 
     Defaults: II.13, II.17 (Tripathi & Khakhar 2013; Guillard et al. 2016), III.4.1, III.4, III.6
@@ -274,17 +295,6 @@ class ContinuumParameters:
             )
         if not self.r_ref > 1:
             raise ValueError(f"ContinuumParameters.r_ref = {self.r_ref!r} must be > 1")
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def describe(cls) -> list[tuple[str, str, str, str]]:
-        """(name, default, unit, doc) of every field, for --help texts."""
-        return [
-            (f.name, repr(f.default), f.metadata["unit"], f.metadata["doc"])
-            for f in dataclasses.fields(cls)
-        ]
 
 
 def check_continuum_closure(name: str, *, force_form: bool = False) -> str:

@@ -47,6 +47,8 @@ from typing import Any
 import numpy as np
 from scipy.special import erf
 
+from model.closures import DocumentedFields
+
 __all__ = [
     "BedFields",
     "ContinuumConfig",
@@ -220,7 +222,7 @@ class Rheology:
 
 
 @dataclass(frozen=True)
-class ContinuumConfig:
+class ContinuumConfig(DocumentedFields):
     """Physical configuration and grid of the continuum models; defaults: thesis III.1.
 
     Every field is documented with its unit (``ContinuumConfig.describe()``) and overridable
@@ -357,15 +359,6 @@ class ContinuumConfig:
             "time_scale_s": self.time_scale_s,
         }
         return out
-
-    @classmethod
-    def describe(cls) -> list[tuple[str, str, str, str]]:
-        """(name, default, unit, doc) of every scalar field, for --help texts."""
-        return [
-            (f.name, repr(f.default), f.metadata["unit"], f.metadata["doc"])
-            for f in dataclasses.fields(cls)
-            if f.name != "rheology"
-        ]
 
 
 @dataclass(frozen=True)
