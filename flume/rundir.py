@@ -108,12 +108,21 @@ def write_json(path: str | Path, data: Any) -> Path:
     return Path(path)
 
 
-def read_json(path: str | Path) -> Any:
+def read_json(path: str | Path, default: Any = _REQUIRED) -> Any:
+    """The content of the JSON file ``path``; ``default`` when it does not exist (if given).
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file is missing and no default is given.
+    ValueError
+        If the file is not valid JSON, naming it.
+    """
     path = Path(path)
+    if default is not _REQUIRED and not path.exists():
+        return default
     try:
         return json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise
     except json.JSONDecodeError as exc:
         raise ValueError(f"{path}: not valid JSON: {exc}") from exc
 
@@ -205,10 +214,7 @@ class RunDir:
         ValueError
             If the file is not valid JSON, naming it.
         """
-        path = self.path / name
-        if default is not _REQUIRED and not path.exists():
-            return default
-        return read_json(path)
+        return read_json(self.path / name, default)
 
     def require(self, name: str, stage: str) -> Path:
         """The path of ``name``, which the stage ``stage`` writes.
