@@ -196,7 +196,8 @@ def test_cli_continuum_with_figures(tmp_path, capsys):
 
 
 def test_cli_errors(tmp_path, capsys):
-    base = ["continuum", "--out", str(tmp_path / "x"), "--no-progress", "--t-end", "100"]
+    base = ["continuum", "--out", str(tmp_path / "x"), "--no-progress", "--t-end", "100",
+            "--no-figures"]  # fmt: skip
     assert model_main([*base, "--Ns", "0"]) == 2
     assert "Ns" in capsys.readouterr().err
     assert model_main([*base, "--r", "1"]) == 2
@@ -223,3 +224,22 @@ def test_library_errors():
         run_advection_diffusion(t_end=10.0, time_scheme="rk4")
     with pytest.raises(ValueError, match="mu_c"):
         ContinuumParameters(mu_c=float("nan"))
+
+
+def test_cli_rheology_file_matches_the_default(tmp_path):
+    z = np.linspace(0.0, 10.0, 201)
+    pd.DataFrame(
+        {"z_tilde": z, "gdot_tilde": 1.64e-7 * np.exp(z / 0.74), "tau_tilde": 0.91 - 0.078 * z}
+    ).to_csv(tmp_path / "rheo.csv", index=False)
+    common = ["continuum", "--closure", "constant", "--t-end", "5000", "--no-progress",
+              "--no-figures"]  # fmt: skip
+    assert model_main([*common, "--out", str(tmp_path / "a")]) == 0
+    assert model_main([*common, "--rheology", str(tmp_path / "rheo.csv"),
+                       "--out", str(tmp_path / "b")]) == 0  # fmt: skip
+    a = pd.read_csv(tmp_path / "a" / "center_of_mass.csv")
+    b = pd.read_csv(tmp_path / "b" / "center_of_mass.csv")
+    # log-linear interpolation of an exponential is exact; tau is linear
+    assert np.allclose(a["z_c_tilde"], b["z_c_tilde"], atol=1e-6)
+    pd.DataFrame({"z": z}).to_csv(tmp_path / "bad.csv", index=False)
+    assert model_main([*common, "--rheology", str(tmp_path / "bad.csv"),
+                       "--out", str(tmp_path / "c")]) == 2  # fmt: skip

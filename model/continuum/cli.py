@@ -148,6 +148,8 @@ def _common(p: argparse.ArgumentParser, sweep: bool) -> None:
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-figures", action="store_true",
+                   help="write the CSVs and summary.json only (figures cost more than the solve)")  # fmt: skip
 
 
 def _options(args: argparse.Namespace) -> dict[str, Any]:
@@ -159,7 +161,7 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
 def _continuum_command(args: argparse.Namespace) -> int:
     config, params = config_from_args(args)
     # refuse before computing: a long run should not end on an existing folder
-    RunDir(args.out).check_writable(OUTPUT_FILES, force=args.force)
+    RunDir(args.out).check_writable(OUTPUT_FILES[: 4 if args.no_figures else None], args.force)
     tic = time.perf_counter()
     res = run_continuum(
         config,
@@ -170,7 +172,7 @@ def _continuum_command(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         **_options(args),
     )
-    path = write_results(res, args.out, force=args.force)
+    path = write_results(res, args.out, force=args.force, figures=not args.no_figures)
     s = res.summary
     a1 = "n/a" if s["a1"] is None else f"{s['a1']:.4g}"
     print(
@@ -201,6 +203,7 @@ def _sweep_command(args: argparse.Namespace) -> int:
             force=args.force,
             workers=args.workers,
             run_figures=args.run_figures,
+            figures=not args.no_figures,
             progress=not args.no_progress,
             **_options(args),
         )

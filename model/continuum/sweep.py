@@ -82,6 +82,7 @@ def run_sweep(
     force: bool = False,
     workers: int | None = None,
     run_figures: bool = False,
+    figures: bool = True,
     progress: bool = True,
     **options: Any,
 ) -> tuple[list[ContinuumResult], pd.DataFrame]:
@@ -105,6 +106,8 @@ def run_sweep(
         Processes (default: the CPU count, at most the number of runs; 1 runs in this process).
     run_figures : bool
         Also draw the four figures of every run.
+    figures : bool
+        Draw the combined figure (with ``out_dir``).
     progress : bool
         A tqdm bar over the runs.
 
@@ -117,7 +120,7 @@ def run_sweep(
     out = RunDir(out_dir) if out_dir is not None else None
     names = [f"{kind}_{getattr(c, kind):g}" for c in configs]
     if out is not None:
-        mine = [f"sweep_{kind}.csv", f"figures/sweep_{kind}.png"]
+        mine = [f"sweep_{kind}.csv"] + ([f"figures/sweep_{kind}.png"] if figures else [])
         mine += [f"{n}/{f}" for n in names for f in OUTPUT_FILES[: None if run_figures else 4]]
         out.check_writable(mine, force=force)
     jobs = [
@@ -168,7 +171,7 @@ def run_sweep(
             }
         )
     table = pd.DataFrame(rows)
-    if out is not None:
+    if out is not None and figures:
         from model.continuum import plots  # lazy: matplotlib only when figures are drawn
 
         labels = [f"{kind} = {getattr(c, kind):g}" for c in configs]
@@ -176,5 +179,6 @@ def run_sweep(
         plots.plot_sweep(
             results, labels, out.figures_dir / f"sweep_{kind}", title=f"{closure}, {fixed}"
         )
+    if out is not None:
         out.write_csv(f"sweep_{kind}.csv", table)
     return results, table
