@@ -223,21 +223,18 @@ def demo(
         )
     summary = process(toml, out / "run", force=True, progress=progress)
     result: dict[str, Any] = {"summary": summary, "run_dir": str(out / "run")}
-    from model import cli as model_cli  # lazy: model builds on flume; only the demo runs it
+    from model.intruder import predict_run  # lazy: model builds on flume; only the demo runs it
 
-    result["model_status"] = model_cli.main(
-        [
-            "predict",
-            str(out / "run"),
-            "--closure",
-            "rousseau",
-            "--beta",
-            "0.9",
-            "--out",
-            str(out / "run" / "model"),
-            "--force",
-        ]
+    pred = predict_run(
+        out / "run", closure="rousseau", beta=0.9, out_dir=out / "run" / "model", force=True
     )
+    result["model"] = {
+        "closure": "rousseau",
+        "beta": 0.9,
+        "slope_dz_dx": pred.slope,
+        "duration_s": pred.duration_s,
+        "warnings": pred.warnings,
+    }
     truth_params = out / "recording" / "truth" / "params.json"
     if truth_params.exists():
         result["truth"] = json.loads(truth_params.read_text(encoding="utf-8"))
@@ -277,6 +274,12 @@ def format_demo(result: dict[str, Any]) -> str:
         lines.append(f"rise slope tan(alpha): {s['tan_alpha']:.4g}{vs('tan_alpha')}")
     if s.get("t_end_s") is not None:
         lines.append(f"t_end: {s['t_end_s']:.4g} s")
+    if "model" in result:
+        m = result["model"]
+        lines.append(
+            f"model ({m['closure']}, beta = {m['beta']:g}): slope dz/dx {m['slope_dz_dx']:.4g}, "
+            f"{m['duration_s']:.4g} s to the bed line"
+        )
     if s.get("stage_errors"):
         for stage, err in s["stage_errors"].items():
             lines.append(f"stage {stage}: {err}")

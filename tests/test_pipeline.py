@@ -38,7 +38,7 @@ def test_demo_writes_every_output_of_the_run_directory(demo_result):
     assert {"lines", "track", "velocity"} <= set(settings["stages"])
     assert settings["experiment"]["grains"]["d_l_mm"] > 0
     assert list((run / "figures").glob("*.png")) and list((run / "figures").glob("*.pdf"))
-    assert (run / "model" / "prediction.csv").is_file() and result["model_status"] == 0
+    assert (run / "model" / "prediction.csv").is_file() and result["model"]["slope_dz_dx"] > 0
 
 
 def test_demo_measures_the_truth(demo_result):
