@@ -21,7 +21,7 @@ from model.continuum.advection_diffusion import (
     solve,
 )
 from model.continuum.outputs import OUTPUT_FILES, fit_log_descent, write_results
-from model.continuum.setup import Grid
+from model.continuum.setup import Grid, Rheology
 from model.continuum.sweep import run_sweep
 
 
@@ -153,6 +153,14 @@ def test_r_sweep_ordering():
     # larger size ratio: faster descent (f(r) grows), so a lower final centre of mass (III.8)
     assert np.all(np.diff(table["z_c_final"]) < 0)
     assert list(table["r"]) == [1.25, 1.5, 1.75, 2.0, 2.25]
+
+
+def test_sweep_with_unpicklable_rheology_is_refused():
+    base = ContinuumConfig(rheology=Rheology(gdot=lambda z: 1.64e-7 * np.exp(z / 0.74)))
+    with pytest.raises(ValueError, match="worker processes"):
+        run_sweep("Ns", base=base, workers=2, t_end=100.0, progress=False)
+    _, table = run_sweep("Ns", values=[1.0], base=base, workers=1, t_end=100.0, progress=False)
+    assert table["mass_error"].iloc[0] < 1e-12
 
 
 def test_write_results_files_and_refusal(tmp_path):

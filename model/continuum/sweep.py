@@ -16,6 +16,7 @@ closure of III.4.3-III.4.4).
 from __future__ import annotations
 
 import os
+import pickle
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -138,6 +139,15 @@ def run_sweep(
         for c, n in zip(configs, names, strict=True)
     ]
     n_workers = min(len(jobs), workers or os.cpu_count() or 1)
+    if n_workers > 1:
+        try:  # worker processes receive the jobs pickled
+            pickle.dumps(jobs[0])
+        except (pickle.PicklingError, AttributeError, TypeError) as exc:
+            raise ValueError(
+                "the sweep's configuration cannot be sent to worker processes (a rheology given "
+                "as a lambda or local function?): give tables or module-level functions, or "
+                f"workers=1 ({exc})"
+            ) from exc
     bar = tqdm(total=len(jobs), disable=not progress, desc=f"sweep {kind}", unit="run")
     if n_workers <= 1:
         results = []
