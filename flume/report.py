@@ -16,6 +16,7 @@ from typing import Any
 
 import pandas as pd
 
+from flume.plots import caption, figure_stems
 from flume.rundir import RunDir, atomic_write, read_json
 
 __all__ = ["write_campaign_report", "write_run_report"]
@@ -114,13 +115,19 @@ def _df_table(df: pd.DataFrame, *, links: dict[str, str] | None = None) -> str:
     return f"<table><tr>{head}</tr>{''.join(rows)}</table>"
 
 
-def _figures(root: Path, fig_dir: Path, captions: dict[str, str]) -> str:
+def _figures(root: Path, fig_dir: Path, stems: list[str]) -> str:
+    """Every PNG of ``fig_dir``: the registered ``stems`` first in registry order (numbered
+    figures such as ``track_overlay_000123`` with their stem), then the others by name."""
     if not fig_dir.is_dir():
         return "<p>no figures</p>"
     pngs = {p.stem: p for p in fig_dir.glob("*.png")}
-    order = [k for k in captions if k in pngs] + sorted(k for k in pngs if k not in captions)
+
+    def rank(stem: str) -> tuple[int, str]:
+        base = stem.rsplit("_", 1)[0] if stem.rsplit("_", 1)[-1].isdigit() else stem
+        return (stems.index(base) if base in stems else len(stems), stem)
+
     out = []
-    for stem in order:
+    for stem in sorted(pngs, key=rank):
         rel = pngs[stem].relative_to(root).as_posix()
         pdf = pngs[stem].with_suffix(".pdf")
         pdf_link = (
@@ -128,7 +135,7 @@ def _figures(root: Path, fig_dir: Path, captions: dict[str, str]) -> str:
             if pdf.is_file()
             else ""
         )
-        cap = html.escape(captions.get(stem, stem.replace("_", " ")))
+        cap = html.escape(caption(stem) or stem.replace("_", " "))
         out.append(
             f"<figure><a href='{html.escape(rel)}'><img src='{html.escape(rel)}' "
             f"alt='{html.escape(stem)}'></a><figcaption>{cap}{pdf_link}</figcaption></figure>"
@@ -152,33 +159,11 @@ def _write(path: Path, text: str) -> Path:
     return path
 
 
-def _json_or_empty(path: Path) -> dict[str, Any]:
-    return read_json(path) if path.is_file() else {}
-
-
 def _csv_or_none(path: Path) -> pd.DataFrame | None:
     try:
         return pd.read_csv(path)
     except (FileNotFoundError, pd.errors.EmptyDataError):
         return None
-
-
-def _known_captions() -> dict[str, str]:
-    caps: dict[str, str] = {}
-    for mod in (
-        "flume.plots.profile",
-        "flume.plots.lines",
-        "flume.plots.track",
-        "flume.plots.stats",
-    ):
-        try:
-            m = __import__(mod, fromlist=["FIGURES"])
-        except ImportError:
-            continue
-        figs = getattr(m, "FIGURES", None)
-        if isinstance(figs, dict):
-            caps.update({k: str(v) for k, v in figs.items()})
-    return caps
 
 
 def write_run_report(run_dir: RunDir | str | Path) -> Path:
@@ -192,10 +177,10 @@ def write_run_report(run_dir: RunDir | str | Path) -> Path:
     root = run_dir.path if isinstance(run_dir, RunDir) else Path(run_dir).expanduser().resolve()
     if not root.is_dir():
         raise FileNotFoundError(f"run directory {root} does not exist")
-    s = _json_or_empty(root / "summary.json")
-    num = _json_or_empty(root / "numbers.json")
-    lines = _json_or_empty(root / "lines.json")
-    settings = _json_or_empty(root / "settings.json")
+    s = read_json(root / "summary.json", default={})
+    num = read_json(root / "numbers.json", default={})
+    lines = read_json(root / "lines.json", default={})
+    settings = read_json(root / "settings.json", default={})
     name = s.get("name") or (settings.get("experiment") or {}).get("name") or root.name
     parts = []
     errors = s.get("stage_errors") or {}
@@ -239,7 +224,8 @@ def write_run_report(run_dir: RunDir | str | Path) -> Path:
                 + "<br>".join(html.escape(str(w)) for w in num["warnings"])
                 + "</p>"
             )
-    parts.append("<h2>Figures</h2>" + _figures(root, root / "figures", _known_captions()))
+    stages = figure_stems("lines", "track", "velocity", "stats")
+    parts.append("<h2>Figures</h2>" + _figures(root, root / "figures", stages))
     if s.get("stage_seconds"):
         parts.append(
             "<h2>Stage times</h2>" + _kv_table([(k, v, "s") for k, v in s["stage_seconds"].items()])
@@ -268,10 +254,8 @@ def write_campaign_report(out_dir: str | Path) -> Path:
     Path
         The report file.
     """
-    from flume.plots.campaign import FIGURES as CAMPAIGN_FIGURES
-
     root = Path(out_dir).expanduser().resolve()
-    summ = _json_or_empty(root / "campaign_summary.json")
+    summ = read_json(root / "campaign_summary.json", default={})
     table = _csv_or_none(root / "campaign.csv")
     agg = _csv_or_none(root / "configurations.csv")
     parts = []
@@ -322,7 +306,7 @@ def write_campaign_report(out_dir: str | Path) -> Path:
             if (root / d / "report.html").is_file()
         }
     parts.append("<h2>Repetitions</h2>" + _df_table(table, links=links))
-    parts.append("<h2>Figures</h2>" + _figures(root, root / "figures", CAMPAIGN_FIGURES))
+    parts.append("<h2>Figures</h2>" + _figures(root, root / "figures", figure_stems("campaign")))
     parts.append(
         "<h2>Settings</h2>"
         + _kv_table([("initial-depth windows", summ.get("depth_windows_ds"), "d_s")])

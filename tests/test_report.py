@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from flume import report
+from flume.plots import FIGURES
 from flume.rundir import RunDir
 from flume.stages import stats
 from tests.test_stats import H_B, make_exp, rising_trajectory
@@ -45,6 +46,27 @@ def test_run_report_content(tmp_path):
     assert "figures/stats_z_t.png" in srcs and len(srcs) == 4
     assert all((run.path / s).is_file() for s in srcs)  # relative links that resolve
     assert "http://" not in html and "https://" not in html  # offline
+    assert FIGURES["stats_z_x"][1] in html  # captions from the one registry
+
+
+def test_every_figure_of_a_run_and_a_campaign_has_a_registered_caption(tmp_path):
+    """Figures written by the demo, the real-frame tests and the campaign (file stems) all have
+    a caption; numbered overlays name their frame, unregistered stems get none."""
+    from flume.plots import caption, figure_stems
+    from flume.stages import STAGES
+
+    assert {stage for stage, _ in FIGURES.values()} == set(STAGES) - {"numbers"} | {"campaign"}
+    assert figure_stems("track") == ["track_overlay", "trajectory"]
+    assert caption("track_overlay_000123").endswith("; frame 123")
+    assert caption("velocity_roi") == FIGURES["velocity_roi"][1]
+    assert caption("not_a_figure") is None
+    run = RunDir(tmp_path / "run")
+    for stem in ("track_overlay_000010", "lines_overlay", "stray_plot"):
+        (run.figures_dir / f"{stem}.png").write_bytes(b"")
+    html = report.write_run_report(run).read_text()
+    assert html.index("lines_overlay.png") < html.index("track_overlay_000010.png")
+    assert html.index("track_overlay_000010.png") < html.index("stray_plot.png")
+    assert caption("track_overlay_000010") in html and ">stray plot<" in html
 
 
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="chromium not installed")

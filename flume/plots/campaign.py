@@ -16,22 +16,7 @@ import pandas as pd
 from flume.plots._style import new_figure, save_figure
 from flume.plots.stats import draw_approach, draw_inertial_band, draw_msd, draw_z_t, draw_z_x
 
-__all__ = ["FIGURES", "campaign_figures"]
-
-#: figure base names (PNG + PDF) and captions, in report order
-FIGURES = {
-    "campaign_z_t": "Elevation of the intruder centre against time, per configuration; detection "
-    "envelope on the first repetition, I_s = 0.01-0.001 band (thesis fig. IV.5)",
-    "campaign_z_x": "Trajectories z - z0 against x - x0 with the mean slope per Shields level "
-    "(thesis fig. IV.6)",
-    "campaign_approach": "Rescaled approach z(t_end) - z(t) over the last seconds (thesis fig. IV.7)",
-    "campaign_t_end": "Mean t_end against the size ratio, min-max bars, repetitions in the "
-    "initial-depth window (thesis fig. IV.8)",
-    "campaign_slope": "Mean slope tan(alpha) against the size ratio, min-max bars (thesis fig. IV.9)",
-    "campaign_linear": "All linear trajectories from the end of their plateau, with the mean slope "
-    "and its standard deviation (thesis fig. IV.10)",
-    "campaign_msd": "Vertical mean-square displacement of every repetition",
-}
+__all__ = ["campaign_figures"]
 
 #: thesis convention: blue circles for the low Shields number, red squares for the high one
 GROUP_STYLE = {"Sh1": ("tab:blue", "o"), "Sh2": ("tab:red", "s")}
@@ -292,7 +277,8 @@ def _fig_msd(table, data, out: Path) -> list[Path]:
 def campaign_figures(
     out_dir: Path, table: pd.DataFrame, agg: pd.DataFrame, runs_dir: Path, linear: dict[str, Any]
 ) -> list[Path]:
-    """Write every campaign figure (:data:`FIGURES`) into ``out_dir``; returns the files written."""
+    """Write every campaign figure (``campaign_*`` of :data:`flume.plots.FIGURES`) into ``out_dir``;
+    returns the files written."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     data = _load_runs(table, runs_dir)
