@@ -37,6 +37,11 @@ def _is_number(v) -> bool:
     return v is None or (isinstance(v, int | float) and not isinstance(v, bool))
 
 
+def _py(v):
+    """A NumPy scalar as the Python value (for printing)."""
+    return v.item() if isinstance(v, np.generic) else v
+
+
 def _num_equal(a, b, rtol: float, atol: float) -> bool:
     a = math.nan if a is None else float(a)
     b = math.nan if b is None else float(b)
@@ -145,7 +150,7 @@ class Comparison:
                 rel_d = d / np.maximum(np.abs(b[bad]), 1e-300)
             head += f" (max |diff| {np.nanmax(d):.3g}, max rel {np.nanmax(rel_d):.3g})"
         rows = bad if self.show_all else bad[:5]
-        cells = ", ".join(f"row {i}: {a[i].item()!r} -> {b[i].item()!r}" for i in rows)
+        cells = ", ".join(f"row {i}: {_py(a[i])!r} -> {_py(b[i])!r}" for i in rows)
         self.report(f"{head}; {cells}" + ("" if self.show_all or bad.size <= 5 else ", ..."))
 
     # -- folders ---------------------------------------------------------------------------------
