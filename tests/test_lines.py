@@ -1,4 +1,4 @@
-"""Water-line detection on hand-made frames and on the real BeadTracking frames; the lines stage."""
+"""Water line and bed line on hand-made frames and on the real BeadTracking frames; the lines stage."""
 
 from __future__ import annotations
 
@@ -8,11 +8,14 @@ import cv2
 import numpy as np
 import pytest
 
-from flume.lines import (
+from flume.bedline import FrameMoments, bed_search_top, detect_bed_line
+from flume.waterline import (
+    average_water_line,
     bridge_gaps,
-    detect_bed_line,
     detect_water_line,
     estimate_surface_band,
+    opaque_bead_mask,
+    watershed_below,
 )
 
 H, W = 120, 400
@@ -84,20 +87,19 @@ def test_column_step_gives_the_same_line(rng):
 
 
 def test_restricted_watershed_equals_the_full_one(rng):
-    """``_watershed_below`` floods only the ridge; the labels are those of the full watershed."""
+    """``watershed_below`` floods only the ridge; the labels are those of the full watershed."""
     from skimage.segmentation import watershed
-
-    from flume.lines import _bead_mask, _smooth, _watershed_below
 
     eta = surface_rows(np.arange(W))
     frame = make_frame(rng, eta, beads=[(200, 54, 15), (320, 75, 15)])
-    elev = np.maximum(np.float32(110) - _smooth(frame[10:95]), 0.0)
-    ignore = _bead_mask(elev > 0, 30.0)
+    smooth = cv2.GaussianBlur(frame[10:95].astype(np.float32), (0, 0), 1.0)
+    elev = np.maximum(np.float32(110) - smooth, 0.0)
+    ignore = opaque_bead_mask(elev > 0, 30.0)
     top, bottom = (elev[0] == 0) & ~ignore[0], ~ignore[-1]
     markers = np.zeros(elev.shape, np.int32)
     markers[0, top], markers[-1, bottom] = 1, 2
     full = watershed(elev, markers, mask=~ignore) == 2
-    assert np.array_equal(_watershed_below(elev, top, bottom, ignore), full)
+    assert np.array_equal(watershed_below(elev, top, bottom, ignore), full)
     # no mask, seeds on both sides of ridges and plateaus (the bed-line case), random blobs
     blobs = cv2.GaussianBlur(rng.random((H, W)).astype(np.float32), (0, 0), 4.0)
     elev = np.maximum(blobs - np.float32(np.median(blobs)), 0.0)
@@ -105,7 +107,39 @@ def test_restricted_watershed_equals_the_full_one(rng):
     markers = np.zeros(elev.shape, np.int32)
     markers[0, top], markers[-1, bottom] = 1, 2
     full = watershed(elev, markers) == 2
-    assert np.array_equal(_watershed_below(elev, top, bottom), full)
+    assert np.array_equal(watershed_below(elev, top, bottom), full)
+
+
+def test_average_water_line_over_frames():
+    water = np.array([[10, 11, np.nan, 13], [12, 13, 14, np.nan], [np.nan] * 4], dtype=np.float32)
+    mean = average_water_line(water)
+    assert mean.rows.tolist() == [11.0, 12.0, 14.0, 13.0]
+    # per frame the bridged line's mean: 11.5 and 13.25; the empty frame does not count
+    assert mean.frame_means.tolist() == [11.5, 13.25]
+    assert mean.frame_std == pytest.approx(0.875)
+    assert mean.n_frames == 2 and mean.undetermined_fraction == 0.5
+    assert mean.rows_std.tolist() == [1.0, 1.0, 0.0, 0.0]
+    # the bed search starts below the lowest waves and the surface band
+    assert bed_search_top(mean.rows, mean.rows_std, 2.0) == 18
+    water[1, :2] = np.nan
+    with pytest.raises(ValueError, match="<rec>: the water line is undetermined in 67 %"):
+        average_water_line(water, source="<rec>")
+
+
+def test_frame_moments_are_the_sample_statistics(rng):
+    # more than 256 frames: the squares go through the float64 flush
+    frames = rng.integers(0, 256, (300, 6, 5), dtype=np.uint8)
+    moments = FrameMoments((6, 5), 300, n_blocks=4)
+    for f in frames:
+        moments.add(f)
+    f64 = frames.astype(float)
+    np.testing.assert_allclose(moments.mean_image(), f64.mean(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(moments.std_image(), f64.std(axis=0), rtol=1e-9)
+    np.testing.assert_allclose(moments.std_image(), f64.std(axis=0), rtol=1e-9)  # idempotent
+    for block, mean in zip(np.split(f64, 4), moments.block_means(), strict=True):
+        np.testing.assert_allclose(mean, block.mean(axis=0), rtol=1e-6)
+    with pytest.raises(ValueError, match="more than the 300 frames"):
+        moments.add(frames[0])
 
 
 def test_bridge_gaps():
@@ -172,6 +206,7 @@ def test_real_frames_water_line_on_the_visible_surface(real_frames):
         assert 8 < np.mean(rows[cols]) < 35
 
 
+@pytest.mark.slow
 def test_real_frames_lines_stage(real_frame_glob, tmp_path):
     from flume.config import experiment_from_dict
     from flume.rundir import OutputExistsError, RunDir

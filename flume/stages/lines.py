@@ -1,17 +1,19 @@
 """The ``lines`` stage: water line and bed line of a recording -> ``lines.json`` and the overlay.
 
-The detection itself is :func:`flume.lines.detect_lines` (see that module for the method).
+The detection itself is :func:`flume.lines.measure_lines` (the methods: :mod:`flume.waterline`,
+:mod:`flume.bedline`).
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+from dataclasses import replace
 from typing import Any
 
 from flume.config import Experiment
 from flume.io import open_recording
-from flume.lines import LINES_FILE, _detect
+from flume.lines import LINES_FILE, measure_lines
 from flume.plots.lines import plot_lines_overlay
 from flume.rundir import RunDir
 
@@ -85,9 +87,10 @@ def run(
         "n_blocks": s.n_blocks,
     }
     with open_recording(exp) as rec:
-        result, mean_img, _ = _detect(rec, exp, progress=progress, **opts)
+        m = measure_lines(rec, exp, replace(s, **opts), progress=progress)
+    result = m.lines
     run_dir.write_json(LINES_FILE, result)
-    plot_lines_overlay(mean_img, result, run_dir.figures_dir / "lines_overlay", exp=exp)
+    plot_lines_overlay(m.mean_image, result, run_dir.figures_dir / "lines_overlay", exp=exp)
     run_dir.record_stage("lines", opts, exp)
     log.info(
         "lines: water row %.1f, bed row %.1f, h_w = %.2f mm",

@@ -1,0 +1,310 @@
+"""The bed line of a recording (thesis IV.5, "Water line and bed line detection").
+
+Found once per recording, from the time-averaged and time-variance images of a frame sample
+(:class:`FrameMoments`).
+
+The thesis defines the bed line as the limit between beads in enduring contact and the saltating
+layer above, found at a grey level "below which beads are always in contact", chosen by eye. The
+automatic default (:func:`bed_grey_level_auto`) is reproducible: from the mean image ``M`` and
+standard deviation image ``S``, both smoothed over one bed-bead diameter, and their column medians
+``m(row)``, ``s(row)`` below the water line:
+
+- the saltating layer is where ``s`` peaks (beads come and go); clear water ``W`` is the brightest
+  ``m`` between the water line and that peak; the settled bed ``K`` is the median of ``m`` below
+  the peak where ``s`` has fallen under half of its peak;
+- ``G_b = K + (1 - occupancy) (W - K)``: the mean grey level of a pixel covered by beads a fraction
+  ``occupancy`` of the time (default 0.5, ``bed_occupancy``).
+
+The line is then found "the same way" as the water line (:func:`detect_bed_line`): ``M``
+thresholded at ``G_b``, its gradient, a watershed seeded just below the water line
+(:func:`bed_search_top`) and at the bottom of the ROI, one line per column, refined to the
+sub-pixel crossing of ``G_b``. Its spread (:func:`bed_line_spread`) is the standard deviation over
+``n_blocks`` consecutive blocks of the frame sample, each giving its own mean image and bed line.
+The user can set ``G_b`` (``bed_grey_level``) as in the thesis.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from flume.waterline import bridge_gaps, watershed_below
+
+__all__ = [
+    "FrameMoments",
+    "bed_grey_level_auto",
+    "bed_line_spread",
+    "bed_search_top",
+    "detect_bed_line",
+]
+
+
+class FrameMoments:
+    """Running sums of frames and squared frames over a sample, in blocks of consecutive frames:
+    the mean and standard-deviation images and a mean image per block.
+
+    The sums are exact for uint8 frames: float32 holds integers up to 2^24, i.e. 65,000 frames of
+    255 per block sum, and 258 frames of 255^2 for the squares, which are flushed into float64
+    every 256 frames.
+
+    Parameters
+    ----------
+    shape : (rows, cols)
+        Frame shape.
+    n_frames : int
+        Frames of the sample (the blocks split them evenly).
+    n_blocks : int
+        Blocks of consecutive frames (at most ``n_frames``).
+    """
+
+    def __init__(self, shape: tuple[int, int], n_frames: int, n_blocks: int = 1) -> None:
+        if n_frames < 1:
+            raise ValueError(f"FrameMoments: n_frames = {n_frames}; expected at least 1 frame")
+        self.n_frames = int(n_frames)
+        self.n_blocks = max(1, min(int(n_blocks), self.n_frames))
+        self.block_of = np.minimum(
+            np.arange(self.n_frames) * self.n_blocks // self.n_frames, self.n_blocks - 1
+        )
+        self.block_sums = np.zeros((self.n_blocks, *shape), np.float32)
+        self.n_added = 0
+        self._squares = np.zeros(shape, np.float64)
+        self._squares32 = np.zeros(shape, np.float32)
+
+    def add(self, frame: np.ndarray) -> None:
+        """Add the next frame of the sample (into its block)."""
+        j = self.n_added
+        if j >= self.n_frames:
+            raise ValueError(f"FrameMoments: more than the {self.n_frames} frames planned")
+        cv2.accumulateSquare(frame, self._squares32)
+        cv2.accumulate(frame, self.block_sums[self.block_of[j]])
+        if j % 256 == 255:
+            self._flush()
+        self.n_added += 1
+
+    def _flush(self) -> None:
+        self._squares += self._squares32
+        self._squares32[:] = 0
+
+    def mean_image(self) -> np.ndarray:
+        """Per-pixel mean over the sample (float64)."""
+        return self.block_sums.sum(axis=0, dtype=np.float64) / self.n_frames
+
+    def std_image(self) -> np.ndarray:
+        """Per-pixel standard deviation over the sample (float64)."""
+        self._flush()
+        mean = self.mean_image()
+        return np.sqrt(np.maximum(self._squares / self.n_frames - mean**2, 0.0))
+
+    def block_means(self) -> list[np.ndarray]:
+        """Mean image of each block (float32)."""
+        return [self.block_sums[k] / int(np.sum(self.block_of == k)) for k in range(self.n_blocks)]
+
+
+def _sobel_magnitude(img: np.ndarray) -> np.ndarray:
+    """``skimage.filters.sobel`` (kernels [1, 2, 1] / 4 x [1, 0, -1], mirrored border, magnitude
+    ``sqrt((gx^2 + gy^2) / 2)``) with OpenCV, in float32; exactly 0 where the image is flat."""
+    kw = {"ksize": 3, "scale": 0.25, "borderType": cv2.BORDER_REFLECT}
+    gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, **kw)
+    gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, **kw)
+    return np.sqrt((gx * gx + gy * gy) * np.float32(0.5))
+
+
+def _smooth_along(img: np.ndarray, d_s_px: float) -> np.ndarray:
+    """An image smoothed over one bead diameter along the flow (float32)."""
+    k = max(1.0, d_s_px / 2.0)
+    return cv2.GaussianBlur(img.astype(np.float32), (0, 0), sigmaX=k, sigmaY=1.0)
+
+
+def _profiles(mean_img: np.ndarray, std_img: np.ndarray, d_s_px: float):
+    """Mean and std images smoothed over one bead diameter, and their column medians."""
+    m, s = _smooth_along(mean_img, d_s_px), _smooth_along(std_img, d_s_px)
+    return m, s, np.median(m, axis=1), np.median(s, axis=1)
+
+
+def bed_grey_level_auto(
+    mean_img: np.ndarray,
+    std_img: np.ndarray,
+    *,
+    top_row: int,
+    d_s_px: float,
+    occupancy: float = 0.5,
+    bottom_row: int | None = None,
+    water_row: float | None = None,
+) -> dict[str, float]:
+    """Automatic bed grey level G_b from the time-averaged and time-variance images.
+
+    Parameters
+    ----------
+    mean_img, std_img : (M, N) ndarray
+        Per-pixel mean and standard deviation of the grey level over the frame sample.
+    top_row : int
+        First row below the water line (ROI rows); the search starts there.
+    d_s_px : float
+        Bed-bead diameter [px] (smoothing scale).
+    occupancy : float
+        Fraction of the time a pixel at the bed line is covered by beads (0 < occupancy < 1).
+    bottom_row : int, optional
+        Row of the flume bottom (ROI rows); rows within half a bead of it and below are left out,
+        so the dark flume base does not count as bed.
+    water_row : float, optional
+        Mean water-line row: clear water is looked for from there down (``top_row`` may already
+        be in the saltating layer of a shallow flow); default ``top_row``.
+
+    Returns
+    -------
+    dict
+        ``grey_level`` (G_b), ``water_grey`` (W), ``bed_grey`` (K), ``std_peak_row``.
+
+    Raises
+    ------
+    ValueError
+        If there is no darker bed below the water line.
+    """
+    if not 0 < occupancy < 1:
+        raise ValueError(f"bed_occupancy = {occupancy!r}; expected a fraction in (0, 1)")
+    _, _, m, s = _profiles(mean_img, std_img, d_s_px)
+    if bottom_row is not None:
+        stop = int(bottom_row - 0.5 * d_s_px)
+        if stop <= top_row + 3:
+            raise ValueError(
+                f"no room for a bed: the flume bottom (row {bottom_row}) is at most half a bead "
+                f"below the water line search (row {top_row}); check recording.bottom_row"
+            )
+        m, s = m[:stop], s[:stop]
+    n = m.size
+    top_row = int(np.clip(top_row, 0, n - 3))
+    peak = top_row + int(np.argmax(s[top_row:]))
+    w0 = top_row if water_row is None else int(np.clip(np.ceil(water_row), 0, peak))
+    water = float(np.max(m[w0 : peak + 1]))
+    s_floor = float(np.percentile(s[peak:], 10))
+    settled = np.flatnonzero(s[peak:] < s_floor + 0.5 * (s[peak] - s_floor)) + peak
+    if settled.size == 0:
+        settled = np.arange(peak, n)
+    bed = float(np.median(m[settled]))
+    if water - bed < 5:
+        raise ValueError(
+            f"no bed below the water line: the mean image goes from {water:.0f} grey (water) to "
+            f"{bed:.0f} grey below row {peak}; expected a darker granular bed (check the ROI, or "
+            "set bed_grey_level)"
+        )
+    grey = bed + (1.0 - occupancy) * (water - bed)
+    return {"grey_level": grey, "water_grey": water, "bed_grey": bed, "std_peak_row": float(peak)}
+
+
+def detect_bed_line(
+    mean_img: np.ndarray,
+    *,
+    grey_level: float,
+    top_row: int,
+    d_s_px: float,
+    bottom_row: int | None = None,
+) -> np.ndarray:
+    """Bed-line row per column from a time-averaged image, by thresholding and a watershed.
+
+    Parameters
+    ----------
+    mean_img : (M, N) ndarray
+        Time-averaged grey level.
+    grey_level : float
+        G_b: below it, beads are in enduring contact.
+    top_row : int
+        A row in the water just below the water line (seed "above").
+    d_s_px : float
+        Bed-bead diameter [px]; the mean image is smoothed over it along the flow.
+    bottom_row : int, optional
+        Last row of the bed to consider (seed "below"); default the last ROI row.
+
+    Returns
+    -------
+    (N,) ndarray of float
+        Row of the bed line per column [px, ROI rows, sub-pixel], NaN where undetermined.
+
+    Raises
+    ------
+    ValueError
+        If the mean image is never darker than ``grey_level`` below ``top_row``.
+    """
+    m = _smooth_along(mean_img, d_s_px)
+    r1 = m.shape[0] if bottom_row is None else int(min(bottom_row, m.shape[0] - 1)) + 1
+    r0 = int(np.clip(top_row, 0, r1 - 3))
+    sub = m[r0:r1]
+    bed = sub < grey_level
+    if not bed.any(axis=0).mean() > 0.5:
+        raise ValueError(
+            f"no bed line: below row {r0} the mean image is darker than the bed grey level "
+            f"{grey_level:.1f} in only {100 * bed.any(axis=0).mean():.0f} % of the columns; "
+            "expected a dark bed under the water (check the ROI or bed_grey_level)"
+        )
+    # thesis: thresholded image -> gradient -> watershed seeded above and below
+    elev = _sobel_magnitude(cv2.GaussianBlur(bed.astype(np.float32), (0, 0), 1.0))
+    if bed[0].all() or not bed[-1].any():
+        raise ValueError(
+            f"no bed line between rows {r0} and {r1 - 1}: the top row must be water (brighter than "
+            f"{grey_level:.1f}) and the bottom row bed (darker); check the ROI or bed_grey_level"
+        )
+    below = watershed_below(elev, ~bed[0], bed[-1])
+    first = np.argmax(below, axis=0)
+    cols = np.arange(sub.shape[1])
+    # sub-pixel: crossing of G_b between the last "above" row and the first "below" row
+    a = sub[np.clip(first - 1, 0, None), cols]
+    b = sub[first, cols]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = np.where(a != b, (a - grey_level) / (a - b), 0.5)
+    rows = first - 1 + np.clip(frac, 0.0, 1.0)
+    ok = below.any(axis=0) & (first > 0)
+    rows = np.where(ok, rows + r0, np.nan)
+    # pockets narrower than two beads are gaps between surface beads, not the bed surface
+    if ok.sum() > 2:
+        size = min(int(2 * d_s_px) | 1, rows.size)
+        rows = np.where(
+            ok, ndimage.median_filter(bridge_gaps(rows), size=size, mode="nearest"), np.nan
+        )
+    return rows
+
+
+def bed_search_top(
+    water_rows: np.ndarray, water_rows_std: np.ndarray, band_thickness_px: float
+) -> int:
+    """First row of clear water under the water line, where the bed-line search starts.
+
+    Below the lowest waves (three standard deviations under the mean line, per column) and the
+    lower half of the dark surface band.
+
+    Parameters
+    ----------
+    water_rows, water_rows_std : (N,) ndarray
+        Mean water-line row per column and its standard deviation over frames [px].
+    band_thickness_px : float
+        Thickness of the dark surface band [px] (:class:`SurfaceBand`).
+    """
+    lowest = np.nanmax(water_rows + 3 * np.nan_to_num(water_rows_std))
+    return int(np.ceil(lowest + band_thickness_px)) + 1
+
+
+def bed_line_spread(
+    block_means: Sequence[np.ndarray],
+    *,
+    grey_level: float,
+    top_row: int,
+    d_s_px: float,
+    bottom_row: int | None = None,
+) -> float:
+    """Standard deviation over blocks of frames of the mean bed-line row [px].
+
+    Each block's mean image gives its own bed line (:func:`detect_bed_line`); blocks without one
+    are left out. NaN with fewer than two lines.
+    """
+    means = []
+    for img in block_means:
+        try:
+            r = detect_bed_line(
+                img, grey_level=grey_level, top_row=top_row, d_s_px=d_s_px, bottom_row=bottom_row
+            )
+        except ValueError:
+            continue
+        if np.isfinite(r).any():
+            means.append(float(np.nanmean(r)))
+    return float(np.std(means)) if len(means) > 1 else float("nan")
