@@ -94,6 +94,11 @@ class Comparison:
             if len(x) != len(y):
                 self.report(f"{where}: {len(x)} items != {len(y)} items")
                 return
+            if x and all(_is_number(v) for v in x + y):  # a vector: one line, as a CSV column
+                a = np.array([math.nan if v is None else v for v in x], float)
+                b = np.array([math.nan if v is None else v for v in y], float)
+                self._vector(where, "items", a, b)
+                return
             for i, (u, v) in enumerate(zip(x, y, strict=True)):
                 self.json_values(f"{where}[{i}]", u, v)
             return
@@ -140,17 +145,25 @@ class Comparison:
             a = u.astype(str).map(self._strip_root).to_numpy()
             b = v.astype(str).map(self._strip_root).to_numpy()
             same = a == b
+        self._vector(f"{rel}: column {c!r}", "rows", a, b, same)
+
+    def _vector(self, where: str, what: str, a: np.ndarray, b: np.ndarray, same=None) -> None:
+        """Report the differing entries of two equally long vectors in one line."""
+        numeric = same is None or a.dtype.kind == "f"
+        if same is None:
+            same = np.isclose(a, b, rtol=self.rtol, atol=self.atol, equal_nan=True)
         bad = np.flatnonzero(~same)
         if not bad.size:
             return
-        head = f"{rel}: column {c!r}: {bad.size} of {len(a)} rows differ"
+        head = f"{where}: {bad.size} of {len(a)} {what} differ"
         if numeric:
             with np.errstate(invalid="ignore"):
                 d = np.abs(a[bad] - b[bad])
                 rel_d = d / np.maximum(np.abs(b[bad]), 1e-300)
-            head += f" (max |diff| {np.nanmax(d):.3g}, max rel {np.nanmax(rel_d):.3g})"
+            if np.isfinite(d).any():
+                head += f" (max |diff| {np.nanmax(d):.3g}, max rel {np.nanmax(rel_d):.3g})"
         rows = bad if self.show_all else bad[:5]
-        cells = ", ".join(f"row {i}: {_py(a[i])!r} -> {_py(b[i])!r}" for i in rows)
+        cells = ", ".join(f"[{i}]: {_py(a[i])!r} -> {_py(b[i])!r}" for i in rows)
         self.report(f"{head}; {cells}" + ("" if self.show_all or bad.size <= 5 else ", ..."))
 
     # -- folders ---------------------------------------------------------------------------------
