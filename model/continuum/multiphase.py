@@ -122,6 +122,7 @@ from model.continuum.multiphase_scheme import (
     State,
     StepLimits,
     UnstableRunError,
+    compaction_wave_speed,
     equilibrium_bed,
     johnson_jackson,
     make_problem,
@@ -135,6 +136,7 @@ __all__ = [
     "MultiphaseSettings",
     "State",
     "UnstableRunError",
+    "compaction_wave_speed",
     "equilibrium_bed",
     "initial_state",
     "integrate",
@@ -180,6 +182,7 @@ class MultiphaseOutput:
     n_retries: int
     dt_min: float
     dt_max: float
+    courant_mixture_fluid: float  # max over the steps of max(|w^m|, |w^f|) dt/dz
     wall_s: float
 
 
@@ -194,7 +197,15 @@ def _limits_message(lim: StepLimits, dt: float, pb: Problem) -> str:
     )
 
 
-def _check_state(pb: Problem, s: State, dt: float, lim: StepLimits | None) -> None:
+def _compaction_message(pb: Problem, c: float, dt: float) -> str:
+    return (
+        f"with mixture_pressure='explicit' (the appendix's order) dt~ = {dt:.4g} must stay below "
+        f"the compaction-wave limit dz~/max c = {pb.dz / c:.4g} (dz~ = {pb.dz:.4g}, max c = "
+        f"{c:.3g} sqrt(g d_l)); use mixture_pressure='implicit' or a smaller dt_tilde"
+    )
+
+
+def _check_state(pb: Problem, s: State, dt: float, lim: StepLimits | None, c_max: float) -> None:
     arrays = {
         "Phi": s.Phi,
         "Phi^s": s.Phi_s,
@@ -220,6 +231,8 @@ def _check_state(pb: Problem, s: State, dt: float, lim: StepLimits | None) -> No
     if problem is None:
         return
     extra = _limits_message(lim, dt, pb) if lim is not None else f"dt~ = {dt:.4g}"
+    if pb.settings.mixture_pressure == "explicit":
+        extra = _compaction_message(pb, c_max, dt) + "; " + extra
     raise UnstableRunError(
         f"multiphase: the run became unstable at t~ = {s.t:.6g}: {problem}. {extra}. "
         "No results were written."
@@ -277,12 +290,19 @@ def integrate(
         raise ValueError(f"times[0] = {times[0]} differs from the state's t~ = {state0.t}")
     s = state0.copy()
     s0 = state0
+    c_max = float(np.max(compaction_wave_speed(pb, s.Phi)))
+    if st.mixture_pressure == "explicit" and st.check_limits:
+        if st.dt_tilde is None or st.dt_tilde > pb.dz / c_max:
+            raise UnstableRunError(
+                "multiphase: " + _compaction_message(pb, c_max, st.dt_tilde or 0)
+            )
     out_states = [s.copy()]
     diag_rows: list[list[float]] = []
     mass_rows = [_masses(s, pb.dz)]
     dt_adapt = st.dt_tilde if st.dt_tilde is not None else st.dt_first
     n_steps = n_retries = 0
     dt_lo, dt_hi = math.inf, 0.0
+    courant = 0.0
     tic = time.perf_counter()
     bar = tqdm(
         total=float(times[-1] - times[0]),
@@ -314,12 +334,14 @@ def integrate(
                     raise UnstableRunError(
                         f"multiphase at t~ = {s.t:.6g}: " + _limits_message(lim, dt, pb)
                     )
-                _check_state(pb, new, dt, lim)
+                _check_state(pb, new, dt, lim, c_max)
                 if last:
                     new.t = float(times[k])
                 s = new
                 n_steps += 1
                 dt_lo, dt_hi = min(dt_lo, dt), max(dt_hi, dt)
+                wmf = max(float(np.max(np.abs(s.w_m))), float(np.max(np.abs(s.w_f))))
+                courant = max(courant, wmf * dt / pb.dz)
                 bar.update(dt)
                 if n_steps >= st.max_steps:
                     raise UnstableRunError(
@@ -341,6 +363,7 @@ def integrate(
         n_retries=n_retries,
         dt_min=dt_lo,
         dt_max=dt_hi,
+        courant_mixture_fluid=courant,
         wall_s=time.perf_counter() - tic,
     )
 
@@ -444,6 +467,7 @@ def run_multiphase(
         "n_retries": out.n_retries,
         "dt_min": out.dt_min,
         "dt_max": out.dt_max,
+        "courant_mixture_fluid": out.courant_mixture_fluid,
         "t_l_tilde": pb.t_l0 * (1 - s0.Phi.mean()) ** settings.hindrance_exponent,
         "t_s_tilde": pb.t_s0 * (1 - s0.Phi.mean()) ** settings.hindrance_exponent,
         "Phi_bed_mean": float(s0.Phi.mean()),

@@ -30,16 +30,22 @@ from model.closures import (
 from model.continuum.setup import ContinuumConfig, Grid, bed_fields
 
 __all__ = [
+    "MIXTURE_PRESSURE",
     "MultiphaseSettings",
     "Problem",
     "State",
     "StepLimits",
     "UnstableRunError",
+    "compaction_wave_speed",
     "equilibrium_bed",
     "johnson_jackson",
     "make_problem",
     "piso_step",
 ]
+
+
+#: treatments of the mixture pressure (MultiphaseSettings.mixture_pressure)
+MIXTURE_PRESSURE = ("implicit", "explicit")
 
 
 def _param(default: Any, doc: str, unit: str = "1") -> Any:
@@ -79,6 +85,12 @@ class MultiphaseSettings:
         "with a fixed dt~, stop with an error as soon as it exceeds the stability limit "
         "(False: run on; the run then stops when its fields leave their bounds)",
     )
+    mixture_pressure: str = _param(
+        "implicit",
+        "`implicit`: p^m's increment solved with p_f (departure 1); `explicit`: the appendix's "
+        "order, p^m at Phi^{n+1} advanced with w^m^n (stable only below the compaction-wave "
+        "limit dt~ < dz~/c, kept to measure that limit)",
+    )
     max_steps: int = _param(5_000_000, "the run stops with an error beyond this many steps")
     negative_tolerance: float = _param(
         1e-10, "volume fractions below -tolerance count as an unstable run"
@@ -87,7 +99,7 @@ class MultiphaseSettings:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if f.name in ("dt_tilde", "check_limits"):
+            if f.name in ("dt_tilde", "check_limits", "mixture_pressure"):
                 continue
             if not isinstance(v, float | int) or isinstance(v, bool) or not math.isfinite(v):
                 raise ValueError(f"MultiphaseSettings.{f.name} = {v!r} is not a finite number")
@@ -107,6 +119,11 @@ class MultiphaseSettings:
             and self.dt_tilde > 0
         ):
             raise ValueError(f"MultiphaseSettings.dt_tilde = {self.dt_tilde!r} must be > 0")
+        if self.mixture_pressure not in MIXTURE_PRESSURE:
+            raise ValueError(
+                f"MultiphaseSettings.mixture_pressure = {self.mixture_pressure!r}; expected one "
+                f"of {', '.join(MIXTURE_PRESSURE)}"
+            )
         if self.hindrance_exponent < 0:
             raise ValueError("MultiphaseSettings.hindrance_exponent must be >= 0")
         if self.negative_tolerance < 0:
@@ -252,6 +269,19 @@ def equilibrium_bed(pb: Problem) -> tuple[np.ndarray, np.ndarray]:
     return Phi, p
 
 
+def compaction_wave_speed(pb: Problem, Phi: np.ndarray) -> np.ndarray:
+    """Speed of the bed's compaction waves at the cell centres [sqrt(g d_l)].
+
+    Linearising the mixture and fluid momentum with eps w^f + Phi w^m = 0 gives
+    (Phi + R Phi^2/eps) dw^m/dt = -dp^m/dz, d Phi/dt = -Phi dw^m/dz, so
+    c^2 = Phi (dp^m/dPhi) / (Phi + R Phi^2 / eps). The appendix's order (p^m explicit) is stable
+    only for dt~ < dz~ / max c.
+    """
+    dp = pb.jj(Phi)[1]
+    eps = 1.0 - Phi
+    return np.sqrt(dp / (1.0 + pb.R * Phi / eps))
+
+
 @dataclass
 class State:
     """Fields at one time (cell arrays: n; face arrays: n + 1 with zero boundary entries)."""
@@ -372,7 +402,14 @@ def piso_step(pb: Problem, s: State, dt: float) -> tuple[State, StepLimits, dict
     # unknowns x[2i] = delta p^m_i, x[2i+1] = p_f_i; rows 2i: delta p^m_i + alpha_i (F^m_{i+1}
     # - F^m_i) = 0 (the mass equation linearised in p^m), rows 2i+1: F^t_{i+1} - F^t_i = 0
     # (continuity, II.58), the last row p_f = 0 in the top cell (A.3).
-    alpha = dpm * dt / dz
+    explicit = pb.settings.mixture_pressure == "explicit"
+    if explicit:  # appendix A's order: Phi^{n+1} with w^m^n first, then p^m(Phi^{n+1}) (A.12)
+        Pup_n = np.where(wm_n > 0, Phi[:-1], np.where(wm_n < 0, Phi[1:], Pw))
+        Phi_expl = Phi - dt / dz * np.diff(_pad(Pup_n * wm_n))
+        dpm_fixed = pb.jj(Phi_expl)[0] - pm
+        alpha = np.zeros(n)
+    else:
+        alpha = dpm * dt / dz
     N2 = 2 * n
     ab = np.zeros((7, N2))
     k = np.arange(n - 1)  # interior face k between cells k and k + 1
@@ -398,7 +435,7 @@ def piso_step(pb: Problem, s: State, dt: float) -> tuple[State, StepLimits, dict
     ab[3, 0::2] += 1.0
     ab[3, N2 - 1] = 1.0  # p_f = 0 in the top cell (its continuity row follows from the others)
     rhs = np.zeros(N2)
-    rhs[0::2] = -alpha * np.diff(Fm_star)
+    rhs[0::2] = dpm_fixed if explicit else -alpha * np.diff(Fm_star)
     rhs[1::2] = -np.diff(Ft_star)
     rhs[N2 - 1] = 0.0
     x = solve_banded((3, 3), ab, rhs, overwrite_ab=True, overwrite_b=True, check_finite=False)
@@ -409,7 +446,8 @@ def piso_step(pb: Problem, s: State, dt: float) -> tuple[State, StepLimits, dict
     wm = wm_star - mu_mm * g_m - mu_mp * g_p
     wf = wf_star - mu_fm * g_m - mu_fp * g_p
     Fm = _pad(Pup * wm)
-    Phi_new = Phi - dt / dz * np.diff(Fm)  # 1. mixture mass (II.59), conservative upwind
+    # 1. mixture mass (II.59), conservative upwind
+    Phi_new = Phi_expl if explicit else Phi - dt / dz * np.diff(Fm)
     pm_lin = pm + dpm_new  # = p^m(Phi^n) + dp^m/dPhi (Phi^{n+1} - Phi^n)
 
     # --- small grains: momentum (II.37 with II.38, II.40, II.44) with the new w^m, w^f, p_f ------
