@@ -133,7 +133,8 @@ class ConstantFields:
 
 @dataclass(frozen=True)
 class BedFields:
-    """Fields of the equations from a bed profile, the grains and a closure (SI inputs).
+    """Fields of the equations from a bed profile, the material (:class:`flume.material.Material`)
+    and a closure (SI inputs).
 
     Call it with dimensionless z (from the bed line, negative in the bed) for :class:`Fields`;
     :meth:`diagnostics` gives the physical quantities (St, F_l, mu, I_s, ...) at given depths.
