@@ -1,9 +1,15 @@
-"""Shared fixtures: seeded generators, the real frames, small experiment files made on the fly."""
+"""Shared fixtures: seeded generators, the real frames, small experiment files made on the fly,
+synthetic recordings rendered once per session, the demo run.
+
+Tests that render a recording end to end carry the ``slow`` marker (``pytest -m "not slow"`` for a
+quick pass; ``python -m pytest`` runs everything).
+"""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -71,3 +77,33 @@ def write_experiment(tmp_path: Path):
         return path
 
     return _write
+
+
+@pytest.fixture(scope="session")
+def synthetic_recording(tmp_path_factory):
+    """Render a synthetic recording once per session: ``synthetic_recording(preset, **params)``
+    returns ``(experiment_toml, scene)``; the same arguments give the same files (PNG frames).
+
+    Tests must not write into the recording folder (copy it first if they do)."""
+    data_synthetic = pytest.importorskip("data_synthetic")
+    cache: dict[tuple, tuple[Path, Any]] = {}
+
+    def render(preset: str = "Sh2W2r2.5", **params):
+        key = (preset, *sorted(params.items()))
+        if key not in cache:
+            scene = data_synthetic.Scene(data_synthetic.preset(preset, **params))
+            out = tmp_path_factory.mktemp(f"rec-{preset}")
+            toml = data_synthetic.write_recording(scene, out, fmt="png", progress=False)
+            cache[key] = (Path(toml), scene)
+        return cache[key]
+
+    return render
+
+
+@pytest.fixture(scope="session")
+def demo_run(tmp_path_factory):
+    """``flume demo`` on 48 frames (seed 3), once per session: ``(out_dir, result)``."""
+    from flume.pipeline import demo  # lazy: the fixture is only built when a test asks for it
+
+    out = tmp_path_factory.mktemp("demo")
+    return out, demo(out, n_frames=48, seed=3, progress=False)

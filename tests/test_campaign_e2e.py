@@ -71,6 +71,7 @@ def render_campaign(root: Path) -> dict[str, dict]:
     return truth
 
 
+@pytest.mark.slow
 def test_synthetic_campaign_end_to_end(tmp_path):
     from flume.campaign import aggregate
     from flume.cli import main

@@ -6,7 +6,6 @@ import pandas as pd
 import pytest
 
 from flume.cli import main
-from flume.pipeline import demo
 
 RUN_FILES = [
     "settings.json",
@@ -20,12 +19,12 @@ RUN_FILES = [
 ]
 
 
-@pytest.fixture(scope="module")
-def demo_result(tmp_path_factory):
-    out = tmp_path_factory.mktemp("demo")
-    return out, demo(out, n_frames=48, seed=3, progress=False)
+@pytest.fixture
+def demo_result(demo_run):
+    return demo_run
 
 
+@pytest.mark.slow
 def test_demo_writes_every_output_of_the_run_directory(demo_result):
     out, result = demo_result
     run = out / "run"
@@ -41,6 +40,7 @@ def test_demo_writes_every_output_of_the_run_directory(demo_result):
     assert (run / "model" / "prediction.csv").is_file() and result["model"]["slope_dz_dx"] > 0
 
 
+@pytest.mark.slow
 def test_demo_measures_the_truth(demo_result):
     out, result = demo_result
     assert result["intruder_frames_found"] == result["frames"] == 48
@@ -58,6 +58,7 @@ def test_demo_measures_the_truth(demo_result):
     assert merged.z_mm.diff().mean() * merged.z_mm_true.diff().mean() >= 0
 
 
+@pytest.mark.slow
 def test_process_refuses_to_overwrite_a_finished_run(demo_result, capsys):
     out, _ = demo_result
     status = main(
@@ -67,6 +68,7 @@ def test_process_refuses_to_overwrite_a_finished_run(demo_result, capsys):
     assert "--force" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_demo_refuses_to_overwrite(demo_result):
     out, _ = demo_result
     assert main(["demo", "--out", str(out), "--frames", "10", "--no-progress"]) == 2
