@@ -276,35 +276,88 @@ class VelocitySettings:
 
 @dataclass(frozen=True)
 class StatsSettings:
-    position_step_s: float = _opt(
-        0.5,
-        "time step at which positions are analysed (thesis IV.3.2)",
+    """Trajectory statistics (``flume.stats``). A window left out (None) scales with the recording:
+    the rules are in the ``flume.stats`` docstring and the values used go to ``summary.json``."""
+
+    position_step_s: float | None = _opt(
+        None,
+        "time step at which positions are analysed (None: max_position_step_s where the "
+        "recording is long enough, else the step that keeps the positions the slope fit needs)",
         "s",
         0.0,
         1e6,
         lo_open=True,
     )
-    approach_window_s: float = _opt(
-        60.0, "window of the rescaled approach z(t) - z(t_end)", "s", 0.0
+    max_position_step_s: float = _opt(
+        0.5, "the automatic display step's upper bound (thesis IV.6)", "s", 0.0, 1e6, lo_open=True
     )
-    initial_window_s: float = _opt(
-        2.0, "initial depth = median depth over this first part of the trajectory", "s", 0.0
+    tan_alpha_rel_tol: float = _opt(
+        0.01,
+        "relative error of tan(alpha) the automatic step is sized for (sets the rise positions)",
+        "1",
+        0.0,
+        0.5,
+        lo_open=True,
     )
-    bed_reach_tol_ds: float = _opt(
-        0.05, "the centre has reached the bed line when less than this below it", "d_s", 0.0
+    approach_window_s: float | None = _opt(
+        None,
+        "window of the rescaled approach z(t) - z(t_end) (None: min(60 s, twice the rise))",
+        "s",
+        0.0,
+        lo_open=True,
+    )
+    initial_window_s: float | None = _opt(
+        None,
+        "initial depth = median depth over this first part of the trajectory "
+        "(None: min(2 s, half the plateau))",
+        "s",
+        0.0,
+        lo_open=True,
+    )
+    bed_reach_tol_ds: float | None = _opt(
+        None,
+        "the centre has reached the bed line when less than this below it "
+        "(None: 3 x the position noise of the mean over one display step)",
+        "d_s",
+        0.0,
     )
     plateau_min_rise_ds: float = _opt(
         0.5, "a rise after the plateau is fitted only if z rises by at least this much", "d_s", 0.0
     )
-    fit_min_points: int = _opt(5, "fewest display-step positions for the tan(alpha) fit", "1", 3)
-    msd_tau_edges_s: list[float] = _opt(
-        [0.5, 5.0, 50.0], "lag-time range edges of the MSD log-log slopes", "s"
+    fit_min_points: int = _opt(
+        5, "fewest positions any statistic (slope, initial depth, approach) rests on", "1", 3
+    )
+    msd_tau_edges_s: list[float] | None = _opt(
+        None,
+        "lag-time range edges of the MSD log-log slopes (None: decades from the display step "
+        "to span / msd_min_independent)",
+        "s",
+    )
+    msd_min_independent: float = _opt(
+        10.0,
+        "fewest independent displacements at an MSD lag for its slope to be reported",
+        "1",
+        2.0,
     )
     depth_window_ds: list[float] | None = _opt(
         None,
         "initial-depth window [min, max] for campaign t_end statistics (None: by Shields)",
         "d_s",
     )
+
+    def __post_init__(self) -> None:
+        e = self.msd_tau_edges_s
+        if e is not None and (len(e) < 2 or e[0] <= 0 or list(e) != sorted(set(e))):
+            raise ConfigError(
+                f"processing.stats.msd_tau_edges_s = {list(e)} [s]; expected at least 2 "
+                "increasing positive lags, e.g. [0.5, 5.0, 50.0]"
+            )
+        w = self.depth_window_ds
+        if w is not None and (len(w) != 2 or not w[0] < w[1]):
+            raise ConfigError(
+                f"processing.stats.depth_window_ds = {list(w)} [d_s]; expected [min, max] with "
+                "min < max"
+            )
 
 
 @dataclass(frozen=True)

@@ -4,20 +4,70 @@ The trajectory is the ``intruder.csv`` table of the track stage (``frame, t_s, x
 depth_mm, ...``; z upward, x downstream). Two time resolutions are used:
 
 * the **frame rate** for t_end, so that it is exact to the frame;
-* a **display step** (``StatsSettings.position_step_s``, 0.5 s by default, thesis IV.3.2) for
-  everything else: plateau, tan(alpha), MSD and the rescaled approach. At that step the
-  quasi-static creep and the fast final rise are both resolved and tracking noise stays small
-  against the displacements.
+* a **display step** for everything else: plateau, tan(alpha), MSD and the rescaled approach.
 
-Rules (documented here because they define the numbers)
--------------------------------------------------------
+Every time window scales with the recording
+-------------------------------------------
+The thesis analyses 100-1,600 s recordings at a display step of 0.5 s (IV.6) and uses fixed
+windows (first 2 s for the initial depth, last 60 s for the approach, MSD lags of 0.5-50 s). On a
+recording of a few seconds the same numbers leave a handful of positions and the fits silently go
+wrong. Each window is therefore a setting whose default (``None``, i.e. key left out of the TOML)
+is derived from the trajectory; a number given in ``[processing.stats]`` is used as it is. The
+values used are written to ``summary.json`` (``position_step_s``, ``initial_window_s``,
+``approach_window_s``, ``msd_tau_edges_s``, with ``window_rules``).
+
+Display step (``position_step_s``)
+    The slope fit needs ``n_rise`` positions on the rise (:func:`rise_points_needed`):
+
+    * the hinge fit places the start of the rise to within about one display step, so the
+      slope fit may take in one plateau position. On a straight rise of n evenly spaced
+      positions, one extra position at the foot lowers the least-squares slope by exactly
+      ``6 / ((n + 1)(n + 2))`` of itself; keeping that below ``tan_alpha_rel_tol`` (1 %)
+      takes n >= 23;
+    * the slope's standard error from the position noise sigma_z (estimated from the second
+      differences of z at the frame rate) is ``sigma_z sqrt(12 / n) / L_x`` for n positions
+      spread over a rise of streamwise length L_x, i.e. relative error
+      ``sigma_z sqrt(12 / n) / dz_rise``; keeping it below ``tan_alpha_rel_tol`` takes
+      ``n >= 12 (sigma_z / (tol * dz_rise))**2``;
+    * and at least ``fit_min_points``.
+
+    The step is then the thesis' ``max_position_step_s`` (0.5 s) unless that leaves fewer
+    positions: first ``span / (2 n_rise)`` over the tracked span up to t_end (room for a
+    plateau and a rise of ``n_rise`` positions each), then, once a first hinge fit has found the
+    rise, ``rise duration / n_rise``. The step is a whole number of tracking intervals, never
+    less than one. A recording whose rise is too short even at the frame rate is analysed at
+    the frame rate and its slope is flagged (see *Trust* below).
+``initial_window_s``
+    The first ``min(2 s, half the plateau)`` of the track (the thesis' 2 s, but never into the
+    rise); without a plateau, ``min(2 s, 10 % of the span)``.
+``approach_window_s``
+    ``min(60 s, twice the rise duration)``: the rise and as long again before it, so the
+    convexity that ends the plateau is shown (figure IV.7); without a rise, ``min(60 s, span)``.
+``msd_tau_edges_s``
+    Decades from the display step up to ``tau_max = span / msd_min_independent``: a lag is used
+    only while the track holds at least ``msd_min_independent`` (10) independent displacements of
+    it; with fewer the mean square has a relative error above sqrt(2 / 10) = 45 % and a slope over
+    a decade an error above ~0.2, too much to tell diffusion (1) from ballistic motion (2). A last
+    range shorter than half a decade is merged into the one before.
+
+Trust
+-----
+A number that rests on fewer positions than its rule needs is not reported as if it were sound:
+its ``summary.json`` key is null, the estimate goes to ``low_confidence[key]`` (``value``,
+``n_points``, ``needed``, ``why``) and a sentence goes to ``stats_warnings`` (shown by the report
+and on the console). This applies to tan(alpha) (rise positions < ``n_rise``), the plateau end
+(fewer than 3 plateau positions), the initial depth (fewer than ``fit_min_points`` frames) and
+each MSD slope (fewer than 3 lags or fewer than ``msd_min_independent`` independent
+displacements at its longest lag).
+
+Rules of the statistics
+-----------------------
 t_end
     The time of the last tracked frame before the first frame whose centre is at or above the
     bed line, within a tolerance for the tracking noise
-    (``z_mm >= h_b_mm - bed_reach_tol_ds * d_s``). Without such a frame, the last tracked frame, with
-    ``reached_bed_line = False`` and ``end_reason`` ``"left_roi"`` (last centre within one
-    intruder diameter of a ROI edge), ``"track_lost"`` (the track ends before the recording) or
-    ``"end_of_recording"``.
+    (``z_mm >= h_b_mm - bed_reach_tol_ds * d_s``); ``t_end_uncertainty_s`` is the time from it to
+    that first frame (one frame interval, more after a gap). See :data:`END_REASONS` for a track
+    that does not reach the bed line.
 plateau
     The waiting plateau is the horizontal part of z(x) before the linear rise (thesis IV.6). It is
     found by a continuous two-segment ("hinge") least-squares fit of the display-step positions
@@ -34,14 +84,19 @@ MSD
     ``MSD(tau) = <|z(t + tau) - z(t)|^2>`` over the display-step positions up to t_end, computed by
     :func:`trackpy.motion.msd` (FFT without gaps, gap-aware otherwise: display steps with no tracked
     frame are left out, never bridged). Slopes of log MSD against log tau by least squares over
-    ``StatsSettings.msd_tau_edges_s`` ranges, on lags spaced evenly in log tau so that long lags
-    do not dominate the fit.
+    the ``msd_tau_edges_s`` ranges, on lags spaced evenly in log tau so that long lags do not
+    dominate the fit.
 approach
     ``z(t) - z(t_end)`` against ``t - t_end`` over the last ``approach_window_s`` (figure IV.7).
 initial depth and regime
     The median depth over the first ``initial_window_s`` of the track; the regime there from the
     inertial band of the velocity stage: ``liquid`` (I_s > 0.01, shallower than the I = 0.01
     depth), ``quasi-static`` (I_s < 0.001, deeper than the I = 0.001 depth) or ``transition``.
+gaps
+    Frames the track misses (hidden or unreliable intruder) stay gaps: display steps without a
+    tracked frame are left out, never interpolated. ``gaps`` in the summary counts the gaps
+    longer than one display step and gives the longest; a gap longer than two display steps
+    that covers the plateau end or the bed-line crossing is named in a warning.
 """
 
 from __future__ import annotations
@@ -58,23 +113,31 @@ import trackpy
 from scipy import optimize, stats
 
 if TYPE_CHECKING:  # pragma: no cover
-    from flume.config import Experiment
+    from flume.config import Experiment, StatsSettings
 
 __all__ = [
+    "END_REASONS",
+    "OUTPUT_FILES",
+    "NoIntruderError",
     "Plateau",
     "RiseFit",
     "TEnd",
     "TrajectoryAnalysis",
     "analyse_trajectory",
+    "auto_msd_tau_edges",
     "display_positions",
     "find_plateau",
     "fit_rise_slope",
     "initial_state",
     "msd",
     "msd_slopes",
+    "position_noise_mm",
     "regime_at_depth",
     "rescaled_approach",
+    "rise_points_needed",
+    "roi_x_mm",
     "t_end",
+    "trajectory_gaps",
     "trajectory_summary",
 ]
 
@@ -85,8 +148,32 @@ REQUIRED_COLUMNS = ("frame", "t_s", "x_mm", "z_mm")
 #: inertial numbers bounding the quasi-static / liquid transition band (thesis IV.6, figure IV.5)
 I_LIQUID = 1e-2
 I_QUASI_STATIC = 1e-3
-#: files written by :func:`run` into the run directory
+#: the thesis' fixed windows (IV.6, IV.7.1), the upper bounds of the scaled defaults
+THESIS_INITIAL_WINDOW_S = 2.0
+THESIS_APPROACH_WINDOW_S = 60.0
+#: files the stats stage writes into the run directory
 OUTPUT_FILES = ("trajectory.csv", "msd.csv", "approach.csv")
+#: fewest display positions on the plateau for its end to be resolved (a level and a break)
+PLATEAU_MIN_POINTS = 3
+#: fewest lags for an MSD log-log slope with a standard error
+MSD_MIN_LAGS = 3
+
+#: why a trajectory ends (``TEnd.end_reason`` and ``summary.json`` ``end_reason``)
+END_REASONS = {
+    "bed_line": "the centre reached the bed line: t_end is the last frame before it",
+    "left_roi": "the track ends within one intruder diameter of a streamwise ROI edge before the "
+    "bed line: t_end is the last tracked frame, a lower bound of the segregation time",
+    "track_lost": "the track ends inside the ROI before the recording does (intruder hidden or "
+    "no longer recognised): t_end is the last tracked frame, a lower bound",
+    "end_of_recording": "the intruder rose but the recording ended before it reached the bed "
+    "line: t_end is the last frame, a lower bound",
+    "never_rose": "tracked to the end of the recording without a rise (no plateau followed by a "
+    "rise of plateau_min_rise_ds): no plateau end, no tan(alpha)",
+}
+
+
+class NoIntruderError(ValueError):
+    """The track stage found no intruder: there is no trajectory to analyse."""
 
 
 # --------------------------------------------------------------------------------------------------
@@ -101,8 +188,11 @@ class TEnd:
     t_s: float
     frame: int
     reached_bed_line: bool
-    end_reason: str  # "bed_line", "left_roi", "track_lost" or "end_of_recording"
+    end_reason: str  # a key of END_REASONS
     z_mm: float
+    #: time from t_end to the first frame at the bed line (s): one frame interval, more after a
+    #: gap; nan when the bed line is not reached
+    uncertainty_s: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -175,6 +265,7 @@ def t_end(
     roi_x_mm: tuple[float, float] | None = None,
     margin_mm: float = 0.0,
     last_frame: int | None = None,
+    smooth_s: float | None = None,
 ) -> TEnd:
     """Final segregation time: the last tracked frame before the centre reaches the bed line.
 
@@ -190,11 +281,18 @@ def t_end(
         Distance to a ROI edge below which the intruder is taken as leaving it (mm), e.g. d_l.
     last_frame : int, optional
         Last frame of the recording; a track that ends earlier is ``"track_lost"``.
+    smooth_s : float, optional
+        Test the crossing on the centred running mean of z over this time (s) instead of single
+        frames, so that one noisy frame does not end the trajectory early (the display step:
+        averaging over it costs at most half a step).
 
     Returns
     -------
     TEnd
-        ``t_s`` (s), ``frame``, ``reached_bed_line``, ``end_reason`` and the elevation there (mm).
+        ``t_s`` (s), ``frame``, ``reached_bed_line``, ``end_reason`` (``"bed_line"``,
+        ``"left_roi"``, ``"track_lost"`` or ``"end_of_recording"``; :func:`analyse_trajectory`
+        turns the last into ``"never_rose"`` when no rise is found), the elevation there (mm) and
+        ``uncertainty_s``.
 
     Raises
     ------
@@ -205,14 +303,22 @@ def t_end(
     if not np.isfinite(bed_z_mm):
         raise ValueError(f"bed_z_mm = {bed_z_mm!r}; expected a finite bed-line elevation in mm")
     z = traj["z_mm"].to_numpy(float)
+    if smooth_s is not None and smooth_s > 0 and len(traj) > 2:
+        # time-based window: frames on the far side of a gap do not count as neighbours
+        idx = pd.to_timedelta(traj["t_s"].to_numpy(float), unit="s")
+        zs = pd.Series(z, index=idx).rolling(pd.Timedelta(seconds=smooth_s), center=True).mean()
+        z = zs.to_numpy(float)
     above = np.flatnonzero(z >= bed_z_mm)
     if above.size and above[0] == 0:
+        z = traj["z_mm"].to_numpy(float)
         raise ValueError(
             f"the intruder centre starts at or above the bed line (z = {z[0]:.3f} mm >= h_b = "
             f"{bed_z_mm:.3f} mm at frame {int(traj['frame'].iloc[0])}); expected it buried in the bed"
         )
+    unc = math.nan
     if above.size:
         i, reached, reason = int(above[0]) - 1, True, "bed_line"
+        unc = float(traj["t_s"].iloc[i + 1] - traj["t_s"].iloc[i])
     else:
         i, reached = len(traj) - 1, False
         x_last = float(traj["x_mm"].iloc[i])
@@ -225,7 +331,7 @@ def t_end(
         else:
             reason = "end_of_recording"
     row = traj.iloc[i]
-    return TEnd(float(row["t_s"]), int(row["frame"]), reached, reason, float(row["z_mm"]))
+    return TEnd(float(row["t_s"]), int(row["frame"]), reached, reason, float(row["z_mm"]), unc)
 
 
 def display_positions(traj: pd.DataFrame, step_s: float) -> pd.DataFrame:
@@ -465,7 +571,8 @@ def msd_slopes(
     -------
     list of dict
         ``tau_min_s``, ``tau_max_s``, ``slope``, ``slope_se``, ``n_lags`` (slope None if fewer
-        than 2 usable lags).
+        than 2 usable lags) and ``n_independent_min``, trackpy's count of independent
+        displacements at the longest lag used.
     """
     edges = np.asarray(tau_edges_s, float)
     if edges.ndim != 1 or edges.size < 2 or np.any(np.diff(edges) <= 0) or edges[0] <= 0:
@@ -474,8 +581,13 @@ def msd_slopes(
         )
     tau = msd_df["tau_s"].to_numpy(float)
     m = msd_df["msd_mm2"].to_numpy(float)
+    n_ind = (
+        msd_df["n_independent"].to_numpy(float)
+        if "n_independent" in msd_df.columns
+        else np.full(tau.shape, np.nan)
+    )
     ok = np.isfinite(m) & (m > 0)
-    tau, m = tau[ok], m[ok]
+    tau, m, n_ind = tau[ok], m[ok], n_ind[ok]
     out = []
     for lo, hi in itertools.pairwise(edges):
         inr = np.flatnonzero((tau >= lo * (1 - 1e-9)) & (tau <= hi * (1 + 1e-9)))
@@ -490,6 +602,7 @@ def msd_slopes(
             "slope": None,
             "slope_se": None,
             "n_lags": int(idx.size),
+            "n_independent_min": float(np.nanmin(n_ind[idx])) if idx.size else None,
         }
         if idx.size >= 2:
             r = stats.linregress(np.log(tau[idx]), np.log(m[idx]))
@@ -497,6 +610,99 @@ def msd_slopes(
             entry["slope_se"] = float(r.stderr) if idx.size > 2 else None
         out.append(entry)
     return out
+
+
+def rise_points_needed(
+    rel_tol: float,
+    min_points: int = 5,
+    *,
+    noise_mm: float = math.nan,
+    rise_mm: float = math.nan,
+) -> int:
+    """Positions the rise must hold for tan(alpha) to be within ``rel_tol`` (see module docstring).
+
+    Parameters
+    ----------
+    rel_tol : float
+        Tolerated relative error of tan(alpha), e.g. 0.01.
+    min_points : int
+        Floor (``fit_min_points``).
+    noise_mm : float, optional
+        Standard deviation of a tracked position in z (mm), :func:`position_noise_mm`.
+    rise_mm : float, optional
+        Height of the rise (mm); with ``noise_mm`` it adds the standard-error requirement.
+
+    Returns
+    -------
+    int
+        ``max(min_points, n_bias, n_noise)``: ``n_bias`` the smallest n with
+        ``6 / ((n + 1)(n + 2)) <= rel_tol`` (one plateau position taken into the fit of n rise
+        positions), ``n_noise = ceil(12 (noise_mm / (rel_tol rise_mm))**2)``.
+    """
+    if not 0 < rel_tol < 1:
+        raise ValueError(f"rel_tol = {rel_tol!r}; expected a relative tolerance in (0, 1)")
+    # (n + 1)(n + 2) >= 6 / tol, solved for n
+    n_bias = math.ceil((-3 + math.sqrt(1 + 24 / rel_tol)) / 2)
+    n_noise = 0
+    if math.isfinite(noise_mm) and math.isfinite(rise_mm) and rise_mm > 0:
+        n_noise = math.ceil(12 * (noise_mm / (rel_tol * rise_mm)) ** 2)
+    return max(int(min_points), n_bias, n_noise)
+
+
+def position_noise_mm(traj: pd.DataFrame, column: str = "z_mm") -> float:
+    """Tracking noise of one coordinate (mm), from the second differences at the frame rate.
+
+    Second differences cancel a steady motion, so what remains is the noise:
+    ``Var(z[i+1] - 2 z[i] + z[i-1]) = 6 sigma^2`` for white noise; the robust (MAD) standard
+    deviation is used so that jumps do not count. Only consecutive frames are used (no gap
+    is bridged). Returns nan with fewer than 3 consecutive frames.
+    """
+    f = traj["frame"].to_numpy(np.int64)
+    z = traj[column].to_numpy(float)
+    if f.size < 3:
+        return math.nan
+    ok = (f[2:] - f[1:-1] == f[1:-1] - f[:-2]) & (f[1:-1] - f[:-2] == np.min(np.diff(f)))
+    d2 = (z[2:] - 2 * z[1:-1] + z[:-2])[ok]
+    d2 = d2[np.isfinite(d2)]
+    if d2.size < 3:
+        return math.nan
+    mad = float(np.median(np.abs(d2 - np.median(d2))))
+    return 1.4826 * mad / math.sqrt(6.0)
+
+
+def _whole_steps(step_s: float, dt_s: float) -> float:
+    """``step_s`` rounded down to a whole number of tracking intervals, at least one."""
+    return max(1, math.floor(step_s / dt_s + 1e-9)) * dt_s
+
+
+def auto_msd_tau_edges(step_s: float, span_s: float, min_independent: float) -> list[float]:
+    """MSD lag-range edges: decades from ``step_s`` to ``span_s / min_independent`` (s).
+
+    Returns an empty list when that leaves fewer than :data:`MSD_MIN_LAGS` lags.
+    """
+    tau_max = span_s / min_independent
+    if not tau_max >= MSD_MIN_LAGS * step_s:
+        return []
+    edges = [step_s]
+    while edges[-1] * 10 < tau_max:
+        edges.append(edges[-1] * 10)
+    if len(edges) > 1 and tau_max / edges[-1] < math.sqrt(10):
+        edges[-1] = tau_max  # a last range of less than half a decade joins the one before
+    else:
+        edges.append(tau_max)
+    return [float(e) for e in edges]
+
+
+def trajectory_gaps(traj: pd.DataFrame, dt_s: float, min_gap_s: float) -> pd.DataFrame:
+    """Gaps of a track: ``start_s`` (last tracked time before), ``end_s`` (first after), ``length_s``.
+
+    A gap is a time between two consecutive tracked positions longer than ``min_gap_s``
+    (the tracking interval ``dt_s`` is the normal spacing).
+    """
+    t = traj["t_s"].to_numpy(float)
+    d = np.diff(t)
+    i = np.flatnonzero(d > max(min_gap_s, 1.5 * dt_s))
+    return pd.DataFrame({"start_s": t[i], "end_s": t[i + 1], "length_s": d[i]})
 
 
 def rescaled_approach(positions: pd.DataFrame, end: TEnd, window_s: float) -> pd.DataFrame:
@@ -565,20 +771,22 @@ def _interp_I(depth_mm: float, profile: pd.DataFrame | None) -> float | None:
     return float(np.exp(np.interp(depth_mm, p["depth_mm"], np.log(p["I_s"]))))
 
 
-def _roi_x_mm(exp: Experiment) -> tuple[float, float] | None:
-    """Streamwise extent [mm] of the ROI in the x_mm convention (measured from the upstream edge of
-    the full frame, so mirrored when the flow goes right to left)."""
+def roi_x_mm(exp: Experiment, frame_width_px: int | None = None) -> tuple[float, float] | None:
+    """Streamwise extent (mm) of the ROI in the x_mm convention.
+
+    x_mm is measured from the upstream edge of the full frame, so the ROI is mirrored when the
+    flow goes right to left, which needs the frame width. Without a ROI the whole frame is the
+    field of view. Returns None when the extent cannot be known (no width where one is needed).
+    """
     roi = exp.recording.roi
-    if roi is None:
-        return None
     s = exp.recording.mm_per_px
+    if roi is None:
+        return None if frame_width_px is None else (0.0, (frame_width_px - 1) * s)
     if exp.recording.flow_sign > 0:
         return (roi[0] * s, (roi[2] - 1) * s)
-    from flume.io import open_recording
-
-    with open_recording(exp) as rec:
-        width = rec.frame_shape[1]
-    return ((width - roi[2]) * s, (width - 1 - roi[0]) * s)
+    if frame_width_px is None:
+        return None
+    return ((frame_width_px - roi[2]) * s, (frame_width_px - 1 - roi[0]) * s)
 
 
 def _finite_or_none(v: Any) -> Any:
@@ -595,6 +803,70 @@ def _finite_or_none(v: Any) -> Any:
     return v
 
 
+def _positions_and_plateau(
+    upto: pd.DataFrame, step_s: float, min_rise_mm: float, min_points: int
+) -> tuple[pd.DataFrame, Plateau]:
+    pos = display_positions(upto, step_s)
+    plateau = find_plateau(
+        pos["t_s"].to_numpy(float),
+        pos["x_mm"].to_numpy(float),
+        pos["z_mm"].to_numpy(float),
+        min_rise_mm=min_rise_mm,
+        min_points=min_points,
+    )
+    return pos, plateau
+
+
+def _choose_step(
+    upto: pd.DataFrame,
+    end: TEnd,
+    st: StatsSettings,
+    dt_s: float,
+    min_rise_mm: float,
+    noise_mm: float,
+) -> tuple[float, pd.DataFrame, Plateau, int, str]:
+    """The display step (see the module docstring), its positions, plateau, n_rise and rule."""
+    n_rise = rise_points_needed(st.tan_alpha_rel_tol, st.fit_min_points)
+    if st.position_step_s is not None:
+        step = max(1, round(st.position_step_s / dt_s)) * dt_s
+        pos, plateau = _positions_and_plateau(upto, step, min_rise_mm, st.fit_min_points)
+        if plateau.found:
+            n_rise = rise_points_needed(
+                st.tan_alpha_rel_tol, st.fit_min_points, noise_mm=noise_mm, rise_mm=plateau.rise_mm
+            )
+        return step, pos, plateau, n_rise, "set in [processing.stats] position_step_s"
+    span = float(upto["t_s"].iloc[-1] - upto["t_s"].iloc[0])
+    step = _whole_steps(min(st.max_position_step_s, span / (2 * n_rise)), dt_s)
+    rule = f"min({st.max_position_step_s:g} s, span {span:.4g} s / (2 x {n_rise}))"
+    pos, plateau = _positions_and_plateau(upto, step, min_rise_mm, st.fit_min_points)
+    if not plateau.found and step > dt_s:
+        # a rise much shorter than the plateau holds too few positions at this step to be found:
+        # look again ten times finer before concluding there is none
+        fine = _whole_steps(step / 10, dt_s)
+        pos_f, plat_f = _positions_and_plateau(upto, fine, min_rise_mm, st.fit_min_points)
+        if plat_f.found:
+            step, pos, plateau = fine, pos_f, plat_f
+            rule += " / 10 (no rise found at the coarser step)"
+    for _ in range(3):  # refine on the rise found; again if the rise moved or has gaps
+        if not plateau.found:
+            break
+        n_rise = rise_points_needed(
+            st.tan_alpha_rel_tol, st.fit_min_points, noise_mm=noise_mm, rise_mm=plateau.rise_mm
+        )
+        t_rise = end.t_s - plateau.end_s
+        n_have = int((pos["t_s"] >= plateau.end_s).sum())
+        if n_have >= n_rise:
+            break
+        # display steps without a tracked frame hold no position: scale by the positions found
+        new = _whole_steps(min(t_rise / n_rise, step * max(n_have, 1) / n_rise), dt_s)
+        if new >= step - 1e-12:
+            break
+        step = new
+        rule = f"rise {t_rise:.4g} s / {n_rise} positions"
+        pos, plateau = _positions_and_plateau(upto, step, min_rise_mm, st.fit_min_points)
+    return step, pos, plateau, n_rise, rule
+
+
 def analyse_trajectory(
     intruder_df: pd.DataFrame,
     lines: dict[str, Any],
@@ -603,6 +875,8 @@ def analyse_trajectory(
     *,
     profile: pd.DataFrame | None = None,
     last_frame: int | None = None,
+    first_frame: int | None = None,
+    roi_x: tuple[float, float] | None = None,
 ) -> TrajectoryAnalysis:
     """Every statistic of one trajectory, with its tables.
 
@@ -615,18 +889,39 @@ def analyse_trajectory(
     profile_summary : dict, optional
         ``summary.json`` of the velocity stage (``inertial_band``, ``velocity_fit``).
     exp : Experiment
-        The experiment (fps, d_s, d_l, ROI, ``processing.stats``).
+        The experiment (fps, d_s, d_l, ``processing.stats``).
     profile : DataFrame, optional
         ``velocity_profile.csv``, to report I_s at the initial depth.
-    last_frame : int, optional
-        Last frame of the recording (to tell a lost track from the end of the recording).
+    last_frame, first_frame : int, optional
+        First and last frame of the recording searched by the track stage (to tell a lost track
+        from the end of the recording, and a late first sighting).
+    roi_x : (float, float), optional
+        Streamwise extent of the field of view (mm, :func:`roi_x_mm`), to tell a track that
+        leaves it; default from ``exp`` when it needs no frame width.
+
+    Raises
+    ------
+    NoIntruderError
+        If ``intruder_df`` holds no position.
+    ValueError
+        If ``lines`` has no bed line, or the intruder starts above it.
     """
     st = exp.processing.stats
     d_s = exp.grains.d_s_mm
     warn: list[str] = []
+    low: dict[str, dict[str, Any]] = {}
+
+    def distrust(key: str, value: Any, n: int, needed: int, why: str) -> None:
+        low[key] = {"value": value, "n_points": int(n), "needed": int(needed), "why": why}
+        warn.append(f"{key} = {_fmt(value)} not reported: {why}")
+
     if "h_b_mm" not in lines or lines["h_b_mm"] is None:
         raise ValueError(f"lines.json has no 'h_b_mm' (keys: {sorted(lines)}); run the lines stage")
     h_b = float(lines["h_b_mm"])
+    if not math.isfinite(h_b):
+        raise ValueError(f"lines.json: h_b_mm = {lines['h_b_mm']!r}; expected a bed-line elevation")
+    if intruder_df.empty or intruder_df.reindex(columns=["t_s", "x_mm", "z_mm"]).dropna().empty:
+        raise NoIntruderError("intruder.csv holds no intruder position")
     traj = _check_traj(intruder_df, "intruder.csv")
     if "depth_mm" not in traj.columns:
         traj = traj.assign(depth_mm=h_b - traj["z_mm"])
@@ -634,33 +929,74 @@ def analyse_trajectory(
         warn.append(
             f"intruder.csv holds {traj['particle'].nunique()} particle ids; taken as one track"
         )
+    dt_rec = 1.0 / exp.recording.fps
+    if first_frame is not None and int(traj["frame"].iloc[0]) > first_frame:
+        late = (int(traj["frame"].iloc[0]) - first_frame) * dt_rec
+        if late > 1.5 * dt_rec * max(1, _median_step(traj)):
+            warn.append(
+                f"the intruder is found only from frame {int(traj['frame'].iloc[0])}, {late:.3g} s "
+                "after the first frame searched: the plateau and the segregation time count from "
+                "its first sighting"
+            )
 
-    end = t_end(
-        traj,
-        h_b - st.bed_reach_tol_ds * d_s,
-        roi_x_mm=_roi_x_mm(exp),
-        margin_mm=exp.grains.d_l_mm,
-        last_frame=last_frame,
-    )
-    upto = traj[traj["frame"] <= end.frame]
     # Unreliable centres (mostly hidden disc) are gaps for the display-step statistics.
-    n_unreliable = 0
-    if "visible_fraction" in upto.columns:
-        bad = upto["visible_fraction"] < exp.processing.track.min_visible_fraction
-        n_unreliable = int(bad.sum())
-        upto = upto[~bad]
-    if upto.empty:
-        raise ValueError("intruder.csv: no reliable position before t_end")
-    pos = display_positions(upto, st.position_step_s)
-    dt_track = float(np.median(np.diff(upto["t_s"]))) if len(upto) > 1 else st.position_step_s
-    step = max(1, round(st.position_step_s / dt_track)) * dt_track
+    reliable = traj
+    if "visible_fraction" in traj.columns:
+        reliable = traj[traj["visible_fraction"] >= exp.processing.track.min_visible_fraction]
+    noise = position_noise_mm(reliable if len(reliable) > 2 else traj)
+    roi_x = roi_x if roi_x is not None else roi_x_mm(exp)
+
+    def end_at(tol_mm: float, smooth_s: float | None) -> TEnd:
+        return t_end(
+            traj,
+            h_b - tol_mm,
+            roi_x_mm=roi_x,
+            margin_mm=exp.grains.d_l_mm,
+            last_frame=last_frame,
+            smooth_s=smooth_s,
+        )
+
+    def reliable_upto(end: TEnd) -> pd.DataFrame:
+        upto = reliable[reliable["frame"] <= end.frame]
+        if upto.empty:
+            raise ValueError(
+                f"intruder.csv: none of the {int((traj['frame'] <= end.frame).sum())} positions "
+                f"before t_end = {end.t_s:.4g} s is reliable (visible_fraction < "
+                f"{exp.processing.track.min_visible_fraction})"
+            )
+        return upto
+
+    # The bed-line tolerance: set, or three standard deviations of the position noise (of the
+    # mean over the display step once that is known).
+    noise0 = noise if math.isfinite(noise) else 0.0
+    tol_set = st.bed_reach_tol_ds * d_s if st.bed_reach_tol_ds is not None else None
+    end = end_at(tol_set if tol_set is not None else 3 * noise0, None)
+    upto = reliable_upto(end)
+    dt_track = float(np.median(np.diff(upto["t_s"]))) if len(upto) > 1 else dt_rec
+    min_rise = st.plateau_min_rise_ds * d_s
+    step, pos, plateau, n_rise, step_rule = _choose_step(upto, end, st, dt_track, min_rise, noise)
+    rules: dict[str, str] = {"position_step_s": step_rule}
+    # The crossing again on the mean over one display step: a single noisy frame near the bed
+    # line no longer ends the trajectory seconds early on a slow rise.
+    k = max(1.0, step / dt_track)
+    tol = tol_set if tol_set is not None else 3 * noise0 / math.sqrt(k)
+    rules["bed_reach_tol_mm"] = (
+        "set in [processing.stats] bed_reach_tol_ds"
+        if tol_set is not None
+        else "3 x the position noise of the mean over one display step"
+    )
+    end2 = end_at(tol, step if k > 1 else None)
+    if end2.frame != end.frame:
+        end = end2
+        upto = reliable_upto(end)
+        pos, plateau = _positions_and_plateau(upto, step, min_rise, st.fit_min_points)
+    n_unreliable = int((traj["frame"] <= end.frame).sum()) - len(upto)
+    t0 = float(upto["t_s"].iloc[0])
+    span = float(upto["t_s"].iloc[-1]) - t0
 
     t = pos["t_s"].to_numpy(float)
     x = pos["x_mm"].to_numpy(float)
     z = pos["z_mm"].to_numpy(float)
-    plateau = find_plateau(
-        t, x, z, min_rise_mm=st.plateau_min_rise_ds * d_s, min_points=st.fit_min_points
-    )
     fit = None
     in_fit = np.zeros(t.size, bool)
     if plateau.found:
@@ -669,42 +1005,193 @@ def analyse_trajectory(
             fit = fit_rise_slope(x[in_fit], z[in_fit], t[in_fit])
         else:
             in_fit[:] = False
-    if not plateau.found:
-        warn.append("no rise after a plateau found: tan(alpha) not fitted")
+    end_reason = end.end_reason
+    if not plateau.found and len(pos) < PLATEAU_MIN_POINTS + st.fit_min_points:
+        warn.append(
+            f"too few positions ({len(pos)} at {step:.4g} s) to look for a plateau and a rise "
+            f"(needs {PLATEAU_MIN_POINTS} + {st.fit_min_points}): tan(alpha) not fitted"
+        )
+    elif not plateau.found:
+        if end_reason == "end_of_recording":
+            end_reason = "never_rose"
+        warn.append(
+            f"no rise after a plateau found ({len(pos)} positions at {step:.4g} s; a rise must "
+            f"reach {min_rise:.3g} mm over >= {st.fit_min_points} positions): tan(alpha) not fitted"
+        )
     on_plateau = t < plateau.end_s if plateau.found else np.ones(t.size, bool)
     positions = pos.assign(on_plateau=on_plateau, in_fit=in_fit)
+    n_plateau = int(on_plateau.sum()) if plateau.found else 0
+
+    # gaps longer than a display step: left out, named where they cover a result
+    gaps = trajectory_gaps(upto, dt_track, step)
+    gaps_summary = {
+        "n_gaps": len(gaps),
+        "longest_s": float(gaps["length_s"].max()) if len(gaps) else 0.0,
+        "total_s": float(gaps["length_s"].sum()) if len(gaps) else 0.0,
+    }
+    if len(gaps) and gaps_summary["total_s"] > 0.5 * span:
+        warn.append(
+            f"the track misses {gaps_summary['total_s']:.3g} s of its {span:.3g} s span in "
+            f"{len(gaps)} gaps: the statistics rest on the positions around them"
+        )
+
+    summary_tan = fit.tan_alpha if fit else math.nan
+    plateau_end = plateau.end_s
+    if plateau.found and n_plateau < PLATEAU_MIN_POINTS:
+        distrust(
+            "plateau_end_s",
+            plateau_end,
+            n_plateau,
+            PLATEAU_MIN_POINTS,
+            f"only {n_plateau} display positions before the rise (the rise may have started "
+            "before the track)",
+        )
+        plateau_end = math.nan
+    if plateau.found and math.isfinite(plateau_end):
+        g = gaps[(gaps["start_s"] < plateau_end) & (gaps["end_s"] > plateau_end)]
+        if len(g) and float(g["length_s"].iloc[0]) > 2 * step:
+            distrust(
+                "plateau_end_s",
+                plateau_end,
+                n_plateau,
+                PLATEAU_MIN_POINTS,
+                f"the rise starts inside a {float(g['length_s'].iloc[0]):.3g} s gap of the track "
+                f"({float(g['start_s'].iloc[0]):.4g}-{float(g['end_s'].iloc[0]):.4g} s)",
+            )
+            plateau_end = math.nan
+    if fit is not None and fit.n_points < n_rise:
+        distrust(
+            "tan_alpha",
+            fit.tan_alpha,
+            fit.n_points,
+            n_rise,
+            f"the rise holds {fit.n_points} display positions at {step:.4g} s, fewer than the "
+            f"{n_rise} that keep tan(alpha) within {100 * st.tan_alpha_rel_tol:g} % "
+            "(see flume.stats.rise_points_needed)",
+        )
+        low["tan_alpha"]["se"] = fit.tan_alpha_se
+        summary_tan = math.nan
+    t_end_unc = end.uncertainty_s
+    if end.reached_bed_line and t_end_unc > 2 * step:
+        warn.append(
+            f"the bed line is crossed during a {t_end_unc:.3g} s gap of the track: t_end = "
+            f"{end.t_s:.4g} s (last frame before it) is uncertain by that much"
+        )
+    if not end.reached_bed_line:
+        warn.append(
+            f"the intruder does not reach the bed line ({end_reason}: {END_REASONS[end_reason]})"
+        )
+
+    # windows
+    if st.initial_window_s is not None:
+        init_w = st.initial_window_s
+        rules["initial_window_s"] = "set in [processing.stats] initial_window_s"
+    elif plateau.found and plateau.end_s > t0:
+        init_w = min(THESIS_INITIAL_WINDOW_S, 0.5 * (plateau.end_s - t0))
+        rules["initial_window_s"] = f"min({THESIS_INITIAL_WINDOW_S:g} s, half the plateau)"
+    else:
+        init_w = min(THESIS_INITIAL_WINDOW_S, 0.1 * span)
+        rules["initial_window_s"] = f"min({THESIS_INITIAL_WINDOW_S:g} s, 10 % of the span)"
+    if st.initial_window_s is None:
+        init_w = max(init_w, (st.fit_min_points - 1) * dt_track)
+    init = initial_state(traj, init_w)
+    n_init = int((traj["t_s"] <= traj["t_s"].iloc[0] + init_w).sum())
+    depth0 = init.get("initial_depth_mm", math.nan)
+    if n_init < st.fit_min_points:
+        distrust(
+            "initial_depth_mm",
+            depth0,
+            n_init,
+            st.fit_min_points,
+            f"the initial window of {init_w:.3g} s holds {n_init} tracked frames",
+        )
+        init = dict.fromkeys(init, math.nan)
+        depth0 = math.nan
+    if st.approach_window_s is not None:
+        app_w = st.approach_window_s
+        rules["approach_window_s"] = "set in [processing.stats] approach_window_s"
+    elif plateau.found:
+        app_w = min(THESIS_APPROACH_WINDOW_S, 2 * (end.t_s - plateau.end_s))
+        rules["approach_window_s"] = f"min({THESIS_APPROACH_WINDOW_S:g} s, twice the rise)"
+    else:
+        app_w = min(THESIS_APPROACH_WINDOW_S, span)
+        rules["approach_window_s"] = f"min({THESIS_APPROACH_WINDOW_S:g} s, the span)"
+    approach = rescaled_approach(pos, end, app_w)
+    if len(approach) < st.fit_min_points:
+        warn.append(
+            f"the rescaled approach over {app_w:.3g} s holds {len(approach)} positions "
+            f"(fewer than {st.fit_min_points})"
+        )
 
     msd_df = msd(pos, step)
-    slopes = msd_slopes(msd_df, st.msd_tau_edges_s)
-    approach = rescaled_approach(pos, end, st.approach_window_s)
+    pos_span = float(t[-1] - t[0]) if t.size else 0.0
+    if st.msd_tau_edges_s is not None:
+        edges = list(st.msd_tau_edges_s)
+        rules["msd_tau_edges_s"] = "set in [processing.stats] msd_tau_edges_s"
+    else:
+        edges = auto_msd_tau_edges(step, pos_span, st.msd_min_independent)
+        rules["msd_tau_edges_s"] = (
+            f"decades from the step to span / {st.msd_min_independent:g} independent displacements"
+        )
+    slopes = msd_slopes(msd_df, edges) if edges else []
+    if not edges:
+        warn.append(
+            f"no MSD slope: the {pos_span:.3g} s span holds fewer than "
+            f"{st.msd_min_independent:g} independent displacements of {MSD_MIN_LAGS} display steps"
+        )
+    for i, r in enumerate(slopes):
+        n_ind = r.get("n_independent_min")
+        if r["slope"] is None:
+            continue
+        if r["n_lags"] < MSD_MIN_LAGS or (n_ind is not None and n_ind < st.msd_min_independent):
+            key = f"msd[{i}].slope"
+            distrust(
+                key,
+                r["slope"],
+                r["n_lags"],
+                MSD_MIN_LAGS,
+                f"lags {r['tau_min_s']:.3g}-{r['tau_max_s']:.3g} s: {r['n_lags']} lags, "
+                f"{n_ind if n_ind is None else round(n_ind, 1)} independent displacements at the "
+                f"longest (needs {MSD_MIN_LAGS} lags and {st.msd_min_independent:g})",
+            )
+            r["slope"], r["slope_se"] = None, None
 
-    init = initial_state(traj, st.initial_window_s)
-    depth0 = init.get("initial_depth_mm", math.nan)
     band = (profile_summary or {}).get("inertial_band")
     regime = regime_at_depth(depth0, band)
-    if regime is None:
+    if regime is None and not band:
         warn.append("initial regime unknown: no inertial band from the velocity stage")
 
+    reported_fit = fit if (fit is not None and math.isfinite(summary_tan)) else None
     summary: dict[str, Any] = {
         "position_step_s": step,
+        "initial_window_s": init_w,
+        "approach_window_s": app_w,
+        "msd_tau_edges_s": edges,
+        "window_rules": rules,
+        "rise_points_needed": n_rise,
+        "position_noise_mm": noise,
+        "bed_reach_tol_mm": tol,
         "n_positions": len(pos),
+        "n_plateau_positions": n_plateau,
         "n_unreliable_positions": n_unreliable,
+        "gaps": gaps_summary,
         "t_start_s": float(traj["t_s"].iloc[0]),
         "t_end_s": end.t_s,
         "t_end_frame": end.frame,
+        "t_end_uncertainty_s": t_end_unc,
         "reached_bed_line": end.reached_bed_line,
-        "end_reason": end.end_reason,
+        "end_reason": end_reason,
         "z_end_mm": end.z_mm,
         "segregation_time_s": end.t_s - float(traj["t_s"].iloc[0]),
         "plateau_found": plateau.found,
-        "plateau_end_s": plateau.end_s,
-        "plateau_duration_s": plateau.duration_s,
+        "plateau_end_s": plateau_end,
+        "plateau_duration_s": plateau_end - plateau.start_s,
         "plateau_z_mm": plateau.z_mm,
         "plateau_x_break_mm": plateau.x_break_mm,
-        "tan_alpha": fit.tan_alpha if fit else math.nan,
-        "tan_alpha_se": fit.tan_alpha_se if fit else math.nan,
-        "tan_alpha_r2": fit.r2 if fit else math.nan,
-        "alpha_deg": math.degrees(math.atan(fit.tan_alpha)) if fit else math.nan,
+        "tan_alpha": reported_fit.tan_alpha if reported_fit else math.nan,
+        "tan_alpha_se": reported_fit.tan_alpha_se if reported_fit else math.nan,
+        "tan_alpha_r2": reported_fit.r2 if reported_fit else math.nan,
+        "alpha_deg": math.degrees(math.atan(reported_fit.tan_alpha)) if reported_fit else math.nan,
         "fit_range_s": list(fit.t_range_s) if fit else None,
         "fit_range_x_mm": list(fit.x_range_mm) if fit else None,
         "fit_n_points": fit.n_points if fit else 0,
@@ -714,11 +1201,22 @@ def analyse_trajectory(
         "initial_regime": regime,
         "initial_I_s": _interp_I(depth0, profile),
         "msd": slopes,
+        "low_confidence": low,
         "stats_warnings": warn,
     }
     for w in warn:
-        logger.info("%s: %s", exp.name, w)
+        logger.warning("%s: %s", exp.name, w)
     return TrajectoryAnalysis(_finite_or_none(summary), positions, msd_df, approach, warn)
+
+
+def _median_step(traj: pd.DataFrame) -> int:
+    """Median frame spacing of a track (the tracking interval, in frames)."""
+    f = traj["frame"].to_numpy(np.int64)
+    return max(1, int(np.median(np.diff(f)))) if f.size > 1 else 1
+
+
+def _fmt(v: Any) -> str:
+    return f"{v:.4g}" if isinstance(v, float | np.floating) else str(v)
 
 
 def trajectory_summary(

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
 from flume import stats as S
-from flume.config import experiment_from_dict
+from flume.config import ConfigError, experiment_from_dict
 from flume.rundir import OutputExistsError, RunDir
 from flume.stages import stats as stats_stage
 
@@ -265,3 +268,185 @@ def test_run_merges_summary_and_writes_outputs(tmp_path):
     with pytest.raises(OutputExistsError):
         stats_stage.run(exp, run)
     stats_stage.run(exp, run, force=True)
+
+
+# --------------------------------------------------------------------------------------------------
+# Windows that scale with the recording (issue 13)
+# --------------------------------------------------------------------------------------------------
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import bench_stats  # noqa: E402  (the synthetic cases of the benchmark, short ones here)
+
+
+@pytest.mark.parametrize("duration_s", [2.0, 4.0])
+def test_short_recordings_with_default_settings(duration_s):
+    """The issue's 2-4 s recordings: right numbers with the defaults, and the step reported."""
+    obs, lines, exp, truth = bench_stats.synthetic_case(duration_s, seed=1)
+    s = S.analyse_trajectory(obs, lines, {"inertial_band": {}}, exp).summary
+    step = s["position_step_s"]
+    assert 1 / truth["fps"] <= step < 0.5
+    assert s["window_rules"]["position_step_s"].startswith(("rise", "min("))
+    assert abs(s["tan_alpha"] / truth["tan_alpha"] - 1) < 0.03
+    assert abs(s["plateau_end_s"] - truth["plateau_end_s"]) <= 2 * step
+    assert abs(s["t_end_s"] - truth["t_line_s"]) <= 2 * step
+    assert s["end_reason"] == "bed_line" and not s["low_confidence"]
+    assert s["fit_n_points"] >= s["rise_points_needed"] >= 23
+    # the other windows scale too: the thesis' 2 s and 60 s would cover the whole recording
+    assert s["initial_window_s"] < truth["plateau_end_s"]
+    assert s["approach_window_s"] < duration_s
+    assert s["msd_tau_edges_s"][0] == pytest.approx(step)
+    assert s["msd_tau_edges_s"][-1] <= (s["t_end_s"] - s["t_start_s"]) / 10 + 1e-9
+
+
+def test_long_recording_keeps_the_thesis_step():
+    """60 s, rise of 27 s: 0.5 s leaves 54 positions on the rise, more than the 23 needed."""
+    obs, lines, exp, truth = bench_stats.synthetic_case(60.0)
+    s = S.analyse_trajectory(obs, lines, {}, exp).summary
+    assert s["position_step_s"] == pytest.approx(0.5, abs=0.5 / 260)
+    assert s["initial_window_s"] == pytest.approx(2.0)
+    assert s["approach_window_s"] == pytest.approx(2 * (s["t_end_s"] - s["plateau_end_s"]))
+    assert abs(s["tan_alpha"] / truth["tan_alpha"] - 1) < 0.03
+    # a faster rise in a recording as long: the step shrinks to keep 23 positions on it
+    df = rising_trajectory(0)  # 8 s rise
+    s = S.analyse_trajectory(df, {"h_b_mm": H_B}, {}, make_exp()).summary
+    assert s["position_step_s"] < 0.5 and s["fit_n_points"] >= s["rise_points_needed"]
+
+
+def test_a_set_step_is_used_as_it_is():
+    obs, lines, exp, _ = bench_stats.synthetic_case(2.0)
+    exp = dataclasses.replace(
+        exp,
+        processing=dataclasses.replace(
+            exp.processing,
+            stats=dataclasses.replace(exp.processing.stats, position_step_s=0.5),
+        ),
+    )
+    s = S.analyse_trajectory(obs, lines, {}, exp).summary
+    assert s["position_step_s"] == pytest.approx(0.5, abs=1 / 260)
+    assert "set in" in s["window_rules"]["position_step_s"]
+    # 4 positions: the issue's silent failure is now an explicit one
+    assert s["tan_alpha"] is None
+    assert any("too few positions" in w for w in s["stats_warnings"])
+
+
+@pytest.mark.parametrize("tol", [0.03, 0.01, 0.003])
+def test_rise_points_needed_bounds_the_foot_bias(tol):
+    """One plateau position at the foot of n rise positions lowers the slope by 6/((n+1)(n+2))."""
+    n = S.rise_points_needed(tol, 3)
+
+    def bias(n):
+        x = np.arange(-1, n, dtype=float)
+        return 1 - np.polyfit(x, np.maximum(x, 0), 1)[0]
+
+    assert bias(n) <= tol * (1 + 1e-9) < bias(n - 1)
+    # noise adds its own need: sigma sqrt(12 / n) / rise <= tol
+    assert S.rise_points_needed(tol, 3, noise_mm=0.1, rise_mm=1.0) >= 12 * (0.1 / tol) ** 2
+    with pytest.raises(ValueError, match="rel_tol"):
+        S.rise_points_needed(0.0)
+
+
+def test_too_few_positions_are_not_reported_as_sound():
+    """A rise of a few frames: tan(alpha) goes to low_confidence with a warning, not to the summary."""
+    obs, lines, exp, _ = bench_stats.synthetic_case(2.0)
+    sparse = obs[obs["frame"] % 40 == 0]  # 6.5 frames/s: the rise holds ~6 positions
+    an = S.analyse_trajectory(sparse, lines, {}, exp)
+    s = an.summary
+    assert s["tan_alpha"] is None and s["alpha_deg"] is None
+    low = s["low_confidence"]["tan_alpha"]
+    assert low["n_points"] < low["needed"] and abs(low["value"] / 0.34 - 1) < 0.3
+    assert any("tan_alpha" in w and "not reported" in w for w in s["stats_warnings"])
+
+
+def test_position_noise_from_second_differences():
+    rng = np.random.default_rng(3)
+    t = np.arange(5000) / FPS
+    df = pd.DataFrame({"frame": np.arange(5000), "z_mm": 3 * t**2 + rng.normal(0, 0.05, 5000)})
+    assert S.position_noise_mm(df) == pytest.approx(0.05, rel=0.08)
+
+
+def test_auto_msd_edges():
+    assert S.auto_msd_tau_edges(0.5, 600.0, 10) == pytest.approx([0.5, 5.0, 60.0])
+    assert S.auto_msd_tau_edges(0.5, 3000.0, 10) == pytest.approx([0.5, 5.0, 50.0, 300.0])
+    assert S.auto_msd_tau_edges(0.01, 1.0, 10) == pytest.approx([0.01, 0.1])
+    assert S.auto_msd_tau_edges(0.5, 10.0, 10) == []
+
+
+# --------------------------------------------------------------------------------------------------
+# Degrading clearly (issue 13)
+# --------------------------------------------------------------------------------------------------
+
+
+def test_no_intruder_is_a_clear_error():
+    empty = pd.DataFrame(columns=["frame", "t_s", "x_mm", "z_mm"])
+    with pytest.raises(S.NoIntruderError, match="no intruder position"):
+        S.analyse_trajectory(empty, {"h_b_mm": H_B}, {}, make_exp())
+
+
+def test_end_reasons_and_partial_results():
+    obs, lines, exp, truth = bench_stats.synthetic_case(4.0)
+    # rose, then the recording ends below the bed line: plateau and slope kept
+    s = S.analyse_trajectory(obs[obs["t_s"] < 3.0], lines, {}, exp).summary
+    assert s["end_reason"] == "end_of_recording" and not s["reached_bed_line"]
+    assert abs(s["tan_alpha"] / 0.34 - 1) < 0.03
+    assert abs(s["plateau_end_s"] - truth["plateau_end_s"]) <= 2 * s["position_step_s"]
+    # never rose
+    flat = obs[obs["t_s"] < 1.3]
+    s = S.analyse_trajectory(flat, lines, {}, exp).summary
+    assert s["end_reason"] == "never_rose" and s["tan_alpha"] is None
+    assert s["initial_depth_mm"] == pytest.approx(4.0, abs=0.02)
+    # lost inside the field of view, or left it
+    s = S.analyse_trajectory(flat, lines, {}, exp, last_frame=int(obs["frame"].max())).summary
+    assert s["end_reason"] == "track_lost"
+    x_last = float(flat["x_mm"].iloc[-1])
+    s = S.analyse_trajectory(flat, lines, {}, exp, roi_x=(0.0, x_last + 2.0)).summary
+    assert s["end_reason"] == "left_roi"
+    assert set(S.END_REASONS) == {
+        "bed_line",
+        "left_roi",
+        "track_lost",
+        "end_of_recording",
+        "never_rose",
+    }
+    # found only from the middle of the plateau: said so, the rest still sound
+    s = S.analyse_trajectory(obs[obs["t_s"] > 0.8], lines, {}, exp, first_frame=0).summary
+    assert any("found only from frame" in w for w in s["stats_warnings"])
+    assert abs(s["tan_alpha"] / 0.34 - 1) < 0.03
+
+
+def test_long_gaps_are_named_where_they_matter():
+    obs, lines, exp, _ = bench_stats.synthetic_case(4.0)
+    # a gap over the start of the rise: the plateau end is not reported, the slope is
+    g = obs[(obs["t_s"] < 1.3) | (obs["t_s"] > 1.6)]
+    s = S.analyse_trajectory(g, lines, {}, exp).summary
+    assert s["plateau_end_s"] is None and "plateau_end_s" in s["low_confidence"]
+    assert s["gaps"]["n_gaps"] == 1 and s["gaps"]["longest_s"] == pytest.approx(0.31, abs=0.01)
+    assert abs(s["tan_alpha"] / 0.34 - 1) < 0.03
+    # a gap over the bed-line crossing: t_end kept, with its uncertainty and a warning
+    g = obs[(obs["t_s"] < 2.8) | (obs["t_s"] > 3.3)]
+    s = S.analyse_trajectory(g, lines, {}, exp).summary
+    assert s["t_end_s"] < 2.8 and s["t_end_uncertainty_s"] > 0.5
+    assert any("crossed during a" in w for w in s["stats_warnings"])
+    # frames missing at random: the step shrinks so the rise keeps its positions
+    keep = np.random.default_rng(1).random(len(obs)) > 0.7
+    s = S.analyse_trajectory(obs[keep], lines, {}, exp).summary
+    assert abs(s["tan_alpha"] / 0.34 - 1) < 0.03
+
+
+def test_stage_without_intruder_says_where_it_looked(tmp_path):
+    exp = make_exp()
+    run = RunDir(tmp_path / "run")
+    run.write_csv("intruder.csv", pd.DataFrame(columns=["frame", "t_s", "x_mm", "z_mm"]))
+    run.write_json("lines.json", {"h_b_mm": H_B, "h_w_mm": 11.0})
+    with pytest.raises(S.NoIntruderError) as err:
+        stats_stage.run(exp, run)
+    msg = str(err.value)
+    assert "no intruder found" in msg and "ROI [0, 0, 1000, 400] px" in msg, msg
+    assert not (run.path / "trajectory.csv").exists()
+
+
+def test_settings_validated():
+    with pytest.raises(ConfigError, match="msd_tau_edges_s"):
+        make_exp(msd_tau_edges_s=[5.0, 0.5])
+    with pytest.raises(ConfigError, match="position_step_s"):
+        make_exp(position_step_s=0.0)
+    assert make_exp().processing.stats.position_step_s is None

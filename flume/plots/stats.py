@@ -22,7 +22,6 @@ if TYPE_CHECKING:  # pragma: no cover
     from flume.stats import TrajectoryAnalysis
 
 __all__ = [
-    "FIGURES",
     "draw_approach",
     "draw_inertial_band",
     "draw_msd",
@@ -30,14 +29,6 @@ __all__ = [
     "draw_z_x",
     "run_figures",
 ]
-
-#: figure base names written by :func:`run_figures` (PNG + PDF each), in report order
-FIGURES = {
-    "stats_z_t": "Elevation of the intruder centre against time (thesis fig. IV.5)",
-    "stats_z_x": "Trajectory z(x) with the plateau and the fitted slope (thesis fig. IV.6)",
-    "stats_approach": "Rescaled approach z(t_end) - z(t) over the last seconds (thesis fig. IV.7)",
-    "stats_msd": "Vertical mean-square displacement with its log-log slopes",
-}
 
 BAND_COLOUR = "tab:red"
 ENVELOPE_COLOUR = "tab:green"
@@ -143,7 +134,8 @@ def run_figures(
     *,
     numbers: dict[str, Any] | None = None,
 ) -> list[Path]:
-    """Write the per-run statistics figures (see :data:`FIGURES`) into ``figures_dir``.
+    """Write the per-run statistics figures (``stats_*`` of :data:`flume.plots.FIGURES`) into
+    ``figures_dir``.
 
     Returns
     -------
@@ -224,7 +216,7 @@ def run_figures(
     draw_approach(ax, ap["t_minus_t_end_s"], ap["dz_mm"], colour="k")
     ax.set_xlabel(r"$t - t_{end}$ (s)")
     ax.set_ylabel(r"$z(t_{end}) - z(t)$ (mm)")
-    ax.set_title(f"{title}: last {exp.processing.stats.approach_window_s:g} s")
+    ax.set_title(f"{title}: last {s.get('approach_window_s') or 0:.3g} s")
     written += save_figure(fig, figures_dir / "stats_approach")
 
     # --- MSD ---

@@ -1,0 +1,189 @@
+"""Benchmark: the trajectory statistics with default settings on recordings of 2 s to 600 s.
+
+One configuration (preset ``Sh2W2r2.5``: d_s = 2 mm, d_l = 5 mm, 260 frames/s, start 2 d_s below
+the bed line, tan(alpha) = 0.34) played at four speeds, so that the same z(x) path fills recordings
+of 2, 4, 60 and 600 s: the plateau lasts 35 % of the recording and the rise 45 %, after which
+the intruder moves along the bed line. For a duration D the grain velocity at the bed line is
+``u_b = lambda (exp(z_0 / lambda) - 1) / (tan_alpha * 0.45 D)`` (the synthetic rise is analytic,
+see ``data_synthetic.scene``), so a shorter recording is a faster one, as in the issue's 2-4 s
+recordings. Trajectories come straight from the synthetic truth generator
+(``data_synthetic.Scene.truth_intruder``, frame by frame, nothing rendered: 600 s are 156,000
+frames; the tests use the 2 s and 4 s cases), restricted to the frames where the intruder is more than half inside the field of view,
+with Gaussian tracking noise of ``--noise-px`` (default 0.1 px, five times what the tracker
+reaches on rendered synthetic frames) on x and z.
+
+Printed per duration (median over ``--seeds``, worst in brackets): the display step chosen,
+the tan(alpha) error (%), the plateau-end error and the t_end error against the last frame before
+the true line crossing, both in display steps, and the time of :func:`flume.stats.analyse_trajectory`
+with the scaled defaults against the same call with the thesis' fixed values (0.5 s step, 2 s,
+60 s, lags 0.5-50 s, bed tolerance 0.05 d_s; ratio, same process). The issue's
+criteria: |tan(alpha) error| < 3 %, plateau end and t_end within 2 display steps.
+
+Run: ``python benchmarks/bench_stats.py [--durations 2 4 60 600] [--seeds 0 1 2] [--noise-px 0.1]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+
+PRESET = "Sh2W2r2.5"
+PLATEAU_FRACTION = 0.35
+RISE_FRACTION = 0.45
+
+
+def synthetic_case(duration_s: float, seed: int = 0, noise_px: float = 0.1):
+    """A tracked-looking trajectory of ``duration_s`` from the synthetic truth.
+
+    Returns
+    -------
+    (DataFrame, dict, Experiment, dict)
+        ``intruder.csv``-like positions (frame, t_s, x_mm, z_mm, depth_mm, visible_fraction),
+        the ``lines.json`` content (``h_b_mm``), the experiment with default settings, and the
+        truth (``plateau_end_s``, ``tan_alpha``, ``t_line_s`` = last frame before the centre
+        reaches the bed line, ``fps``).
+    """
+    import tomllib
+
+    import data_synthetic as ds
+    from data_synthetic.writer import experiment_toml
+    from flume.config import experiment_from_dict
+
+    p0 = ds.preset(PRESET)
+    lam = p0.lambda_ds * p0.d_s_mm
+    z0 = p0.start_depth_ds * p0.d_s_mm
+    u_b_mm_s = lam * (math.exp(z0 / lam) - 1.0) / (p0.tan_alpha * RISE_FRACTION * duration_s)
+    p = dataclasses.replace(
+        p0,
+        n_frames=round(duration_s * p0.fps),
+        plateau_s=PLATEAU_FRACTION * duration_s,
+        u_b_m_s=u_b_mm_s / 1000.0,
+        seed=seed,
+    )
+    # The intruder's path does not depend on the bed beads (none lies in front of it without a
+    # wall gap): leave them out of the scene, which only packs them (8x faster, same truth).
+    scene = ds.Scene(dataclasses.replace(p, bed_area_fraction=0.0, saltating_beads_per_m=0.0))
+    truth = scene.truth_intruder()
+    exp = experiment_from_dict(tomllib.loads(experiment_toml(p, "frames/")))
+    h_b = float((truth["z_mm"] + truth["depth_mm"]).iloc[0])
+    first_at_line = int(truth.loc[truth["depth_mm"] <= 1e-9, "frame"].iloc[0])
+    rng = np.random.default_rng([seed, 13])
+    obs = truth[truth["visible_fraction"] > 0.5].drop(columns=["stage"]).copy()
+    sigma = noise_px * p.mm_per_px
+    obs["x_mm"] += rng.normal(0.0, sigma, len(obs))
+    obs["z_mm"] += rng.normal(0.0, sigma, len(obs))
+    obs["depth_mm"] = h_b - obs["z_mm"]
+    return (
+        obs.reset_index(drop=True),
+        {"h_b_mm": h_b},
+        exp,
+        {
+            "plateau_end_s": p.plateau_s,
+            "tan_alpha": p.tan_alpha,
+            "t_line_s": (first_at_line - 1) / p.fps,
+            "fps": p.fps,
+        },
+    )
+
+
+def score(summary: dict, truth: dict) -> dict:
+    """Errors of one analysis against the truth (tan in %, times in display steps)."""
+    step = summary["position_step_s"]
+
+    def steps(key, true):
+        v = summary.get(key)
+        return math.nan if v is None else (v - true) / step
+
+    tan = summary.get("tan_alpha")
+    return {
+        "step_s": step,
+        "tan_err_pct": math.nan if tan is None else 100.0 * (tan / truth["tan_alpha"] - 1.0),
+        "plateau_err_steps": steps("plateau_end_s", truth["plateau_end_s"]),
+        "t_end_err_steps": steps("t_end_s", truth["t_line_s"]),
+        "n_warnings": len(summary.get("stats_warnings", [])),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    from flume import stats
+
+    logging.getLogger("flume.stats").setLevel(logging.ERROR)  # the warnings are counted, not shown
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--durations", type=float, nargs="+", default=[2.0, 4.0, 60.0, 600.0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--noise-px", type=float, default=0.1)
+    args = ap.parse_args(argv)
+
+    rows = []
+    for dur in args.durations:
+        for seed in args.seeds:
+            obs, lines, exp, truth = synthetic_case(dur, seed, args.noise_px)
+            thesis = dataclasses.replace(
+                exp,
+                processing=dataclasses.replace(
+                    exp.processing,
+                    stats=dataclasses.replace(
+                        exp.processing.stats,
+                        position_step_s=0.5,
+                        initial_window_s=2.0,
+                        approach_window_s=60.0,
+                        bed_reach_tol_ds=0.05,
+                        msd_tau_edges_s=[0.5, 5.0, 50.0],
+                    ),
+                ),
+            )
+            band = {"inertial_band": {}}
+            stats.analyse_trajectory(obs, lines, band, thesis)  # warm-up
+            t0 = time.perf_counter()
+            stats.analyse_trajectory(obs, lines, band, thesis)
+            t_base = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            an = stats.analyse_trajectory(obs, lines, band, exp)
+            t_full = time.perf_counter() - t0
+            rows.append(
+                {"duration_s": dur, "seed": seed, **score(an.summary, truth)}
+                | {"time_ratio": t_full / max(t_base, 1e-9), "frames": len(obs)}
+            )
+    df = pd.DataFrame(rows)
+    ok = True
+    print(
+        f"noise {args.noise_px} px, seeds {args.seeds}; median [worst |.|] over the seeds; "
+        "time: scaled defaults / thesis' fixed values"
+    )
+    print(
+        f"{'D (s)':>6} {'frames':>7} {'step (s)':>9} {'tan err %':>16} {'plateau (steps)':>18} "
+        f"{'t_end (steps)':>18} {'time ratio':>10}"
+    )
+    for dur, g in df.groupby("duration_s"):
+
+        def cell(col, g=g):
+            v = g[col].to_numpy(float)
+            worst = v[np.nanargmax(np.abs(v))] if np.isfinite(v).any() else math.nan
+            return f"{np.nanmedian(v):+7.3f} [{worst:+6.2f}]"
+
+        print(
+            f"{dur:6g} {int(g['frames'].iloc[0]):7d} {g['step_s'].median():9.4g} "
+            f"{cell('tan_err_pct'):>16} {cell('plateau_err_steps'):>18} "
+            f"{cell('t_end_err_steps'):>18} {g['time_ratio'].median():10.1f}"
+        )
+        ok &= bool(
+            (g["tan_err_pct"].abs() < 3).all()
+            and (g["plateau_err_steps"].abs() <= 2).all()
+            and (g["t_end_err_steps"].abs() <= 2).all()
+        )
+    print("criteria (tan < 3 %, plateau and t_end within 2 steps):", "met" if ok else "NOT met")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
