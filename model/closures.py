@@ -22,6 +22,7 @@ All functions broadcast over NumPy arrays and are dimensionless (pressure p~ = p
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -192,7 +193,8 @@ def lift_function_scalar(
 
 # ==================================================================================================
 # Continuum closures (thesis II.3, III.4; issue 14). Owned by the continuum models
-# (model/continuum/); the intruder section above is not used here except for _param.
+# (model/continuum/). They reuse the intruder's lift function and drag coefficient above
+# (lift_function, drag_coefficient): the same particle-scale forces, volume-averaged (II.40).
 # ==================================================================================================
 #
 # The advection-diffusion model II.71, d phi/dt + d(S_r phi (1 - phi))/dz = d(D d phi/dz)/dz, with
@@ -330,7 +332,23 @@ def drag_coefficient_continuum(
     phi = np.asarray(phi, dtype=float)
     if closure == "rousseau":
         return params.c_rousseau_0 * (1.0 + params.c_rousseau_slope * phi)
-    return np.full_like(phi, params.c_guillard)
+    # the intruder's Tripathi & Khakhar drag coefficient (II.13), for one grain as for many
+    return np.full_like(phi, drag_coefficient("guillard", _intruder_parameters(params, None)))
+
+
+@functools.lru_cache(maxsize=64)
+def _intruder_parameters(params: ContinuumParameters, mu_c: float | None) -> ModelParameters:
+    """The intruder closures' constants that the continuum closures share (cached: the solver
+    evaluates the closures thousands of times with the same constants)."""
+    return ModelParameters(
+        c_guillard=params.c_guillard,
+        guillard_rate=params.guillard_rate,
+        mu_c=mu_c,
+        S_r0=params.S_r0,
+        C_0=params.C_0,
+        C_0_mode="constant",
+        c_rousseau=1.0,  # the continuum's c(phi) multiplies below (III.25)
+    )
 
 
 def lift_function_continuum(
@@ -368,15 +386,22 @@ def lift_function_continuum(
     mu = np.asarray(mu, dtype=float)
     if closure == "constant":
         return np.full_like(mu, params.F_l_constant)
+    p_tilde = np.asarray(p_tilde, dtype=float)
+    # The upscaling chain (II.39-II.40): the ensemble's lift is the intruder's lift function of
+    # the section above, evaluated with the bed's local mu and p~.
     if closure == "guillard":
         mc = params.mu_c if params.mu_c is not None else mu_c
         if mc is None:
             raise ValueError("guillard: mu_c is not set and no bed minimum of mu was given")
-        return -np.expm1(-params.guillard_rate * (mu - mc))
-    # F_0 = 6 S_r0 rho_p / (C_0 Phi (rho_p - rho_f)) (III.27)
-    F_0 = 6.0 * params.S_r0 / (params.C_0 * Phi * (1.0 - density_ratio))
+        intruder = _intruder_parameters(params, float(mc))
+        return lift_function("guillard", intruder, mu=mu, p_nd=p_tilde, I_l=mu, G=1.0)[0]
+    # rousseau: the intruder's F_l = F_0 c p~ with F_0 = 6 S_r0 rho_p / (C_0 Phi (rho_p - rho_f))
+    # (III.27, IV.9), its constant c replaced by c(phi) (III.25) and scaled by f(r)/f(r_ref) (III.28)
+    G = Phi * (1.0 - density_ratio)
+    intruder = _intruder_parameters(params, None)
+    F_0_p = lift_function("rousseau", intruder, mu=mu, p_nd=p_tilde, I_l=mu, G=G)[0]
     c = drag_coefficient_continuum("rousseau", phi, params)
-    return F_0 * size_ratio_factor(r, params) * c * np.asarray(p_tilde, dtype=float)
+    return F_0_p * size_ratio_factor(r, params) * c
 
 
 def stokes_number(
