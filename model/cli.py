@@ -1,6 +1,8 @@
-"""Command line: ``python -m model predict|fit ...`` (also the ``flume-model`` console script).
+"""Command line: ``python -m model predict|fit|continuum|continuum-sweep ...`` (also the
+``flume-model`` console script).
 
-A thin parser over :func:`model.intruder.predict_run` and :func:`model.intruder.fit_runs`.
+A thin parser over :func:`model.intruder.predict_run` and :func:`model.intruder.fit_runs`; the
+continuum sub-commands are registered by :mod:`model.continuum.cli`.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ __all__ = ["build_parser", "main"]
 log = logging.getLogger(__name__)
 
 EPILOG = """\
-Units: lengths in mm on the command line, SI inside. Coordinates as in the run directory: x_mm
+Intruder model (predict, fit). Units: lengths in mm on the command line, SI inside. Coordinates as in the run directory: x_mm
 streamwise (positive downstream), z_mm upward, depth_mm = h_b - z (positive into the bed).
 The equations are the thesis' IV.6-IV.7 (beta = 0) and IV.10-IV.11 (drift beta), in units of
 d_l, sqrt(g d_l), sqrt(d_l/g), rho_p g d_l; see `python -m model predict --help`.
@@ -144,8 +146,10 @@ def _solver_options(args) -> SolverOptions:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m model",
-        description="Lagrangian model of a large intruder rising in a sheared bed (thesis II.1, "
-        "IV.7.3): prediction against a measured run, and fit of the drift beta.",
+        description="Models of size segregation in bedload. predict, fit: the Lagrangian model of "
+        "a large intruder rising in a sheared bed (thesis II.1, IV.7.3), predicted against a "
+        "measured run, and the fit of its drift beta. continuum, continuum-sweep: the continuum "
+        "models of a layer of small grains (thesis chapter III).",
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
