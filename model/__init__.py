@@ -3,7 +3,7 @@
 - :mod:`model.closures`: the particle-scale closures (lift F_l, drag c, Stokes-like St), shared;
 - :mod:`model.intruder`: the Lagrangian model of one large intruder (thesis II.1, IV.6-IV.11):
   prediction against experiments and fit of the streamwise drift beta;
-- :mod:`model.continuum`: the continuum models of a layer of large grains (thesis II.2, III);
+- :mod:`model.continuum`: the continuum models of a layer of small grains (thesis II.2-II.3, III);
 - :mod:`model.cli`: ``python -m model ...``.
 
 The material (grains, intruder, fluid) is :class:`flume.material.Material`, shared with ``flume``.
