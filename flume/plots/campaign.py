@@ -15,6 +15,7 @@ import pandas as pd
 
 from flume.plots._style import new_figure, save_figure
 from flume.plots.stats import draw_approach, draw_inertial_band, draw_msd, draw_z_t, draw_z_x
+from flume.rundir import read_json
 
 __all__ = ["campaign_figures"]
 
@@ -40,8 +41,6 @@ def _legend(ax, **kw) -> None:
 
 
 def _load_runs(table: pd.DataFrame, runs_dir: Path) -> dict[str, dict[str, Any]]:
-    from flume.rundir import read_json
-
     data = {}
     for name in table["name"]:
         rd = runs_dir / name
@@ -52,8 +51,8 @@ def _load_runs(table: pd.DataFrame, runs_dir: Path) -> dict[str, dict[str, Any]]
             ("msd", "msd.csv"),
         ):
             d[key] = pd.read_csv(rd / fname) if (rd / fname).is_file() else None
-        d["summary"] = read_json(rd / "summary.json") if (rd / "summary.json").is_file() else {}
-        d["lines"] = read_json(rd / "lines.json") if (rd / "lines.json").is_file() else {}
+        d["summary"] = read_json(rd / "summary.json", default={})
+        d["lines"] = read_json(rd / "lines.json", default={})
         data[name] = d
     return data
 
