@@ -352,10 +352,13 @@ class Recording(FrameSequence):
         try:
             with self._lock:
                 img = self._tif.pages[index].asarray()
-        except Exception:  # a codec tifffile lacks (e.g. CCITT without imagecodecs): ask OpenCV
+        # a codec tifffile lacks (e.g. CCITT without imagecodecs): ask OpenCV
+        except Exception as exc:
             ok, pages = cv2.imreadmulti(str(self.source), index, 1, flags=cv2.IMREAD_UNCHANGED)
             if not ok or not pages:
-                raise FrameReadError(f"{self._frame_name(index)} cannot be read") from None
+                raise FrameReadError(
+                    f"{self._frame_name(index)} cannot be read (tifffile: {exc}; OpenCV neither)"
+                ) from exc
             img = pages[0]
         if img.ndim == 3 and img.shape[2] in (3, 4):
             img = cv2.cvtColor(img, cv2.COLOR_RGBA2BGRA if img.shape[2] == 4 else cv2.COLOR_RGB2BGR)
