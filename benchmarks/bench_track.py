@@ -6,7 +6,7 @@ uncompressed BMP files (PNG decoding alone costs ~3 ms per frame, which would hi
 cost; the multi-page TIFF reader of ``flume.io`` seeks from the first page at each read), then:
 
 1. raw read: ``Recording.iter_frames`` over every frame, nothing else;
-2. tracking: :func:`flume.track.track_intruder` over the same frames (same reader, same prefetch);
+2. tracking: :func:`flume.intruder_tracker.track_intruder` over the same frames (same reader, same prefetch);
 
 and prints frames/s of both, their ratio (target >= 0.5), the process CPU time per frame of both
 (the machine may be shared: wall-clock rates then depend on the other load) and the centre error
@@ -64,8 +64,8 @@ def main(argv=None) -> int:
     ap.add_argument("--preset", default="Sh2W2r2.5")
     args = ap.parse_args(argv)
 
+    from flume.intruder_tracker import track_intruder
     from flume.io import Recording
-    from flume.track import track_intruder
 
     folder, truth, d_px = ensure_recording(args.preset, args.frames)
     rec = Recording(folder)

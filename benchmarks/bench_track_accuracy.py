@@ -1,7 +1,7 @@
 """Benchmark: intruder-mode centre accuracy against the synthetic truth, preset by preset.
 
 Renders ``--frames`` frames (default 120) of each preset and seed once into memory (cached as
-``.npz`` in ``data_synthetic.cache_dir()``), runs :func:`flume.track.track_intruder` and prints,
+``.npz`` in ``data_synthetic.cache_dir()``), runs :func:`flume.intruder_tracker.track_intruder` and prints,
 per preset and seed: the fraction of unoccluded frames where the intruder is found, false
 detections (farther than d_l/2 from the truth), median / p99 centre error on unoccluded frames, and
 for partly hidden frames the fraction whose centre is within 1 px or flagged ``reliable = False``,
@@ -22,16 +22,32 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
 
+
 # bimodal2d is left out: hundreds of opaque beads of the intruder's size, none singled out, so
 # intruder mode has no right answer there (bench_track_all.py scores it in --mode all)
-DEFAULT_PRESETS = ["Sh1W1r1", "Sh1W1r2.5", "Sh2W2r2.5", "Sh2W2r5.3", "occluded"]
+def default_presets() -> list[str]:
+    """Every Table IV.1 configuration, the nuisance sweep and the occluded preset."""
+    from data_synthetic import sweep_names
+    from data_synthetic.presets import THESIS_TABLE_IV1
+
+    return [row[0] for row in THESIS_TABLE_IV1] + sweep_names() + ["occluded"]
 
 
 def load(name: str, seed: int, n: int):
+    import hashlib
+    import json
+
     from data_synthetic import Scene, cache_dir, preset
 
-    path = cache_dir() / f"acc_{name}_s{seed}_{n}.npz"
     p = preset(name, n_frames=n, seed=seed)
+    # the cache key follows every scene parameter and the renderer's source, so a changed
+    # renderer never serves stale frames
+    src = "".join(
+        (Path(__file__).resolve().parents[1] / "data_synthetic" / f).read_text()
+        for f in ("scene.py", "render.py", "population.py", "params.py")
+    )
+    key = hashlib.sha1((json.dumps(p.to_dict(), sort_keys=True) + src).encode()).hexdigest()[:12]
+    path = cache_dir() / f"acc_{name}_s{seed}_{n}_{key}.npz"
     if not path.exists():
         scene = Scene(p)
         frames = np.stack([scene.frame(i) for i in range(n)])
@@ -42,8 +58,8 @@ def load(name: str, seed: int, n: int):
 
 
 def evaluate(name: str, seed: int, n: int) -> dict:
+    from flume.intruder_tracker import track_intruder
     from flume.io import ArrayRecording
-    from flume.track import track_intruder
 
     frames, truth, p = load(name, seed, n)
     t0 = time.process_time()
@@ -71,6 +87,8 @@ def evaluate(name: str, seed: int, n: int) -> dict:
         "seed": seed,
         "d_px": round(p.d_l_px, 1),
         "found_free": f"{(free & found).sum()}/{free.sum()}",
+        "found_pct": round(100 * float((free & found).sum()) / max(int(free.sum()), 1), 2),
+        "max_gap": _longest_run((free & ~found).to_numpy()),
         "false": int((found & (err > 0.5 * p.d_l_px)).sum()),
         "med_px": round(float(np.median(e_free)), 3) if len(e_free) else np.nan,
         "p99_px": round(float(np.percentile(e_free, 99)), 3) if len(e_free) else np.nan,
@@ -86,12 +104,22 @@ def evaluate(name: str, seed: int, n: int) -> dict:
     }
 
 
+def _longest_run(mask: np.ndarray) -> int:
+    """Longest run of consecutive True values [frames]."""
+    best = run = 0
+    for v in mask:
+        run = run + 1 if v else 0
+        best = max(best, run)
+    return best
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=120)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
-    ap.add_argument("--presets", nargs="+", default=DEFAULT_PRESETS)
+    ap.add_argument("--presets", nargs="+", default=None)
     args = ap.parse_args(argv)
+    args.presets = args.presets or default_presets()
     rows = [evaluate(n, s, args.frames) for n in args.presets for s in args.seeds]
     print(pd.DataFrame(rows).to_string(index=False))
     return 0

@@ -181,6 +181,42 @@ class TrackSettings:
         0.0,
         lo_open=True,
     )
+    widen_steps: int = _opt(
+        3,
+        "times the intruder search window is doubled after a failed search before the whole "
+        "frame is searched",
+        "1",
+        0,
+        12,
+    )
+    reacquire_s: float = _opt(
+        0.5, "while the intruder is lost, search the whole frame at most this often", "s", 0.0
+    )
+    converge_px: float = _opt(
+        0.25,
+        "a fit started at the prediction samples the rays again only if it moved more than this",
+        "px",
+        0.0,
+    )
+    fast_max_shift_d: float = _opt(
+        0.125,
+        "largest distance from the prediction of a fit kept without a window search",
+        "d_l",
+        0.0,
+        1.0,
+    )
+    max_transmission: float = _opt(
+        0.2,
+        "largest fraction of the backlight an opaque bead's interior lets through (black glass ~0; "
+        "dense overlaps of transparent-bead rims 0.3 and more)",
+        "1",
+        0.0,
+        1.0,
+        lo_open=True,
+    )
+    size_tolerance: float = _opt(
+        0.2, "largest relative difference between a fitted and the nominal diameter", "1", 0.0, 1.0
+    )
 
 
 @dataclass(frozen=True)

@@ -46,6 +46,7 @@ centre of the top-left pixel. Adding the ROI offset back is the caller's job.
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -58,6 +59,7 @@ __all__ = [
     "RayGeometry",
     "detect_opaque_beads",
     "estimate_levels",
+    "find_disc_cores",
     "refine_bead",
 ]
 
@@ -99,6 +101,45 @@ class Levels:
     def transmission(self) -> float:
         """Fraction of the backlight that the darkest patch lets through (0 for black)."""
         return self.dark / max(self.bright, 1e-9)
+
+    def opaque_threshold(self, max_transmission: float) -> float:
+        """Grey level below which a pixel is the opaque bead itself: halfway between its
+        interior and the darkest a non-opaque object gets (``max_transmission`` of the
+        backlight). Unlike :attr:`threshold`, a grey bed (dense overlaps of transparent beads
+        passing 30-60 % of the backlight) stays above it."""
+        return self.dark + 0.5 * max(max_transmission * self.bright - self.dark, 0.0)
+
+
+def find_disc_cores(
+    img: np.ndarray, *, radius_px: float, threshold: float, max_cores: int = 3
+) -> list[tuple[int, int, float]]:
+    """Centres of the regions where a disc of ``radius_px`` is opaque, best first.
+
+    A matched filter of the disc's core: the share of pixels darker than ``threshold`` in a
+    square of side 1.25 R (about the area of a disc of radius 0.7 R) around every pixel, by a
+    box filter (constant cost per pixel). A free opaque disc scores 1 at its centre, one half
+    covered by beads in front of it about 0.5; rims, lines and dark specks of a dense bed are
+    thinner than the core and score little. Returns up to ``max_cores`` ``(row, col, share)``
+    with a share of at least one half, at least R apart.
+    """
+    k = max(3, 2 * round(0.625 * radius_px) + 1)
+    if img.shape[0] < k or img.shape[1] < k:
+        return []
+    if img.dtype == np.uint8:
+        _, mask = cv2.threshold(img, math.floor(threshold), 1.0, cv2.THRESH_BINARY_INV)
+        mask = mask.astype(np.float32)
+    else:
+        mask = (img < threshold).astype(np.float32)
+    share = cv2.boxFilter(mask, -1, (k, k), normalize=True, borderType=cv2.BORDER_CONSTANT)
+    out: list[tuple[int, int, float]] = []
+    for _ in range(max_cores):
+        _, peak, _, (cx, cy) = cv2.minMaxLoc(share)
+        if peak < 0.5:
+            break
+        out.append((cy, cx, float(peak)))
+        r = math.ceil(radius_px)
+        share[max(0, cy - r) : cy + r + 1, max(0, cx - r) : cx + r + 1] = 0.0
+    return out
 
 
 def estimate_levels(
@@ -173,7 +214,7 @@ def refine_bead(
     radius_prior_px: float | None = None,
     radius_prior_sigma: float = 0.1,
     min_visible_fraction: float = 0.6,
-    opaque_transmission: float = 0.2,
+    max_transmission: float = 0.2,
     iterations: int = 2,
     converge_px: float = 0.0,
 ) -> dict | None:
@@ -188,18 +229,18 @@ def refine_bead(
     rays : RayGeometry
         Sampling geometry for the nominal radius.
     levels : Levels
-        Recording grey levels (the bright level decides which rays reach the background).
+        Recording grey levels (the backlight level scales the visible-fraction threshold).
     radius_prior_px : float, optional
         Expected apparent radius [px] (default: the nominal one of ``rays``).
     radius_prior_sigma : float
         Standard deviation of the radius prior, as a fraction of the radius.
     min_visible_fraction : float
         Below this visible fraction the detection is marked unreliable.
-    opaque_transmission : float
-        Least fraction of the interior-to-backlight range that a non-opaque object lets through
-        (transparent beads in front of the opaque one show as grey patches of refracted
-        backlight, 0.2-0.4 of it; dense overlaps of rims 0.3 and more). A pixel of the disc counts
-        as visible when it is darker than half of it (:func:`_visible_fraction`).
+    max_transmission : float
+        Largest fraction of the backlight an opaque bead's interior lets through; also the least
+        a non-opaque object lets through (transparent beads in front of the opaque one show as
+        grey patches of refracted backlight, 0.2-0.4 of it): a pixel of the disc counts as
+        visible when it is darker than half of it (:func:`_visible_fraction`).
     iterations : int
         Re-sampling passes around the updated centre.
     converge_px : float
@@ -210,8 +251,11 @@ def refine_bead(
     -------
     dict or None
         ``x_px, y_px, sigma_px, diameter_px, visible_fraction, reliable, n_edge, arc_fraction,
-        spread`` (resultant length of the edge directions: 0 all round, 1 a short arc), or
-        None when fewer than 5 edge points are found (no disc edge visible there).
+        spread`` (resultant length of the edge directions: 0 all round, 1 a short arc),
+        ``interior_transmission``, ``well_fitted`` (the edge geometry alone passes: a third of
+        the perimeter, not one-sided, the expected radius; ``reliable`` adds the visible
+        fraction and a centre inside the frame), or None when fewer than 5 edge points are found (no disc edge
+        visible there).
     """
     R0 = rays.radius_px
     Rp = R0 if radius_prior_px is None else radius_prior_px
@@ -219,35 +263,23 @@ def refine_bead(
     fit = None
     r_max = float(rays.radii[-1])
     n_inner = int(np.searchsorted(rays.radii, 0.6 * R0))
+    dark = levels.dark
     for it in range(iterations):
-        # (N, K) sampling grid, one remap call; NaN outside the frame marks rays that leave it.
-        prof = cv2.remap(
-            img,
-            rays.off_x + np.float32(x),
-            rays.off_y + np.float32(y),
-            cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=np.nan,
-        )
+        prof = _ray_profiles(img, x, y, rays)
         # every ray inside the frame (the usual case): no NaN to handle, cheaper reductions
         inside = r_max <= x <= W - 1 - r_max and r_max <= y <= H - 1 - r_max
-        # interior level: the lower quartile of the samples inside 0.6 R, not their median: a
-        # transparent bead in front of the opaque one shows as a grey patch (refracted backlight)
-        # that may cover half of that region; the opaque level is the darkest common level.
-        inner = prof[:, :n_inner]
-        if inside:
-            dark = _quantile(inner.ravel(), 0.25)
-        else:
-            dark = float(np.nanquantile(inner, 0.25)) if np.isfinite(inner).any() else levels.dark
-        pts = _edge_points(prof, rays, dark, levels, inside=inside)
-        if pts is None:
+        interior = _interior_level(prof[:, :n_inner], inside)
+        if interior is None:
             return None
-        r_edge, ok = pts
+        dark, noise = interior
+        r_edge, ok = _edge_points(prof, rays, dark, noise, Rp, inside=inside)
         if ok.sum() < 5:
             return None
         px = x + rays.cos[ok] * r_edge[ok]
         py = y + rays.sin[ok] * r_edge[ok]
         fit = _fit_circle(px, py, x, y, Rp, radius_prior_sigma * Rp)
+        if fit is not None and _suspect(fit, px, py, Rp, radius_prior_sigma * Rp):
+            fit = _consensus_fit(px, py, x, y, Rp, radius_prior_sigma * Rp)
         # a fit that diverged or wandered off the candidate is not this bead
         if fit is None or not np.isfinite([fit["x"], fit["y"], fit["r"]]).all():
             return None
@@ -260,23 +292,20 @@ def refine_bead(
             break
     assert fit is not None
     n_edge = fit["n"]
-    arc_fraction = n_edge / rays.n_rays
-    # angular coverage: the resultant length of the inlier directions is ~0 for points all round
-    # and ~1 for a short arc, where the centre is poorly constrained along the arc's axis.
     # a pixel is the opaque bead seen directly when it is nearer the interior level than the
-    # darkest a non-opaque object gets (``opaque_transmission`` of the range): the midpoint, as
-    # the recording threshold is the midpoint between the opaque and the backlight levels
+    # darkest a non-opaque object gets (``max_transmission`` of the range): the midpoint
     vis = _visible_fraction(
-        img, x, y, fit["r"], dark + 0.5 * opaque_transmission * (levels.bright - dark)
+        img, x, y, fit["r"], dark + 0.5 * max_transmission * (levels.bright - dark)
     )
-    reliable = bool(
+    # a centre resting on less than a third of the perimeter (beads in front of most of the
+    # edge) is ambiguous even with the radius known: kept, flagged
+    well_fitted = bool(
         n_edge >= 8
+        and n_edge >= rays.n_rays / 3
         and fit["spread"] < 0.8
-        and vis >= min_visible_fraction
         and abs(fit["r"] - Rp) < 0.2 * Rp
-        and 0 <= x < W
-        and 0 <= y < H
     )
+    reliable = bool(well_fitted and vis >= min_visible_fraction and 0 <= x < W and 0 <= y < H)
     return {
         "x_px": x,
         "y_px": y,
@@ -286,9 +315,42 @@ def refine_bead(
         "visible_fraction": vis,
         "reliable": reliable,
         "n_edge": n_edge,
-        "arc_fraction": arc_fraction,
+        "arc_fraction": n_edge / rays.n_rays,
         "spread": fit["spread"],
+        "well_fitted": well_fitted,
     }
+
+
+def _ray_profiles(img: np.ndarray, x: float, y: float, rays: RayGeometry) -> np.ndarray:
+    """(N, K) bilinear samples along the rays from (x, y), one remap call; NaN outside."""
+    return cv2.remap(
+        img,
+        rays.off_x + np.float32(x),
+        rays.off_y + np.float32(y),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=np.nan,
+    )
+
+
+def _interior_level(inner: np.ndarray, inside: bool) -> tuple[float, float] | None:
+    """Opaque level and sensor noise [grey] of a bead's interior (the samples inside 0.6 R).
+
+    Transparent beads in front of the opaque one are grey patches that may cover most of that
+    region, so both come from the darkest tenth of the samples: the noise from the spacing of
+    the 2nd and 10th percentiles (0.772 sigma for Gaussian noise), the level from the 10th
+    percentile plus 1.28 sigma (the mean of the uncovered part). The noise is at least half a
+    grey level (quantisation of a noiseless frame).
+    """
+    a = inner.ravel()
+    if not inside:
+        a = a[np.isfinite(a)]
+    if a.size < 20:
+        return None
+    k02, k10 = int(0.02 * a.size), int(0.10 * a.size)
+    part = np.partition(a, (k02, k10))
+    noise = max(float(part[k10] - part[k02]) / 0.772, 0.5)
+    return float(part[k10]) + 1.2816 * noise, noise
 
 
 def _quantile(a: np.ndarray, q: float) -> float:
@@ -311,132 +373,169 @@ def _edge_points(
     prof: np.ndarray,
     rays: RayGeometry,
     dark: float,
-    levels: Levels,
-    outer_px: float = 1.5,
+    noise: float,
+    radius_px: float,
+    *,
     inside: bool = False,
-    sharp_px: float = 2.0,
-    sharp_gain: float = 1.0,
+    outer_px: tuple[float, float] = (0.75, 1.5),
+    leave_sigma: float = 4.0,
+    min_step_sigma: float = 8.0,
     cover_margin_px: float = 2.0,
-):
+    max_width_ratio: float = 2.0,
+    passes: int = 3,
+) -> tuple[np.ndarray, np.ndarray]:
     """Per-ray edge radius [px] and validity, vectorised over rays.
 
-    The edge is the half-level crossing between the bead interior and the grey level *just*
-    outside the edge on the same ray. Two steps, because the surroundings are not uniform (dark
-    rims of overlapping transparent beads, uneven backlight): a first crossing ``r1`` of a low
-    level (a quarter of the way from the interior to the recording's backlight) finds the edge
-    roughly; the local outside level is the mean of the samples 0.5-1 ``outer_px`` beyond ``r1``
-    (the blurred step has reached its plateau there, while a rim further out is not seen); the
-    50 % crossing between interior and that level, searched from ``r1 - 1`` px, is the edge. A ray
-    whose local outside level stays below the recording midpoint ran into another dark object (a
-    touching bead, the base): no edge there. Finally, rays whose profile is less sharp at the
-    crossing than the bead's median (relative to their own step height) are moved inward in
-    proportion (``sharp_gain`` px per unit deficit; see the comment there): a neighbouring rim
-    right outside the edge flattens the step and shifts its crossing outward. A ray whose first
-    crossing lies more than ``cover_margin_px`` inside the nominal radius and leads to a grey
-    level (a transparent bead in front of the opaque one) is searched again from where it returns
-    to the interior level, if that is also ``cover_margin_px`` inside the nominal radius (room for
-    the blurred edge step after it). ``inside``: every sample is in the frame (no NaN).
+    The edge is where the image leaves the opaque level, whatever lies beyond it (backlight, a
+    grey bed, a neighbour's dark rim, a bead in front), so every level is taken on the ray
+    itself, none from the recording:
+
+    1. :func:`_leave_opaque`: the first sample ``leave_sigma`` noise sigma above the interior
+       level, from half the radius on; a grey patch on the disc (a transparent bead in front)
+       that returns to the interior level well inside the radius is skipped.
+    2. :func:`_outside_level`: the mean of the samples ``outer_px`` beyond that point (past the
+       blurred step, before the next rim further out).
+    3. :func:`_half_crossing`: the crossing of the level halfway between the interior and that
+       outside level (a symmetric blur passes through the half level at the edge).
+    4. :func:`_clean_edges`: rays whose step is below ``min_step_sigma`` noise sigma (the edge
+       cannot be placed to a fraction of a pixel), whose rise is more than ``max_width_ratio``
+       times the bead's median rise (a staged edge: a bead in front of it, or a rim merged with
+       it), that leave the frame or that end far from ``radius_px`` give no point.
+    ``inside``: every sample is in the frame (no NaN).
     """
-    R0 = rays.radius_px
     step = rays.radii[1] - rays.radii[0]
-    start = int(np.searchsorted(rays.radii, 0.5 * R0))
+    start = int(np.searchsorted(rays.radii, 0.5 * rays.radius_px))
     seg = prof[:, start:]
+    radii = rays.radii[start:]
+    tau = dark + leave_sigma * noise
+    k1, has = _leave_opaque(seg, radii, tau, radius_px - cover_margin_px)
+    # the outside level is taken just past the blurred step; where that is follows from the
+    # bead's own clean edges (their 25-75 % rise width), so a fixed-point iteration from the
+    # point where the ray leaves the opaque level: a wide blur does not pull the half level,
+    # and the radius, inward
+    k_ref = k1
+    for _ in range(passes):
+        outside = _outside_level(seg, k_ref, step, outer_px)
+        half = 0.5 * (dark + outside)
+        r_edge, k, has2 = _half_crossing(seg, radii, k1, half, step)
+        ok = has & has2
+        clean, width = _clean_edges(
+            seg, k, dark, outside, noise, step, min_step_sigma, max_width_ratio, ok
+        )
+        good = ok & clean
+        if np.count_nonzero(good) < 5:
+            break
+        w_med = _median(width[good])
+        k_ref = k + max(0, round((w_med - outer_px[0]) / step))
+    ok &= clean
+    if not inside:
+        # a NaN before the crossing means the ray left the frame: the edge there is not seen
+        w = max(2, round(outer_px[1] / step))
+        seen = np.cumsum(np.isnan(seg), axis=1)[
+            np.arange(seg.shape[0]), np.minimum(k + w, seg.shape[1] - 1)
+        ]
+        ok &= seen == 0
+    ok &= np.isfinite(r_edge) & (np.abs(r_edge - radius_px) < 0.3 * radius_px)
+    return r_edge, ok
+
+
+def _leave_opaque(
+    seg: np.ndarray, radii: np.ndarray, tau: float, r_back: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """First sample above ``tau`` on each ray, skipping grey patches on the disc.
+
+    A transparent bead in front of the opaque one (W/d_s > 1) is a grey patch on it; a ray that
+    crosses such a patch and returns below ``tau`` before ``r_back`` [px] has not reached the
+    edge yet: it is searched again beyond the patch (twice: two front beads on one ray).
+    """
     n_rays, K = seg.shape
     rows = np.arange(n_rays)
-    low = dark + 0.25 * (levels.bright - dark)
-    above = seg >= low
+    above = seg > tau
     k1 = np.argmax(above, axis=1)
     has = above[rows, k1]  # argmax gives 0 for a row without any True: test the sample itself
-    # local outside level: mean of the samples 0.75-1.5 px beyond r1 (past a typical optical blur,
-    # before the next rim); measured on the synthetic bed texture this halves the outward bias of
-    # taking the brightest sample further out
-    w = max(2, round(outer_px / step))
-    win_b = np.arange(w // 2, w + 1)
-    idx = np.minimum(k1[:, None] + win_b[None, :], K - 1)
-    b_loc = seg[rows[:, None], idx].sum(axis=1) * (1.0 / idx.shape[1])  # NaN: ray left the frame
-    # A transparent bead in front of the opaque one (W/d_s > 1) is a grey patch on it (refracted
-    # backlight, darker than the recording midpoint): a ray that crosses such a patch and returns
-    # to the interior level before the nominal edge has not reached the edge yet. Search again
-    # beyond the patch (twice: two front beads on one ray), so the visible edge behind the patch
-    # is used instead of losing the ray. Rays whose first crossing is near the nominal edge (the
-    # usual case, and every ray running into a touching neighbour) are not concerned.
     jj = np.arange(K)[None, :]
-    r_back = R0 - cover_margin_px
     for _ in range(2):
-        cov = has & (b_loc < levels.threshold) & (rays.radii[start + k1] < r_back)
-        if not cov.any():
+        cand = has & (radii[k1] < r_back)
+        if not cand.any():
             break
-        ci = np.flatnonzero(cov)
+        ci = np.flatnonzero(cand)
         sub = seg[ci]
-        back = (sub < low) & (jj > k1[ci, None])
+        back = (sub <= tau) & (jj > k1[ci, None])
         kb = np.argmax(back, axis=1)
         ri = np.arange(ci.size)
-        ok_b = back[ri, kb] & (rays.radii[start + kb] < r_back)
-        again = (sub >= low) & (jj > kb[:, None])
+        ok_b = back[ri, kb] & (radii[kb] < r_back)
+        again = (sub > tau) & (jj > kb[:, None])
         kn = np.argmax(again, axis=1)
         ok_b &= again[ri, kn]
-        ci, kn = ci[ok_b], kn[ok_b]
-        if ci.size == 0:
+        if not ok_b.any():
             break
-        k1[ci] = kn
-        idx_c = np.minimum(kn[:, None] + win_b[None, :], K - 1)
-        b_loc[ci] = seg[ci[:, None], idx_c].mean(axis=1)
-    half = 0.5 * (dark + b_loc)
-    k0 = np.maximum(k1 - round(1.0 / step), 0)
-    # first sample at or above the half level, from k0 on
-    above2 = (seg >= half[:, None]) & (jj >= k0[:, None])
-    k = np.argmax(above2, axis=1)
-    has2 = above2[rows, k]
+        k1[ci[ok_b]] = kn[ok_b]
+    return k1, has
+
+
+def _outside_level(
+    seg: np.ndarray, k1: np.ndarray, step: float, outer_px: tuple[float, float]
+) -> np.ndarray:
+    """Mean of each ray's samples ``outer_px`` [px] beyond index ``k1`` (NaN: left the frame)."""
+    K = seg.shape[1]
+    win = np.arange(round(outer_px[0] / step), max(2, round(outer_px[1] / step)) + 1)
+    idx = np.minimum(k1[:, None] + win[None, :], K - 1)
+    return seg[np.arange(seg.shape[0])[:, None], idx].mean(axis=1)
+
+
+def _half_crossing(
+    seg: np.ndarray, radii: np.ndarray, k1: np.ndarray, half: np.ndarray, step: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Radius [px] where each ray first reaches ``half``, searched from 1.5 px before ``k1``
+    (linear interpolation between samples), the sample index after it, and whether it exists."""
+    K = seg.shape[1]
+    rows = np.arange(seg.shape[0])
+    k0 = np.maximum(k1 - round(1.5 / step), 1)
+    jj = np.arange(K)[None, :]
+    above = (seg >= half[:, None]) & (jj >= k0[:, None])
+    k = np.argmax(above, axis=1)
+    has = above[rows, k]
     np.maximum(k, 1, out=k)
     v0 = seg[rows, k - 1]
     v1 = seg[rows, k]
     with np.errstate(invalid="ignore", divide="ignore"):
         frac = np.clip((half - v0) / (v1 - v0), 0.0, 1.0)
-    r_edge = rays.radii[start] + (k - 1 + frac) * step
-    # Edge sharpness: a ray whose crossing is pushed outward (a transparent bead's dark rim right
-    # outside the edge: the step runs on into the rim-to-backlight rise) has a shallower profile at
-    # the crossing than the clean anti-aliased step of the other rays. Sharpness = slope at the
-    # crossing (central difference over +-0.5 px) / (brightest sample within ``sharp_px`` beyond
-    # the crossing - interior); a ray less sharp than the median of its bead is moved inward by
-    # ``sharp_gain`` px per unit of relative sharpness deficit (on Sh1W1r1 seed 1 the edge error
-    # grows about linearly with that deficit; clean rays are untouched).
-    h = max(1, round(0.5 / step))
-    m = max(2, round(sharp_px / step))
-    Kp = prof.shape[1]
-    flat = prof.ravel()  # prof is contiguous: gathers by flat index, no copy of ``seg``
-    base = rows * Kp + start
-    kc = base + np.minimum(np.maximum(k, h), K - 1 - h)
-    slope = np.take(flat, kc + h) - np.take(flat, kc - h)
-    win = np.take(flat, (base + np.minimum(k, K - m))[:, None] + np.arange(m))
-    # NaN (outside the frame) only where the whole window left the frame; b_max >= the crossing
-    b_max = win.max(axis=1) if inside else np.fmax.reduce(win, axis=1)
-    b_max -= dark
-    np.maximum(b_max, 1e-6, out=b_max)
-    sharp = slope / b_max  # the common 1 / (2 h step) factor cancels in the ratio to the median
-    usable = has & has2
-    if not inside:
-        usable &= np.isfinite(sharp)
-    s_use = sharp[usable]
-    if s_use.size >= 5:
-        s_med = _median(s_use)
-        if s_med > 0:
-            sharp *= -1.0 / s_med
-            sharp += 1.0
-            np.maximum(sharp, 0.0, out=sharp)
-            sharp *= sharp_gain
-            r_edge = r_edge - sharp
-    # a NaN before the crossing means the ray left the frame: the edge there is not seen
-    ok = has & has2
-    if not inside:
-        ok &= ~(np.cumsum(np.isnan(seg), axis=1)[rows, np.minimum(k + w, K - 1)] > 0)
-    ok &= (
-        (b_loc >= levels.threshold)
-        & np.isfinite(r_edge)
-        & (r_edge > 0.6 * R0)
-        & (r_edge < 1.4 * R0)
-        & (v0 < half)
-    )
-    return r_edge, ok
+    return radii[0] + (k - 1 + frac) * step, k, has
+
+
+def _clean_edges(
+    seg: np.ndarray,
+    k: np.ndarray,
+    dark: float,
+    outside: np.ndarray,
+    noise: float,
+    step: float,
+    min_step_sigma: float,
+    max_width_ratio: float,
+    usable: np.ndarray,
+) -> np.ndarray:
+    """Rays whose edge is a clean step: high enough above the noise, and rising as fast as the
+    bead's other edges (the blur sets the width of a clean step; a bead in front of the edge or
+    a rim merged with it makes a wider, staged rise). Returns the mask and the rise widths [px]."""
+    rise = outside - dark
+    ok = rise > min_step_sigma * noise
+    # rise width: from the last sample below the 25 % level before the crossing to the first
+    # one above the 75 % level after it (the contiguous rise, not later structure)
+    K = seg.shape[1]
+    span = round(3.0 / step)
+    rows = np.arange(seg.shape[0])[:, None]
+    fwd = seg[rows, np.minimum(k[:, None] + np.arange(span)[None, :], K - 1)]
+    bwd = seg[rows, np.maximum(k[:, None] - 1 - np.arange(span)[None, :], 0)]
+    hi_hit = fwd >= (dark + 0.75 * rise)[:, None]
+    lo_hit = bwd <= (dark + 0.25 * rise)[:, None]
+    kf = np.where(hi_hit.any(axis=1), np.argmax(hi_hit, axis=1), span)
+    kb = np.where(lo_hit.any(axis=1), np.argmax(lo_hit, axis=1), span)
+    width = (kf + kb + 1) * step
+    good = ok & usable
+    if np.count_nonzero(good) >= 5:
+        w_med = _median(width[good].astype(float))
+        ok &= width <= max_width_ratio * max(w_med, step)
+    return ok, width
 
 
 def _fit_circle(px, py, x0, y0, r_prior, r_sigma, rounds: int = 3):
@@ -516,6 +615,64 @@ def _fit_circle(px, py, x0, y0, r_prior, r_sigma, rounds: int = 3):
     spread = float(np.hypot(c, f)) / n  # resultant length of the unit edge directions
     sigma = float(np.sqrt(0.5 * (var_x + var_y)))
     return {"x": cx, "y": cy, "r": r, "sigma": sigma, "n": int(d.size), "spread": spread}
+
+
+def _suspect(fit: dict, px: np.ndarray, py: np.ndarray, r_prior: float, r_sigma: float) -> bool:
+    """A least-squares fit that a second population of edge points may have pulled: more than a
+    tenth of the points off the circle by over ``_CONSENSUS_TOL_PX``, or a radius more than two
+    prior sigmas from the expected one (beads in front of the edge shorten their rays)."""
+    res = np.abs(np.hypot(px - fit["x"], py - fit["y"]) - fit["r"])
+    return bool(
+        np.count_nonzero(res > _CONSENSUS_TOL_PX) > 0.1 * px.size
+        or abs(fit["r"] - r_prior) > 2 * r_sigma
+    )
+
+
+#: consensus tolerance [px]: an edge point within it lies on the circle (the accuracy asked of a
+#: partly hidden bead is 1 px; clean edges scatter by a few tenths)
+_CONSENSUS_TOL_PX = 1.0
+
+
+def _consensus_fit(px, py, x0, y0, r_prior, r_sigma, n_pairs: int = 48) -> dict | None:
+    """Circle fit on the largest set of edge points consistent with one circle of the expected
+    radius, then the least-squares fit on that set.
+
+    Transparent beads in front of the edge (or a merged rim) give a second, shorter population
+    of edge points that can hold a third of the rays and more, which the residual-based
+    rejection of :func:`_fit_circle` does not separate. A circle of known radius through two
+    edge points has two possible centres; pairs a quarter and a third of the points apart (by
+    ray order, so well separated on the arc) give candidate centres (the one nearer the start),
+    and the candidate with most points within ``_CONSENSUS_TOL_PX`` wins. This is RANSAC with
+    the radius known (scikit-image's ``ransac`` with ``CircleModel`` fits the radius too and costs
+    ~10 ms per bead, too slow per frame); the candidates are deterministic.
+    """
+    n = px.size
+    if n < 6:
+        return None
+    step = max(1, n // n_pairs)
+    i = np.arange(0, n, step)
+    j = np.concatenate([(i + n // 4) % n, (i + n // 3) % n])
+    i = np.concatenate([i, i])
+    mx, my = 0.5 * (px[i] + px[j]), 0.5 * (py[i] + py[j])
+    dx, dy = px[j] - px[i], py[j] - py[i]
+    c = np.hypot(dx, dy)
+    good = (c > 1e-6) & (c < 2 * r_prior)
+    if not good.any():
+        return None
+    mx, my, dx, dy, c = mx[good], my[good], dx[good], dy[good], c[good]
+    h = np.sqrt(r_prior**2 - (0.5 * c) ** 2)
+    nx, ny = -dy / c, dx / c
+    cand_x = np.concatenate([mx + h * nx, mx - h * nx])
+    cand_y = np.concatenate([my + h * ny, my - h * ny])
+    res = np.abs(np.hypot(px[None, :] - cand_x[:, None], py[None, :] - cand_y[:, None]) - r_prior)
+    votes = np.count_nonzero(res < _CONSENSUS_TOL_PX, axis=1)
+    # most votes; among equals, the candidate nearest the start
+    d0 = np.hypot(cand_x - x0, cand_y - y0)
+    best = np.lexsort((d0, -votes))[0]
+    keep = res[best] < _CONSENSUS_TOL_PX
+    if np.count_nonzero(keep) < 5:
+        return None
+    return _fit_circle(px[keep], py[keep], cand_x[best], cand_y[best], r_prior, r_sigma)
 
 
 def _solve3(A: np.ndarray, b: np.ndarray) -> tuple[float, float, float] | None:
@@ -679,7 +836,7 @@ def detect_opaque_beads(
             rays=rays,
             levels=levels,
             min_visible_fraction=min_visible_fraction,
-            opaque_transmission=max_transmission,
+            max_transmission=max_transmission,
         )
         # an opaque bead blocks the backlight: its interior must be as dark as the recording's
         # opaque level allows (dense overlaps of transparent-bead rims are dark, not black)
@@ -707,7 +864,7 @@ def detect_opaque_beads(
                 radius_prior_px=r_app,
                 radius_prior_sigma=0.03,
                 min_visible_fraction=min_visible_fraction,
-                opaque_transmission=max_transmission,
+                max_transmission=max_transmission,
                 iterations=1,
             )
             if res is None:

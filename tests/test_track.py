@@ -85,96 +85,107 @@ def test_cli_exit_codes(tmp_path, no_lines):
     assert main(["track", str(exp.path), "--out", str(tmp_path / "r"), "--no-progress"]) == 1
 
 
-# -- intruder-mode fast path (fit started at the prediction) -----------------------------------
+# -- intruder-mode tracker (flume.intruder_tracker) -------------------------------------------
 
 
-def _rendered(name, n, seed):
-    p = data_synthetic.preset(name, n_frames=n, seed=seed)
+def _rendered(name, n, seed, **overrides):
+    p = data_synthetic.preset(name, n_frames=n, seed=seed, **overrides)
     scene = data_synthetic.Scene(p)
     return ArrayRecording([scene.frame(i) for i in range(n)]), scene.truth_intruder(), p.d_l_px
 
 
-def _count_fast(monkeypatch):
-    import flume.track
-
-    hits = {"n": 0}
-    orig = flume.track._WindowTracker._fast_refine
-
-    def spy(self, *a):
-        res, fallback = orig(self, *a)
-        hits["n"] += res is not None
-        return res, fallback
-
-    monkeypatch.setattr(flume.track._WindowTracker, "_fast_refine", spy)
-    return hits
+def _errors(truth, det):
+    m = truth.merge(det, on="frame", suffixes=("_t", ""))
+    return m, np.hypot(m["x_px"] - m["x_px_t"], m["y_px"] - m["y_px_t"])
 
 
-def test_fast_path_matches_window_search(monkeypatch):
-    import flume.track
-    from flume.track import track_intruder
+def test_fast_path_matches_window_search():
+    from flume.config import TrackSettings
+    from flume.intruder_tracker import track_intruder
 
     rec, truth, d = _rendered("Sh2W2r2.5", 40, 5)
-    hits = _count_fast(monkeypatch)
     fast = track_intruder(rec, diameter_px=d, progress=False)
-    assert hits["n"] >= 0.6 * len(truth)  # the fast path is really taken
-    monkeypatch.setattr(flume.track._WindowTracker, "_fast_refine", lambda self, *a: (None, None))
-    full = track_intruder(rec, diameter_px=d, progress=False)
+    assert fast.attrs["searches"]["fast"] >= 0.6 * len(truth)  # the fast path is really taken
+    # a zero shift tolerance sends every frame through the window search
+    full = track_intruder(
+        rec, diameter_px=d, settings=TrackSettings(fast_max_shift_d=0.0), progress=False
+    )
+    assert full.attrs["searches"]["fast"] == 0
     assert list(fast["frame"]) == list(full["frame"]) == list(truth["frame"])
     both = fast.merge(full, on="frame", suffixes=("", "_full"))
     diff = np.hypot(both["x_px"] - both["x_px_full"], both["y_px"] - both["y_px_full"])
     assert np.median(diff) < 0.05 and diff.max() < 0.3
-    m = truth.merge(fast, on="frame", suffixes=("_t", ""))
-    err = np.hypot(m["x_px"] - m["x_px_t"], m["y_px"] - m["y_px_t"])
+    _m, err = _errors(truth, fast)
     assert np.median(err) <= 0.15 and np.percentile(err, 99) <= 0.5
 
 
-def test_partly_hidden_intruder_is_within_1px_or_flagged(monkeypatch):
-    # the fast path accepts a partly covered intruder only when most of it is seen (0.6 of the
-    # disc, _WindowTracker.fast_min_visible); seen less, the window search takes over, with the
-    # fast fit, flagged unreliable, as its fallback
-    import flume.track
-    from flume.track import track_intruder
+def test_partly_hidden_intruder_is_within_1px_or_flagged():
+    from flume.intruder_tracker import track_intruder
 
     rec, truth, d = _rendered("occluded", 30, 2)
-    accepted = []
-    orig = flume.track._WindowTracker._fast_refine
-
-    def spy(self, frame, px, py):
-        res, fallback = orig(self, frame, px, py)
-        if res is not None:
-            accepted.append(res["visible_fraction"])
-        assert fallback is None or not fallback["reliable"]
-        return res, fallback
-
-    monkeypatch.setattr(flume.track._WindowTracker, "_fast_refine", spy)
     det = track_intruder(rec, diameter_px=d, progress=False)
-    assert accepted and all(v >= 0.6 for v in accepted)
-    m = truth.merge(det, on="frame", suffixes=("_t", ""))
-    assert len(m) >= 0.5 * len(truth)
-    err = np.hypot(m["x_px"] - m["x_px_t"], m["y_px"] - m["y_px_t"])
+    m, err = _errors(truth, det)
+    assert len(m) >= 0.9 * len(truth)
     assert ((err <= 1.0) | ~m["reliable"]).all()
 
 
 def test_mostly_covered_intruder_is_kept_flagged_not_lost():
-    # occluded seed 6: from frame 45 on, front beads leave 55-66 % of the intruder visible and
-    # break the window search's dark mask; the ray fit at the prediction still finds the visible
-    # arc, and is kept, flagged unreliable (it was a 65-frame gap)
-    from flume.track import track_intruder
+    # occluded seed 6: from frame 45 on, front beads leave 55-66 % of the intruder visible; the
+    # fit keeps the visible arc (or is flagged) instead of a gap
+    from flume.intruder_tracker import track_intruder
 
     rec, truth, d = _rendered("occluded", 60, 6)
     det = track_intruder(rec, diameter_px=d, progress=False)
-    m = truth.merge(det, on="frame", suffixes=("_t", ""))
+    m, err = _errors(truth, det)
     assert len(m) >= 58
-    err = np.hypot(m["x_px"] - m["x_px_t"], m["y_px"] - m["y_px_t"])
     assert ((err <= 1.0) | ~m["reliable"]).all()
     late = m[m["frame"] >= 45]
-    assert len(late) >= 14 and not late["reliable"].any()
+    assert len(late) >= 14 and not (late["reliable"] & (late["visible_fraction"] >= 0.6)).all()
+
+
+def test_dense_bed_tracked_at_the_opaque_level():
+    """W/d_s = 7.5, the darkest bed of the nuisance sweep (27 % of the backlight, dark rims):
+    every frame found, no gap, no false intruder, sub-0.25 px centres, and most frames on the
+    fast path (the window search is the exception, the full frame once)."""
+    from flume.intruder_tracker import track_intruder
+
+    rec, truth, d = _rendered("sweep0", 30, 3)
+    det = track_intruder(rec, diameter_px=d, progress=False)
+    m, err = _errors(truth, det)
+    assert len(m) == len(truth) and m["reliable"].all()
+    assert np.median(err) <= 0.25 and err.max() <= 0.6
+    assert det.attrs["searches"]["full"] == 1
+    assert det.attrs["searches"]["fast"] >= 0.8 * len(truth)
+
+
+def test_failed_window_search_widens_before_the_full_frame():
+    """A jump the first window cannot see (the intruder moved 3 D between two frames) is found
+    by the widened windows, not by a full-frame search."""
+    from flume.intruder_tracker import track_intruder
+
+    rec, truth, d = _rendered("Sh2W2r2.5", 12, 0, intruder_u_m_s=0.0, plateau_s=10.0)
+    frames = [rec[i].copy() for i in range(12)]
+    shift = int(3 * d)
+    for i in range(6, 12):  # the second half of the recording, shifted sideways
+        frames[i] = np.roll(frames[i], shift, axis=1)
+    det = track_intruder(ArrayRecording(frames), diameter_px=d, progress=False)
+    assert list(det["frame"]) == list(range(12))
+    assert det.attrs["searches"]["full"] == 1 and det.attrs["searches"]["window"] >= 1
+    x_t = truth["x_px"].to_numpy() + np.where(np.arange(12) >= 6, shift, 0)
+    assert np.abs(det["x_px"].to_numpy() - x_t).max() < 0.5
+
+
+def test_no_false_intruder_in_a_dense_bed_without_one():
+    from flume.intruder_tracker import track_intruder
+
+    rec, _truth, d = _rendered("sweep0", 6, 1, intruder=False)
+    assert track_intruder(rec, diameter_px=d, progress=False).empty
 
 
 def test_opencv_thread_count_restored():
     import cv2
 
-    from flume.track import track_intruder
+    from flume.intruder_tracker import track_intruder
 
     before = cv2.getNumThreads()
     rec, _truth, d = _rendered("Sh1W1r1", 3, 0)

@@ -16,11 +16,12 @@ import pandas as pd
 
 from flume.calibration import Calibration
 from flume.config import Experiment
+from flume.intruder_tracker import track_intruder
 from flume.io import open_recording
 from flume.linking import link_detections, search_range_for, select_intruder
 from flume.plots.trajectory import plot_overlay, plot_trajectory
 from flume.rundir import RunDir
-from flume.track import detect_all, to_physical, track_intruder
+from flume.track import detect_all, to_physical
 
 NAME = "track"
 NEEDS: tuple[str, ...] = ("lines",)
@@ -129,7 +130,7 @@ def run(
         mm_per_px=rec_set.mm_per_px,
         every=every,
         d_s_mm=exp.grains.d_s_mm,
-        max_speed_m_s=getattr(settings, "max_speed_m_s", None),
+        max_speed_m_s=settings.max_speed_m_s,
     )
     rec = open_recording(exp)
     try:
@@ -139,13 +140,11 @@ def run(
             det = track_intruder(
                 rec,
                 diameter_px=D,
+                settings=settings,
                 every=every,
-                window_d=settings.search_window_d,
                 step_px=search_px,
-                memory=settings.memory,
+                fps=rec_set.fps,
                 max_row=rec_set.bottom_row,
-                min_visible_fraction=settings.min_visible_fraction,
-                reacquire_every=max(1, round(0.5 * rec_set.fps / every)),
                 progress=progress,
             )
         else:
