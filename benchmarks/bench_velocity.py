@@ -22,9 +22,10 @@ import numpy as np
 
 from data_synthetic import Scene, preset
 from flume.calibration import Calibration
+from flume.flowfield import accumulate_vectors, default_gaps
 from flume.io import ArrayRecording
 from flume.opticalflow import FlowParams
-from flume.profile import accumulate_vectors, default_gaps, gap_profiles, merge_gaps
+from flume.profile import fit_velocity_profile, gap_profiles, merge_gaps
 
 
 def bare_loop(frames, fp: FlowParams) -> None:
@@ -88,7 +89,6 @@ def followed_to(prof, truth, min_depth_mm: float, tol: float = 0.2):
 
 def long_run(n_frames: int, out: str, jitter_px: float = 0.0) -> None:
     from flume.plots._style import new_figure, save_figure
-    from flume.profile import fit_exponential
 
     p = preset("Sh2W2r2.5", n_frames=n_frames, seed=0, intruder=False)
     p = dataclasses.replace(p, u_b_m_s=0.02)  # slow bed: deep layers need long gaps
@@ -131,7 +131,7 @@ def long_run(n_frames: int, out: str, jitter_px: float = 0.0) -> None:
             print(f"  {name:26s}: not even at 0.5 d_s")
         else:
             print(f"  {name:26s}: to {reach[0] / p.d_s_mm:.1f} d_s, u = {reach[1]:.2e} m/s")
-    fit = fit_exponential(multi, depth_range_mm=(0.5 * p.d_s_mm, np.inf), min_vectors_row=20)
+    fit = fit_velocity_profile(multi, depth_range_mm=(0.5 * p.d_s_mm, np.inf), min_vectors_row=20)
     print(f"multi-gap lambda = {fit.lambda_mm:.3f} mm (truth {p.lambda_mm:.3f})")
     fig, ax = new_figure(figsize=(4.5, 5.0))
     d = np.linspace(-0.5 * p.d_s_mm, multi.depth_mm.max(), 300)

@@ -52,7 +52,7 @@ class FlowParams:
     """Resolved optical-flow parameters of one run, all in pixels.
 
     Built from :class:`flume.config.VelocitySettings` and the experiment by
-    :func:`flume.profile.flow_params`; defaults are those of the thesis (16 px windows, 3 levels).
+    :func:`flume.flowfield.flow_params`; defaults are those of the thesis (16 px windows, 3 levels).
 
     Parameters
     ----------

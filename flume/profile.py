@@ -1,27 +1,29 @@
-"""The granular velocity profile u^s(z) of the bed and what follows from it (the ``velocity`` stage).
+"""The granular velocity profile u^s(z) of the bed and what follows from it.
 
 Method (thesis IV.5 and appendix B), each step a function:
 
-1. :func:`flume.opticalflow.track_pair`: Shi–Tomasi features on the first frame of a pair, pyramidal
-   Lucas–Kanade, forward–backward check, physical displacement limit, outlier filters;
-2. :func:`accumulate_vectors`: the vectors of the whole recording (the flow is stationary) streamed
-   into per-gap grid sums, each frame read once;
-3. :func:`gap_profiles`: Gaussian-kernel interpolation (:mod:`flume.interpolate`) and row means, one
+1. :func:`flume.flowfield.accumulate_vectors`: the optical-flow vectors of the whole recording (the
+   flow is stationary) streamed into per-gap grid sums, each frame read once (:mod:`flume.flowfield`,
+   the pairs and gaps; :mod:`flume.opticalflow`, the vectors of one pair);
+2. :func:`gap_profiles`: Gaussian-kernel interpolation (:mod:`flume.interpolate`) and row means, one
    profile per frame gap;
-4. :func:`merge_gaps` / :func:`velocity_profile`: for each depth the smallest gap whose mean
+3. :func:`merge_gaps` / :func:`velocity_profile`: for each depth the smallest gap whose mean
    displacement is trackable (deep grains move a fraction of a pixel per frame, so the thesis' single
    gap lost them below ~1e-5 m/s);
-5. :func:`fit_exponential`: ``u = u_b exp(-(h_b - z) / lambda)`` near the bed surface;
-6. :func:`derived_profiles`: shear rate, granular pressure, inertial numbers, mu(I), viscosity;
+4. :func:`fit_velocity_profile`: the exponential ``u = u_b exp(-(h_b - z) / lambda)`` fitted to the
+   profile near the bed surface (:class:`ExponentialFit`);
+5. :func:`derived_profiles`: shear rate, granular pressure, inertial numbers, mu(I), viscosity;
    :func:`inertial_band`: the depths where I_s = 0.01 and 0.001.
+
+:func:`measure_profile` chains 1-4 on an open recording, as the ``velocity`` stage does.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass, field
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import pandas as pd
@@ -29,33 +31,21 @@ import pandas as pd
 from flume import rheology
 from flume.calibration import Calibration
 from flume.config import Experiment, VelocitySettings
-from flume.interpolate import GridBinner, RowHistogram
-from flume.opticalflow import (
-    FlowParams,
-    detect_features,
-    filter_array,
-    lk_vectors,
-    to_grey_u8,
-    vector_positions,
-)
+from flume.flowfield import FlowAccumulation, accumulate_vectors, default_gaps, flow_params
 
 __all__ = [
+    "BAND_LEVELS",
     "PROFILE_COLUMNS",
     "ExponentialFit",
-    "FlowAccumulation",
     "ProfileMeasurement",
-    "accumulate_vectors",
     "default_fit_range",
-    "default_gaps",
     "derived_profiles",
-    "fit_exponential",
-    "flow_params",
+    "fit_velocity_profile",
     "gap_profiles",
     "inertial_band",
     "kernel_sigma_px",
     "measure_profile",
     "merge_gaps",
-    "plan_pairs",
     "velocity_profile",
 ]
 
@@ -88,350 +78,12 @@ BAND_LEVELS = (0.01, 0.001)
 # --------------------------------------------------------------------------------------------------
 
 
-def flow_params(exp: Experiment, settings: VelocitySettings | None = None) -> FlowParams:
-    """Optical-flow parameters in pixels from the experiment and its velocity settings.
-
-    Defaults derived from the experiment: the isolated-feature radius is one bed-grain diameter,
-    the physical displacement limit is ``max_velocity_m_s`` or one bed-grain diameter per frame
-    (the thesis' acquisition criterion, IV.5).
-    """
-    s = settings or exp.processing.velocity
-    d_s_px = exp.d_s_px
-    if s.max_velocity_m_s is not None:
-        vmax_px = s.max_velocity_m_s * 1e3 / exp.recording.mm_per_px / exp.recording.fps
-    else:
-        vmax_px = d_s_px
-    return FlowParams(
-        max_corners=s.max_corners,
-        quality_level=s.quality_level,
-        min_distance_px=s.min_distance_px,
-        win_size_px=s.win_size_px,
-        pyramid_levels=s.pyramid_levels,
-        fb_max_px=s.fb_max_px,
-        max_displacement_px=vmax_px,
-        isolated_radius_px=s.isolated_radius_px or d_s_px,
-        isolated_min_neighbours=s.isolated_min_neighbours,
-        deviation_tolerance=s.deviation_tolerance,
-        vector_position=s.vector_position,
-    )
-
-
 def kernel_sigma_px(exp: Experiment, settings: VelocitySettings | None = None) -> float:
     """Gaussian kernel width [px]: the setting, or d_s / 8 (but at least half a grid step)."""
     s = settings or exp.processing.velocity
     if s.kernel_sigma_px is not None:
         return float(s.kernel_sigma_px)
     return max(exp.d_s_px / 8.0, 0.5 * s.grid_step_px)
-
-
-def default_gaps(n_frames: int, max_gap: int | None = None, min_pairs: int = 4) -> list[int]:
-    """Gaps 1, 2, 4, ... up to ``max_gap`` and so that even the largest gap has ``min_pairs``
-    independent pairs (:func:`plan_pairs`; pass the merge's ``min_pairs``, or the largest gaps are
-    computed for nothing).
-
-    Raises
-    ------
-    ValueError
-        If the recording has fewer than 2 frames.
-    """
-    if n_frames < 2:
-        raise ValueError(f"recording has {n_frames} frame(s); the optical flow needs at least 2")
-    top = n_frames - 1 if max_gap is None else min(int(max_gap), n_frames - 1)
-    gaps = [1]
-    # gap g has (n - 1) // g non-overlapping pairs (0, g), (g, 2g), ...
-    while gaps[-1] * 2 <= top and (n_frames - 1) // (2 * gaps[-1]) >= min_pairs:
-        gaps.append(gaps[-1] * 2)
-    return gaps
-
-
-def plan_pairs(
-    n_frames: int, gaps: Sequence[int], pairs: int | None = None
-) -> list[tuple[int, int]]:
-    """The frame pairs (i0, i1) to process, sorted by their second frame.
-
-    Gap g uses the non-overlapping pairs (0, g), (g, 2g), ...: every frame is used and the cost of
-    all gaps together is below twice that of gap 1 alone. With ``pairs = N`` (> 0), a gap with more
-    than N such pairs uses N start frames spread evenly over the recording instead: the cost is
-    then bounded by N pairs per gap whatever the duration (an hour at 260 frames/s holds 940,000
-    frames), while short recordings keep every frame. ``pairs`` None or 0: every frame.
-
-    Raises
-    ------
-    ValueError
-        If a gap is not in 1 .. n_frames - 1, or ``pairs`` < 0.
-    """
-    gaps = sorted({int(g) for g in gaps})
-    if not gaps or gaps[0] < 1 or gaps[-1] > n_frames - 1:
-        raise ValueError(
-            f"gaps = {gaps}; expected frame gaps in 1 .. {n_frames - 1} for a recording of "
-            f"{n_frames} frames"
-        )
-    if pairs is not None and pairs < 0:
-        raise ValueError(f"pairs = {pairs}; expected at least 1 frame pair per gap, or 0 for all")
-    plan = []
-    for g in gaps:
-        starts = range(0, n_frames - g, g)
-        if pairs and len(starts) > pairs:
-            starts = np.unique(np.linspace(0, n_frames - 1 - g, int(pairs)).astype(int))
-        plan += [(int(a), int(a) + g) for a in starts]
-    return sorted(set(plan), key=lambda p: (p[1], p[0]))
-
-
-# --------------------------------------------------------------------------------------------------
-# Accumulation over the recording
-# --------------------------------------------------------------------------------------------------
-
-
-@dataclass
-class FlowAccumulation:
-    """Vectors of a recording, summed on a grid per frame gap (the state of a streaming pass).
-
-    Attributes
-    ----------
-    binners : dict of int to GridBinner
-        Per gap: sums of (dx, dy) *per frame* [px/frame] on the grid (full-frame coordinates).
-    n_pairs : dict of int to int
-        Frame pairs processed per gap.
-    fb_median_px : dict of int to float
-        Median forward–backward error of the accepted vectors per gap [px].
-    n_features_mean : float
-        Mean number of features detected per first frame.
-    frame_shape : (rows, cols)
-        Shape of the (cropped) frames.
-    roi_offset : (x0, y0)
-        Offset of the cropped frames in the full frame [px].
-    mean_image : ndarray or None
-        Mean of the frames read (cropped), for the figures.
-    row_hists : dict of int to RowHistogram
-        Per gap: histograms of the streamwise displacement *over the gap* [px] per grid row, for
-        the robust row medians.
-    vectors : DataFrame or None
-        Every accepted vector (``frame, gap_frames, x_px, y_px, dx_px, dy_px, fb_error_px``; full
-        frame, displacement over the gap) when asked for with ``keep_vectors``.
-    """
-
-    binners: dict[int, GridBinner]
-    n_pairs: dict[int, int]
-    fb_median_px: dict[int, float]
-    n_features_mean: float
-    frame_shape: tuple[int, int]
-    roi_offset: tuple[int, int]
-    mean_image: np.ndarray | None = None
-    vectors: pd.DataFrame | None = None
-    skipped_pairs: list[tuple[int, int]] = field(default_factory=list)
-    row_hists: dict[int, RowHistogram] = field(default_factory=dict)
-
-    @property
-    def gaps(self) -> list[int]:
-        return sorted(self.binners)
-
-
-def accumulate_vectors(
-    recording,
-    params: FlowParams | None = None,
-    *,
-    gaps: Sequence[int] = (1,),
-    pairs: int | None = None,
-    step_px: float = 2.0,
-    mask: np.ndarray | None = None,
-    keep_vectors: bool = False,
-    mean_image: bool = True,
-    progress: bool = False,
-) -> FlowAccumulation:
-    """Stream a recording once and sum its optical-flow vectors on a grid, one sum per frame gap.
-
-    Each needed frame is read once (grey); features are detected on the first frame of each pair
-    and kept, with the frame, only until the frame's last pair is done.
-
-    Parameters
-    ----------
-    recording : Recording or sequence of 2-D arrays
-        ``len(recording)`` frames, ``recording[i]`` a grey frame; ``roi_offset`` (x0, y0) is added
-        to the positions if present.
-    params : FlowParams, optional
-        Optical-flow parameters (:func:`flow_params`).
-    gaps : sequence of int
-        Frame gaps (1: consecutive frames).
-    pairs : int, optional
-        At most this many pairs per gap, spread over the recording (:func:`plan_pairs`; None or
-        0: every frame).
-    step_px : float
-        Grid step [px].
-    mask : (H, W) ndarray, optional
-        Where features may be detected (cropped-frame coordinates).
-    keep_vectors : bool
-        Also return every vector as a DataFrame (memory grows with the recording; for tests).
-    mean_image : bool
-        Also average the frames read (for the figure).
-    progress : bool
-        Show a tqdm progress bar.
-
-    Returns
-    -------
-    FlowAccumulation
-
-    Raises
-    ------
-    ValueError
-        If the recording is too short, the frames have too few features, or no vector survives.
-    """
-    params = params or FlowParams()
-    n = len(recording)
-    plan = plan_pairs(n, gaps, pairs)
-    gaps = sorted({g for _, g in ((a, b - a) for a, b in plan)})
-    first = to_grey_u8(recording[0], name="frame 0")
-    h, w = first.shape
-    x0, y0 = getattr(recording, "roi_offset", (0, 0))
-    extent = (x0, y0, x0 + w - 1, y0 + h - 1)
-    binners = {g: GridBinner(extent, step_px, n_values=2) for g in gaps}
-    # the largest displacement a vector may have over gap g bounds the histogram
-    vlim = params.max_displacement_px or float(max(h, w))
-    row_hists = {g: RowHistogram(binners[g].grid_y, limit_px=vlim * g) for g in gaps}
-    n_pairs = dict.fromkeys(gaps, 0)
-    fb_hist = {g: np.zeros(200) for g in gaps}
-    fb_edges = np.linspace(0.0, params.fb_max_px, 201)
-
-    by_second: dict[int, list[int]] = {}
-    last_use: dict[int, int] = {}
-    starts = set()
-    for a, b in plan:
-        by_second.setdefault(b, []).append(a)
-        last_use[a] = max(last_use.get(a, -1), b)
-        last_use[b] = max(last_use.get(b, -1), b)
-        starts.add(a)
-    needed = sorted(last_use)
-
-    cache: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}
-    kept: list[pd.DataFrame] = []
-    skipped: list[tuple[int, int]] = []
-    n_feat: list[int] = []
-    acc_img = np.zeros((h, w), np.float64) if mean_image else None
-    n_img = 0
-
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=len(plan), desc="velocity", unit="pair")
-    try:
-        for i, frame in _read_frames(recording, needed):
-            img = first if i == 0 else to_grey_u8(frame, name=f"frame {i}")
-            if img.shape != (h, w):
-                raise ValueError(f"frame {i} has shape {img.shape}; expected {(h, w)} like frame 0")
-            if acc_img is not None:
-                acc_img += img
-                n_img += 1
-            pts = at = None
-            if i in starts:
-                pts = detect_features(
-                    img,
-                    max_corners=params.max_corners,
-                    quality_level=params.quality_level,
-                    min_distance_px=params.min_distance_px,
-                    block_size_px=params.block_size_px,
-                    mask=mask,
-                )
-                n_feat.append(len(pts))
-                at = vector_positions(img, pts, params)
-            cache[i] = (img, pts, at)
-            for a in by_second.get(i, ()):
-                g = i - a
-                img0, pts0, at0 = cache[a]
-                if pts0 is None or len(pts0) < 3:
-                    skipped.append((a, i))
-                    log.warning(
-                        "frames %d-%d skipped: %d features on frame %d (expected at least 3)",
-                        a,
-                        i,
-                        0 if pts0 is None else len(pts0),
-                        a,
-                    )
-                    continue
-                vmax = (
-                    None if params.max_displacement_px is None else params.max_displacement_px * g
-                )
-                arr = lk_vectors(
-                    img0,
-                    img,
-                    pts0,
-                    win_size_px=params.win_size_px,
-                    pyramid_levels=params.pyramid_levels,
-                    fb_max_px=params.fb_max_px,
-                    max_displacement_px=vmax,
-                    report_xy=at0,
-                )
-                arr = filter_array(arr, params)
-                n_pairs[g] += 1
-                if bar is not None:
-                    bar.update(1)
-                if len(arr) == 0:
-                    continue
-                arr[:, 0] += x0
-                arr[:, 1] += y0
-                binners[g].add(arr[:, 0], arr[:, 1], arr[:, 2:4] / g)
-                row_hists[g].add(arr[:, 1], arr[:, 2])
-                # uniform bins by index (np.histogram searches the edges: 10x the cost)
-                k = np.minimum((arr[:, 4] * (200 / params.fb_max_px)).astype(np.intp), 199)
-                fb_hist[g] += np.bincount(k, minlength=200)
-                if keep_vectors:
-                    kept.append(np.column_stack([np.full(len(arr), a), np.full(len(arr), g), arr]))
-            for j in [j for j in cache if last_use[j] <= i]:
-                del cache[j]
-    finally:
-        if bar is not None:
-            bar.close()
-
-    total = sum(b.n_added for b in binners.values())
-    if skipped and len(skipped) == len(plan):
-        raise ValueError(
-            f"{_name(recording)}: every frame pair had fewer than 3 good features to track "
-            f"(quality_level={params.quality_level}); is the recording blank or the ROI wrong?"
-        )
-    if total == 0:
-        raise ValueError(
-            f"{_name(recording)}: no optical-flow vector passed the checks over {len(plan)} frame "
-            f"pairs (fb_max_px={params.fb_max_px}, max displacement {params.max_displacement_px} "
-            "px/frame); the frames may be unrelated or the texture too poor"
-        )
-    vectors = None
-    if keep_vectors:
-        cols = ["frame", "gap_frames", "x_px", "y_px", "dx_px", "dy_px", "fb_error_px"]
-        vectors = pd.DataFrame(np.concatenate(kept) if kept else np.empty((0, 7)), columns=cols)
-        vectors[["frame", "gap_frames"]] = vectors[["frame", "gap_frames"]].astype(np.int64)
-    return FlowAccumulation(
-        binners=binners,
-        n_pairs=n_pairs,
-        fb_median_px={g: _hist_median(fb_hist[g], fb_edges) for g in gaps},
-        n_features_mean=float(np.mean(n_feat)) if n_feat else 0.0,
-        frame_shape=(h, w),
-        roi_offset=(int(x0), int(y0)),
-        mean_image=None if acc_img is None else (acc_img / max(n_img, 1)).astype(np.float32),
-        vectors=vectors,
-        skipped_pairs=skipped,
-        row_hists=row_hists,
-    )
-
-
-def _name(recording) -> str:
-    return str(getattr(recording, "source", "recording"))
-
-
-def _read_frames(recording, needed: list[int]) -> Iterable[tuple[int, np.ndarray]]:
-    """Yield (index, frame) for the sorted ``needed`` indices, each read once."""
-    contiguous = needed == list(range(needed[0], needed[-1] + 1))
-    if contiguous and hasattr(recording, "iter_frames"):
-        yield from recording.iter_frames(needed[0], needed[-1] + 1)
-    else:
-        for i in needed:
-            yield i, recording[i]
-
-
-def _hist_median(hist: np.ndarray, edges: np.ndarray) -> float:
-    c = np.cumsum(hist)
-    if c[-1] == 0:
-        return float("nan")
-    k = int(np.searchsorted(c, 0.5 * c[-1]))
-    return float(0.5 * (edges[k] + edges[k + 1]))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -750,7 +402,7 @@ class ExponentialFit:
         return d
 
 
-def fit_exponential(
+def fit_velocity_profile(
     profile: pd.DataFrame,
     *,
     depth_range_mm: tuple[float, float] | None = None,
@@ -790,13 +442,13 @@ def fit_exponential(
     use &= (d >= lo) & (d <= hi)
     if use.sum() < 3:
         raise ValueError(
-            f"fit_exponential: {int(use.sum())} usable profile row(s) with depth in "
+            f"fit_velocity_profile: {int(use.sum())} usable profile row(s) with depth in "
             f"[{lo:g}, {hi:g}] mm (finite u > 0, >= {min_vectors_row} vectors); expected at least 3"
         )
     slope, intercept = np.polyfit(d[use], np.log(u[use]), 1)
     if slope >= 0:
         raise ValueError(
-            f"fit_exponential: ln u grows with depth (slope {slope:.3g} 1/mm over "
+            f"fit_velocity_profile: ln u grows with depth (slope {slope:.3g} 1/mm over "
             f"{int(use.sum())} rows); expected a profile decreasing into the bed"
         )
     resid = np.log(u[use]) - (intercept + slope * d[use])
@@ -908,12 +560,8 @@ def inertial_band(derived: pd.DataFrame, levels: Sequence[float] = BAND_LEVELS) 
 
 
 # --------------------------------------------------------------------------------------------------
-# The stage
+# The measurement of a recording
 # --------------------------------------------------------------------------------------------------
-
-
-#: fewest tracks in tracks.csv for the PTV check of the profile (the intruder alone is not a profile)
-MIN_PTV_TRACKS = 10
 
 
 @dataclass(frozen=True)
@@ -976,5 +624,5 @@ def measure_profile(
         smooth_rows=round(exp.d_s_px / s.grid_step_px) | 1,
     )
     fit_range = default_fit_range(prof, exp.grains.d_s_mm, s.fit_min_depth_ds)
-    fit = fit_exponential(prof, depth_range_mm=fit_range, min_vectors_row=s.min_vectors_row)
+    fit = fit_velocity_profile(prof, depth_range_mm=fit_range, min_vectors_row=s.min_vectors_row)
     return ProfileMeasurement(acc, cal, prof, fit)

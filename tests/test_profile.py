@@ -11,17 +11,15 @@ import pytest
 from flume import rheology
 from flume.calibration import Calibration
 from flume.config import experiment_from_dict
+from flume.flowfield import accumulate_vectors, default_gaps, plan_pairs, schedule_frames
 from flume.opticalflow import FlowParams
 from flume.profile import (
     PROFILE_COLUMNS,
-    accumulate_vectors,
     default_fit_range,
-    default_gaps,
     derived_profiles,
-    fit_exponential,
+    fit_velocity_profile,
     inertial_band,
     merge_gaps,
-    plan_pairs,
     velocity_profile,
 )
 
@@ -49,6 +47,17 @@ def test_default_gaps_and_plan():
         plan_pairs(5, [8])
     with pytest.raises(ValueError, match="at least 2"):
         default_gaps(1)
+
+
+def test_schedule_frames_releases_each_frame_after_its_last_pair():
+    plan = plan_pairs(9, [1, 4])
+    schedule = schedule_frames(plan)
+    assert schedule.needed == list(range(9))
+    assert schedule.pairs_ending[4] == [0, 3]  # (0, 4) and (3, 4), first frames ascending
+    assert schedule.last_use[0] == 4 and schedule.last_use[4] == 8 and schedule.last_use[8] == 8
+    assert 8 not in schedule.starts and {0, 4, 7} <= schedule.starts
+    sparse = schedule_frames(plan_pairs(100, [32]))
+    assert sparse.needed == [0, 32, 64, 96]  # read only the frames of a pair
 
 
 def _per_gap_truth(gaps, u_pf, y, shear_bias=True):
@@ -105,17 +114,17 @@ def test_merge_gaps_chooses_trackable_unsheared_gap():
     assert np.all(np.abs(g1[deep] / truth[deep] - 1) > 0.2)
 
 
-def test_fit_exponential_exact_and_errors():
+def test_fit_velocity_profile_exact_and_errors():
     d = np.linspace(-1, 10, 60)
     prof = pd.DataFrame({"depth_mm": d, "u_m_s": 0.08 * np.exp(-d / 1.4), "n_vectors": 100})
-    fit = fit_exponential(prof)
+    fit = fit_velocity_profile(prof)
     assert fit.lambda_mm == pytest.approx(1.4, rel=1e-9)
     assert fit.u_b_m_s == pytest.approx(0.08, rel=1e-9)
     assert fit.depth_range_mm[0] >= 0 and fit.r2 == pytest.approx(1.0)
     with pytest.raises(ValueError, match="at least 3"):
-        fit_exponential(prof.assign(u_m_s=np.nan))
+        fit_velocity_profile(prof.assign(u_m_s=np.nan))
     with pytest.raises(ValueError, match="decreasing"):
-        fit_exponential(prof.assign(u_m_s=0.01 * np.exp(d)))
+        fit_velocity_profile(prof.assign(u_m_s=0.01 * np.exp(d)))
 
 
 def test_derived_profiles_analytic():
@@ -213,7 +222,7 @@ def test_synthetic_profile_and_lambda(synthetic):
     # the default fit range: from fit_min_depth_ds (0.5 d_s) to the deepest reliable row
     lo, hi = default_fit_range(prof, ds, 0.5)
     assert lo == pytest.approx(0.5 * ds) and hi > 3 * ds
-    fit = fit_exponential(prof, depth_range_mm=(lo, hi), min_vectors_row=20)
+    fit = fit_velocity_profile(prof, depth_range_mm=(lo, hi), min_vectors_row=20)
     assert fit.lambda_mm == pytest.approx(p.lambda_mm, rel=0.05)
     # the surface rows (< 0.5 d_s) see the rims of deeper grains: reported as measured, slower
     top = prof[(prof.depth_mm >= 0) & (prof.depth_mm < 0.25 * ds)]
@@ -297,6 +306,7 @@ d_l_mm = 6.0
 """
 
 
+@pytest.mark.slow
 def test_real_frames_stage_end_to_end(tmp_path, real_frame_glob):
     """The velocity command on the 20 real frames: files, columns, a profile decreasing into the
     bed, the merge keys in summary.json, and --force protection."""

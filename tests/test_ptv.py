@@ -86,6 +86,7 @@ max_speed_m_s = 0.83
 """
 
 
+@pytest.mark.slow
 def test_real_frames_flow_profile_agrees_with_bead_tracking(tmp_path, real_frame_glob):
     """On the 20 real frames, the optical-flow profile of the bed and the PTV profile of the ~300
     tracked black beads are two independent measurements: they agree within a factor 2 in every

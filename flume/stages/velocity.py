@@ -18,13 +18,13 @@ import pandas as pd
 
 from flume.calibration import Calibration
 from flume.config import Experiment
+from flume.flowfield import flow_params
 from flume.io import open_recording
+from flume.lines import LINES_FILE
 from flume.plots.profile import plot_profile, plot_roi_profile
 from flume.profile import (
-    MIN_PTV_TRACKS,
     PROFILE_COLUMNS,
     derived_profiles,
-    flow_params,
     inertial_band,
     kernel_sigma_px,
     measure_profile,
@@ -52,6 +52,9 @@ DESCRIPTION = (
 
 log = logging.getLogger(__name__)
 
+#: fewest tracks in tracks.csv for the PTV check of the profile (the intruder alone is not a profile)
+MIN_PTV_TRACKS = 10
+
 
 def _parse_gaps(text: str) -> list[int]:
     try:
@@ -65,17 +68,15 @@ def _parse_gaps(text: str) -> list[int]:
     return gaps
 
 
-def _bed_and_water_rows(
-    exp: Experiment, run_dir, progress: bool = True
-) -> tuple[float, float | None]:
+def _bed_and_water_rows(run_dir: RunDir) -> tuple[float, float | None]:
     """Mean bed-line and water-line rows (full frame) from lines.json (the ``lines`` stage)."""
-    run_dir.require("lines.json", "lines")
-    data = run_dir.read_json("lines.json")
+    run_dir.require(LINES_FILE, "lines")
+    data = run_dir.read_json(LINES_FILE)
     try:
         bed = float(data["bed_line"]["row_mean"])
     except (KeyError, TypeError) as exc:
         raise ValueError(
-            f"{run_dir / 'lines.json'}: no bed_line.row_mean; expected the output of the lines stage"
+            f"{run_dir / LINES_FILE}: no bed_line.row_mean; expected the output of the lines stage"
         ) from exc
     water = data.get("water_line") or {}
     w = water.get("row_mean")
@@ -123,7 +124,7 @@ def run(
         s = replace(s, gaps=[int(g) for g in gaps])
     water_row = None
     if bed_row_px is None:
-        bed_row_px, water_row = _bed_and_water_rows(exp, run_dir, progress)
+        bed_row_px, water_row = _bed_and_water_rows(run_dir)
     with open_recording(exp) as rec:
         m = measure_profile(exp, rec, bed_row_px=bed_row_px, settings=s, progress=progress)
     acc, cal, prof, fit = m.accumulation, m.calibration, m.profile, m.fit
