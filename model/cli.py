@@ -17,7 +17,8 @@ from flume.rundir import read_json
 from model.closures import CLOSURES, ModelParameters
 from model.continuum.cli import add_cli as add_continuum_cli
 from model.intruder.equations import METHODS, SOLVERS, SolverOptions
-from model.intruder.run import PROFILES, fit_runs, predict_run
+from model.intruder.inputs import PROFILES
+from model.intruder.run import fit_runs, predict_run
 
 __all__ = ["build_parser", "main"]
 

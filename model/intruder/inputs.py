@@ -5,7 +5,7 @@ gdot = du_s/dz [1/s] and their logarithmic depth derivatives (for the analytic J
 
 - :class:`ExponentialProfile`: u_s = u_b exp(-depth / lambda), gdot = u_s / lambda
   (:meth:`ExponentialProfile.from_arrays` fits one through points; the fit of a measured profile
-  table with its quality is :func:`flume.profile.fit_exponential`).
+  table with its quality is :func:`flume.profile.fit_velocity_profile`).
 - :class:`MeasuredProfile`: the measured u_s(z), interpolated log-linearly (ln u piecewise linear in
   depth, as the profile is exponential at first order). The shear rate at the nodes is
   u d(ln u)/dz by central differences (exact on an exponential profile) and is interpolated
@@ -33,6 +33,7 @@ from flume.material import Material
 from flume.rundir import read_json
 
 __all__ = [
+    "PROFILES",
     "ExponentialProfile",
     "MeasuredProfile",
     "ProfileSample",
@@ -44,6 +45,9 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+#: bed profiles :func:`load_run` can hand to the model: the measured one or its exponential fit
+PROFILES = ("measured", "fit")
 
 
 class ProfileSample(NamedTuple):
@@ -434,6 +438,7 @@ def load_run(
     *,
     config: str | Path | None = None,
     need_intruder: bool = True,
+    profile: str = "measured",
     max_extrapolation_lambdas: float = 5.0,
 ) -> RunInputs:
     """Read a run directory: profile, bed line, intruder trajectory and experiment settings.
@@ -447,7 +452,14 @@ def load_run(
         Experiment TOML to use instead of the one recorded in ``settings.json``.
     need_intruder : bool
         Whether ``intruder.csv`` must exist (not needed with an explicit start depth).
+    profile : {"measured", "fit"}
+        The bed profile handed to the model: the measured one (:class:`MeasuredProfile`, log-linear
+        interpolation) or its fitted exponential (:class:`ExponentialProfile`).
+    max_extrapolation_lambdas : float
+        Extrapolation allowed below the deepest measured row, in fitted e-folding lengths.
     """
+    if profile not in PROFILES:
+        raise ValueError(f"profile = {profile!r}; expected one of {', '.join(PROFILES)}")
     run = Path(run_dir)
     if not run.is_dir():
         raise FileNotFoundError(f"{run}: run directory not found")
@@ -460,7 +472,7 @@ def load_run(
     z_bed = z_bed[np.isfinite(z_bed)]
     if z_bed.size == 0 or np.ptp(z_bed) > 1e-6 * max(1.0, float(np.abs(z_bed).max())):
         raise ValueError(f"{csv}: z_mm + depth_mm is not one constant bed-line elevation")
-    profile = MeasuredProfile.from_dataframe(
+    measured = MeasuredProfile.from_dataframe(
         df, fit=fit, max_extrapolation_lambdas=max_extrapolation_lambdas, source=str(csv)
     )
     intruder = None
@@ -468,7 +480,8 @@ def load_run(
         intruder = read_intruder(run)
     exp_file = _experiment_file(run, config)
     exp = load_experiment(exp_file)
-    return RunInputs(run, profile, float(z_bed[0]), intruder, exp, exp_file)
+    bed = measured if profile == "measured" else measured.fit
+    return RunInputs(run, bed, float(z_bed[0]), intruder, exp, exp_file)
 
 
 def _monotone_decreasing(

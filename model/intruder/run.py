@@ -11,7 +11,6 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Sequence
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -26,10 +25,10 @@ from model.intruder.fit import (
     predict_for,
     trajectory_data_from_run,
 )
-from model.intruder.inputs import RunInputs, initial_position, load_run
+from model.intruder.inputs import initial_position, load_run
 from model.intruder.plots import plot_trajectory_zt, plot_trajectory_zx
 
-__all__ = ["FIT_OUTPUTS", "PREDICTION_OUTPUTS", "fit_runs", "load_run_inputs", "predict_run"]
+__all__ = ["FIT_OUTPUTS", "PREDICTION_OUTPUTS", "fit_runs", "predict_run"]
 
 log = logging.getLogger(__name__)
 
@@ -42,24 +41,6 @@ PREDICTION_OUTPUTS = (
 )
 #: files :func:`fit_runs` writes into its output folder
 FIT_OUTPUTS = ("fit.json", "figures/fit_z_x.png", "figures/fit_z_t.png")
-PROFILES = ("measured", "fit")
-
-
-def load_run_inputs(
-    run_dir: str | Path,
-    *,
-    profile: str = "measured",
-    config: str | Path | None = None,
-    need_intruder: bool = True,
-) -> RunInputs:
-    """:func:`load_run`, with the bed profile chosen: ``measured`` (log-linear interpolation of
-    ``velocity_profile.csv``) or ``fit`` (its fitted exponential)."""
-    if profile not in PROFILES:
-        raise ValueError(f"profile = {profile!r}; expected one of {', '.join(PROFILES)}")
-    inputs = load_run(run_dir, config=config, need_intruder=need_intruder)
-    if profile == "fit":
-        inputs = replace(inputs, profile=inputs.profile.fit)
-    return inputs
 
 
 def _measured_slope(run_dir: Path, track: pd.DataFrame | None) -> float | None:
@@ -149,9 +130,7 @@ def predict_run(
     params = params or ModelParameters()
     out = _default_out(out_dir, run_dir)
     out.check_writable(PREDICTION_OUTPUTS, force=force)
-    inputs = load_run_inputs(
-        run_dir, profile=profile, config=config, need_intruder=depth0_mm is None
-    )
+    inputs = load_run(run_dir, config=config, need_intruder=depth0_mm is None, profile=profile)
     tic = time.perf_counter()
     if depth0_mm is None:
         data = trajectory_data_from_run(inputs, n_start=n_start)
@@ -246,9 +225,7 @@ def fit_runs(
     out = _default_out(out_dir, run_dirs[0])
     out.check_writable(FIT_OUTPUTS, force=force)
     data = [
-        trajectory_data_from_run(
-            load_run_inputs(r, profile=profile, config=config), n_start=n_start
-        )
+        trajectory_data_from_run(load_run(r, config=config, profile=profile), n_start=n_start)
         for r in run_dirs
     ]
     res = fit_trajectories(
