@@ -251,3 +251,14 @@ def test_predict_run_is_the_cli_without_argv(tmp_path, exp_path):
         predict_run(run, beta=0.9)
     with pytest.raises(ValueError, match="profile"):
         predict_run(run, profile="smoothed", force=True)
+
+
+def test_load_run_profile_choice(tmp_path, exp_path):
+    run = _write_run(tmp_path / "run", exp_path)
+    measured = load_run(run)
+    fit = load_run(run, profile="fit")
+    assert isinstance(measured.profile, MeasuredProfile)
+    assert fit.profile == measured.profile.fit and isinstance(fit.profile, ExponentialProfile)
+    assert fit.material == measured.material == MATERIAL
+    with pytest.raises(ValueError, match="profile = 'smoothed'"):
+        load_run(run, profile="smoothed")
