@@ -1,10 +1,14 @@
 """flume: image analysis of backlit flume recordings of a large intruder segregating in bedload.
 
-Stages (one module each, plain functions over arrays and DataFrames): :mod:`flume.io` (reading),
-:mod:`flume.detection` and :mod:`flume.linking` (opaque beads, trajectories), :mod:`flume.lines`
-(water and bed lines), :mod:`flume.profile` (granular velocity profile by optical flow),
-:mod:`flume.hydraulics` (flow numbers), :mod:`flume.stats` and :mod:`flume.campaign` (segregation
-statistics). Configuration: :func:`flume.config.load_experiment`.
+Three layers (``docs/architecture.md``):
+
+- algorithm modules, plain functions over arrays, DataFrames and settings: :mod:`flume.io`
+  (reading), :mod:`flume.detection`, :mod:`flume.linking`, :mod:`flume.track` (opaque beads,
+  trajectories), water and bed lines, the granular velocity profile (:mod:`flume.profile`),
+  :mod:`flume.hydraulics` (flow numbers), :mod:`flume.stats` (segregation statistics);
+  configuration: :func:`flume.config.load_experiment`;
+- the stages, :mod:`flume.stages` (one module per stage: run directory, sub-command, figures);
+- the interfaces: :mod:`flume.cli`, :mod:`flume.pipeline`, :mod:`flume.campaign`, :mod:`flume.report`.
 """
 
 from importlib import metadata as _metadata

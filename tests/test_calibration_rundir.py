@@ -66,3 +66,43 @@ def test_summary_merge_and_settings(tmp_path, write_experiment):
     assert run.read_csv("t.csv")["a_mm"].iloc[0] == 1.5
     with pytest.raises(FileNotFoundError, match="run the stage"):
         run.read_csv("missing.csv")
+
+
+def test_read_json_default_require_and_the_one_sanitiser(tmp_path):
+    from dataclasses import dataclass
+    from pathlib import Path
+
+    from flume.rundir import read_json, sanitize_json
+
+    run = RunDir(tmp_path / "run")
+    assert run.read_json("numbers.json", default={}) == {}
+    assert read_json(run / "numbers.json", default=None) is None
+    with pytest.raises(FileNotFoundError):
+        run.read_json("numbers.json")
+    (run / "bad.json").write_text("{not json")
+    with pytest.raises(ValueError, match=r"bad\.json: not valid JSON"):
+        run.read_json("bad.json", default={})  # a broken file is an error, not the default
+    with pytest.raises(FileNotFoundError, match=r"intruder\.csv not found.*track stage"):
+        run.require("intruder.csv", "track")
+    run.write_csv("intruder.csv", pd.DataFrame({"frame": [0]}))
+    assert run.require("intruder.csv", "track") == run.path / "intruder.csv"
+
+    @dataclass
+    class Point:
+        x_mm: float
+
+    value = {
+        "a": (np.int64(2), np.float32(0.5), np.bool_(True)),
+        "b": np.array([1.0, np.nan, np.inf]),
+        "c": Point(float("-inf")),
+        "d": Path("/x/y"),
+        np.int64(4): "key",
+    }
+    clean = sanitize_json(value)
+    assert clean == {"a": [2, 0.5, True], "b": [1.0, None, None], "c": {"x_mm": None},
+                     "d": "/x/y", 4: "key"}  # fmt: skip
+    assert type(clean["a"][0]) is int and type(clean["a"][2]) is bool
+    run.write_json("v.json", value)
+    assert run.read_json("v.json") == {**{k: v for k, v in clean.items() if k != 4}, "4": "key"}
+    with pytest.raises(TypeError, match="object"):
+        sanitize_json({"x": object()})
