@@ -73,7 +73,8 @@ plateau
     found by a continuous two-segment ("hinge") least-squares fit of the display-step positions
     up to t_end, ``z = z_p + tan_alpha * max(0, x - x_b)``, the break ``x_b`` chosen to minimise
     the residual sum of squares. The plateau ends at the time the intruder last crosses ``x_b``
-    moving downstream (linear interpolation between display steps). A flat part of z(t) with no
+    moving downstream, read on a straight line x(t) fitted to the last ``4 * fit_min_points``
+    plateau positions (on a slow plateau x advances less than the tracking noise per step). A flat part of z(t) with no
     streamwise motion ends the same way, since the rise starts when x starts to grow. A rise is
     accepted only if the fitted rise is at least ``plateau_min_rise_ds * d_s`` and has at least
     ``fit_min_points`` positions; otherwise ``plateau_found`` is False and no slope is fitted.
@@ -448,17 +449,14 @@ def find_plateau(
         if i == t.size - 1:
             return nan_plateau
         # Tracking noise on x makes single samples cross x_b early or late: solve x(t) = x_b on a
-        # straight line fitted to the few display steps around the crossing instead.
-        w = slice(max(i - 2, 0), min(i + 4, t.size))
+        # straight line fitted to the plateau's last positions instead. On a slow plateau (x
+        # advances less than the noise per step) the line needs many positions: as many as the
+        # rise fit (min_points x 4, i.e. ~20 by default), fewer where the plateau is shorter.
+        m = min(i + 1, max(3, 4 * min_points))
+        w = slice(i + 1 - m, i + 1)
         fit_x = stats.linregress(t[w], x[w]) if np.ptp(t[w]) > 0 else None
         if fit_x is not None and fit_x.slope > 0:
-            end = float(
-                np.clip(
-                    (xb - fit_x.intercept) / fit_x.slope,
-                    t[max(i - 1, 0)],
-                    t[min(i + 2, t.size - 1)],
-                )
-            )
+            end = float(np.clip((xb - fit_x.intercept) / fit_x.slope, t[i + 1 - m], t[i + 1]))
         else:
             dx = x[i + 1] - x[i]
             frac = (xb - x[i]) / dx if dx > 0 else 0.0
@@ -920,7 +918,7 @@ def analyse_trajectory(
     h_b = float(lines["h_b_mm"])
     if not math.isfinite(h_b):
         raise ValueError(f"lines.json: h_b_mm = {lines['h_b_mm']!r}; expected a bed-line elevation")
-    if intruder_df.empty or intruder_df.reindex(columns=["t_s", "x_mm", "z_mm"]).dropna().empty:
+    if len(intruder_df) == 0:
         raise NoIntruderError("intruder.csv holds no intruder position")
     traj = _check_traj(intruder_df, "intruder.csv")
     if "depth_mm" not in traj.columns:
