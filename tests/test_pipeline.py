@@ -147,3 +147,17 @@ def test_run_stage_runs_only_missing_prerequisites(tmp_path):
     with pytest.raises((FileNotFoundError, ValueError), match="missing"):
         run_stage(exp, RunDir(tmp_path / "d"), "numbers")
     assert not (tmp_path / "d" / "numbers.json").exists()
+
+
+def test_every_registered_stage_is_a_sub_command_with_its_options(capsys):
+    from flume.cli import build_parser
+    from flume.stages import STAGES
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    assert set(sub.choices) == {*STAGES, "process", "demo", "campaign", "settings"}
+    args = parser.parse_args(["velocity", "e.toml", "--out", "r", "--gaps", "1,2,4"])
+    assert STAGES["velocity"].options_from_args(args) == {"pairs": None, "gaps": [1, 2, 4]}
+    with pytest.raises(SystemExit):
+        parser.parse_args(["velocity", "e.toml", "--out", "r", "--gaps", "0"])
+    assert "expected gaps >= 1" in capsys.readouterr().err
