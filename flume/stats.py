@@ -74,9 +74,9 @@ plateau
     up to t_end, ``z = z_p + tan_alpha * max(0, x - x_b)``, the break ``x_b`` chosen to minimise
     the residual sum of squares. The plateau ends at the time the intruder last crosses ``x_b``
     moving downstream, read on a straight line x(t) fitted to the last ``4 * fit_min_points``
-    plateau positions (on a slow plateau x advances less than the tracking noise per step). A flat part of z(t) with no
-    streamwise motion ends the same way, since the rise starts when x starts to grow. A rise is
-    accepted only if the fitted rise is at least ``plateau_min_rise_ds * d_s`` and has at least
+    plateau positions (on a slow plateau x advances less than the tracking noise per step). A
+    flat part of z(t) with no streamwise motion ends the same way, since the rise starts when x
+    starts to grow. A rise is accepted only if the fitted rise is at least ``plateau_min_rise_ds * d_s`` and has at least
     ``fit_min_points`` positions; otherwise ``plateau_found`` is False and no slope is fitted.
 tan(alpha)
     Ordinary least squares of z against x over the display-step positions from the plateau end to
