@@ -4,7 +4,7 @@ Targets: one run to t~ = 60000 at 80 cells in < 2 s; the N_s and the r sweeps to
 on 2 cores (files and combined figures included). Prints, for every closure, the wall time of the
 implicit (default) scheme and its ratio to the explicit forward-Euler scheme run in the same
 process (the baseline), the sweeps' wall time with 2 workers and its ratio to 1 worker, and the
-grid convergence of a1, max phi and z_c (40-640 cells).
+grid convergence of a1, max phi and z_c (40-640 cells, first-order and MUSCL face states).
 
     python benchmarks/bench_continuum.py [--quick]
 """
@@ -75,18 +75,20 @@ def main() -> int:
     print(f"  ratio 2 workers / 1 worker: {walls[2] / walls[1]:.2f}")
 
     if not args.quick:
-        print("\ngrid convergence (first-order Godunov), N_s = 1.5, r = 1.5, t~ = 60000")
-        print(f"{'closure':<10} {'cells':>5} {'a1':>7} {'max phi':>8} {'z_c':>7} {'s':>6}")
+        print("\ngrid convergence, N_s = 1.5, r = 1.5, t~ = 60000")
+        print(f"{'closure':<10} {'faces':<11} {'cells':>5} {'a1':>7} {'max phi':>8} {'z_c':>7} "
+              f"{'s':>6}")  # fmt: skip
         for closure in ("constant", "rousseau", "chassagne"):
-            for n in (40, 80, 160, 320, 640):
-                r, t = timed(
-                    lambda c=closure, n=n: run_advection_diffusion(
-                        cfg.replace(n_cells=n), closure=c
+            for rec, cells in (("first-order", (40, 80, 160, 320, 640)), ("muscl", (40, 80, 320))):
+                for n in cells:
+                    r, t = timed(
+                        lambda c=closure, n=n, rec=rec: run_advection_diffusion(
+                            cfg.replace(n_cells=n), closure=c, reconstruction=rec
+                        )
                     )
-                )
-                s = r.summary
-                print(f"{closure:<10} {n:>5d} {s['a1']:>7.4f} {s['phi_max_final']:>8.4f} "
-                      f"{s['z_c_final']:>7.4f} {t:>6.2f}")  # fmt: skip
+                    s = r.summary
+                    print(f"{closure:<10} {rec:<11} {n:>5d} {s['a1']:>7.4f} "
+                          f"{s['phi_max_final']:>8.4f} {s['z_c_final']:>7.4f} {t:>6.2f}")  # fmt: skip
     print("\nall targets met" if ok else "\nTARGET MISSED")
     return 0 if ok else 1
 

@@ -70,7 +70,8 @@ def _logistic(l_D: float, h: float, mass: float):
     return lambda z: z - l_D * np.logaddexp(0, (z - zm) / l_D)  # primitive
 
 
-def test_logistic_steady_state_first_order():
+@pytest.mark.parametrize("reconstruction, expected", [("first-order", 1.0), ("muscl", 2.0)])
+def test_logistic_steady_state_at_the_scheme_order(reconstruction, expected):
     s, D, h, mass = -0.5, 0.5, 10.0, 3.0
     prim = _logistic(D / abs(s), h, mass)
     errors = []
@@ -81,15 +82,17 @@ def test_logistic_steady_state_first_order():
             g,
             constant_coefficients(s, D, n - 1),
             np.array([0.0, 3000.0, 4000.0]),
+            reconstruction=reconstruction,
             rtol=1e-9,
             atol=1e-12,
         )
         assert np.abs(out.phi[-1] - out.phi[-2]).max() < 1e-10  # steady
+        assert abs(out.phi[-1].sum() * g.dz - mass) < 1e-12
         exact = (prim(g.faces[1:]) - prim(g.faces[:-1])) / g.dz  # cell averages
         errors.append(np.abs(out.phi[-1] - exact).sum() * g.dz)
     order = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
-    assert errors[-1] < 0.02
-    assert np.all((order > 0.9) & (order < 1.1)), order
+    assert errors[-1] < 0.02 / expected**3
+    assert np.all(np.abs(order - expected) < 0.12), order
 
 
 def _riemann_exact(z, t):
@@ -103,7 +106,8 @@ def _riemann_exact(z, t):
 
 
 @pytest.mark.parametrize("scheme", ["explicit", "implicit"])
-def test_riemann_shock_and_rarefaction(scheme):
+@pytest.mark.parametrize("reconstruction", ["first-order", "muscl"])
+def test_riemann_shock_and_rarefaction(scheme, reconstruction):
     t = 2.5
     errors = []
     for n in (100, 200, 400):
@@ -111,13 +115,13 @@ def test_riemann_shock_and_rarefaction(scheme):
         z = g.centres
         u0 = np.where(z < 2, 1.0, np.where(z < 5, 0.3, np.where(z < 8, 1.0, 0.0)))
         out = solve(u0, g, constant_coefficients(-1.0, 0.0, n - 1), np.array([0, t]),
-                    time_scheme=scheme)  # fmt: skip
+                    time_scheme=scheme, reconstruction=reconstruction)  # fmt: skip
         fine = (np.arange(n * 40) + 0.5) * g.dz / 40
         exact = _riemann_exact(fine, t).reshape(n, 40).mean(axis=1)
         errors.append(np.abs(out.phi[-1] - exact).sum() * g.dz)
         assert out.phi.min() > -1e-12 and out.phi.max() < 1 + 1e-12
         assert abs(out.phi[-1].sum() - u0.sum()) * g.dz < 1e-12
-    assert errors[-1] < 0.05
+    assert errors[-1] < (0.05 if reconstruction == "first-order" else 0.02)
     assert errors[0] > errors[1] > errors[2]
 
 

@@ -13,7 +13,9 @@ Discretisation (finite volumes on the cells of :class:`model.continuum.setup.Gri
 - Advection: the exact Godunov flux of f(u) = s u (1 - u) with s = S_r at the face: the minimum
   of f over [u_L, u_R] if u_L <= u_R, the maximum over [u_R, u_L] otherwise (f is a parabola, so
   the extremum is at an end or at u = 1/2). Exact for either sign of s (a user's guillard mu_c can
-  make S_r > 0). First order in space.
+  make S_r > 0). First order in space with the cell averages as face states (default, as the
+  thesis); ``reconstruction="muscl"`` takes minmod-limited linear reconstructions instead (second
+  order where smooth, measured 1.9-2.0 on the logistic steady state).
 - Diffusion: central, D evaluated at the face with the closure's face fields and the arithmetic
   mean of the two neighbouring phi.
 - Coefficients at the faces from the bed fields at the faces (S_r, D are pointwise functions of
@@ -63,6 +65,7 @@ from model.continuum.setup import (
 )
 
 __all__ = [
+    "RECONSTRUCTIONS",
     "TIME_SCHEMES",
     "Coefficients",
     "SolveOutput",
@@ -74,6 +77,7 @@ __all__ = [
 ]
 
 TIME_SCHEMES = ("implicit", "explicit")
+RECONSTRUCTIONS = ("first-order", "muscl")
 
 #: coefficients(phi at the interior faces) -> (S_r, D, dD/dphi) at the interior faces
 Coefficients = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
@@ -121,13 +125,27 @@ def godunov_flux(
 class _System:
     coefficients: Coefficients
     dz: float
+    reconstruction: str = "first-order"
     n_rhs: int = 0
     n_jac: int = 0
+
+    def face_states(self, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States either side of the interior faces: the cell values, or MUSCL's minmod-limited
+        linear reconstruction (flat in the two end cells)."""
+        if self.reconstruction == "first-order":
+            return phi[:-1], phi[1:]
+        d = np.diff(phi)
+        slope = np.zeros_like(phi)
+        a, b = d[:-1], d[1:]
+        slope[1:-1] = np.where(a * b > 0, np.sign(a) * np.minimum(np.abs(a), np.abs(b)), 0.0)
+        return phi[:-1] + 0.5 * slope[:-1], phi[1:] - 0.5 * slope[1:]
 
     def fluxes(self, phi: np.ndarray, jac: bool = False):
         uL, uR = phi[:-1], phi[1:]
         s, D, dD = self.coefficients(0.5 * (uL + uR))
-        F, aL, aR = godunov_flux(s, uL, uR)
+        # the Jacobian is that of the first-order flux also under MUSCL: an approximation that
+        # BDF's Newton iteration tolerates (it only sets the convergence rate)
+        F, aL, aR = godunov_flux(s, *self.face_states(phi))
         grad = (uR - uL) / self.dz
         total = F - D * grad
         if not jac:
@@ -179,6 +197,7 @@ def solve(
     times: np.ndarray,
     *,
     time_scheme: str = "implicit",
+    reconstruction: str = "first-order",
     rtol: float = 1e-6,
     atol: float = 1e-10,
     cfl: float = 0.9,
@@ -197,6 +216,10 @@ def solve(
     times : ndarray
         Increasing output times t~, the first is the start.
     time_scheme : {"implicit", "explicit"}
+    reconstruction : {"first-order", "muscl"}
+        Face states of the Godunov flux: the cell averages (first order, default), or MUSCL's
+        minmod-limited slopes (second order where smooth; the explicit scheme then takes Heun's
+        SSP Runge-Kutta 2 at half the time step).
     rtol, atol : float
         Tolerances of the implicit BDF integrator (on phi, which is O(1)).
     cfl : float
@@ -216,7 +239,12 @@ def solve(
         raise ValueError(f"phi0 has shape {phi.shape}; the grid has {grid.n} cells")
     if not (0 < cfl < 1):
         raise ValueError(f"cfl = {cfl} must be in (0, 1)")
-    system = _System(coefficients, grid.dz)
+    if reconstruction not in RECONSTRUCTIONS:
+        raise ValueError(
+            f"reconstruction {reconstruction!r}: expected one of {', '.join(RECONSTRUCTIONS)}"
+        )
+    system = _System(coefficients, grid.dz, reconstruction)
+    muscl = reconstruction == "muscl"
     out = np.empty((times.size, grid.n))
     out[0] = phi
     tic = time.perf_counter()
@@ -252,11 +280,17 @@ def solve(
                 _, s, D, dD = system.fluxes(phi)
                 uL, uR = phi[:-1], phi[1:]
                 speed = np.abs(s) * np.maximum(np.abs(1 - 2 * uL), np.abs(1 - 2 * uR))
+                if muscl:  # reconstructed states reach further: bound |1 - 2u| by 1
+                    speed = np.abs(s)
                 d_eff = np.abs(D) + 0.5 * np.abs(dD * (uR - uL))
                 rate = np.max(speed) / grid.dz + 2.0 * np.max(d_eff) / grid.dz**2
-                dt = cfl / rate if rate > 0 else np.inf
+                dt = (0.5 if muscl else 1.0) * cfl / rate if rate > 0 else np.inf
                 dt = min(dt, times[k] - t)
-                phi = phi + dt * system.rhs(t, phi)
+                if muscl:  # Heun / SSP-RK2 keeps MUSCL's limiter effective in time
+                    stage = phi + dt * system.rhs(t, phi)
+                    phi = 0.5 * (phi + stage + dt * system.rhs(t + dt, stage))
+                else:
+                    phi = phi + dt * system.rhs(t, phi)
                 t = times[k] if dt == times[k] - t else t + dt
                 n_steps += 1
                 bar.update(dt)
@@ -287,6 +321,7 @@ def run_advection_diffusion(
     params: ContinuumParameters | None = None,
     t_end: float = 60000.0,
     time_scheme: str = "implicit",
+    reconstruction: str = "first-order",
     rtol: float = 1e-6,
     atol: float = 1e-10,
     cfl: float = 0.9,
@@ -309,6 +344,8 @@ def run_advection_diffusion(
         Final dimensionless time t~ (60000 in III.3).
     time_scheme : {"implicit", "explicit"}
         See the module docstring.
+    reconstruction : {"first-order", "muscl"}
+        Godunov with cell averages (the thesis' scheme, default) or MUSCL (second order).
     rtol, atol, cfl : float
         Tolerances of the implicit scheme; safety factor of the explicit one.
     n_times, n_profiles : int
@@ -336,6 +373,7 @@ def run_advection_diffusion(
         closure_coefficients(closure, config, params, fields),
         times,
         time_scheme=time_scheme,
+        reconstruction=reconstruction,
         rtol=rtol,
         atol=atol,
         cfl=cfl,
@@ -349,7 +387,10 @@ def run_advection_diffusion(
         "cfl": cfl,
         "n_rhs": sol.n_rhs,
         "n_jac": sol.n_jac,
-        "flux": "Godunov (exact Riemann solver), first order; central diffusion",
+        "reconstruction": reconstruction,
+        "flux": "Godunov (exact Riemann solver) on "
+        + ("cell averages, first order" if reconstruction == "first-order" else "MUSCL minmod")
+        + "; central diffusion",
     }
     result = ContinuumResult(
         config=config,

@@ -26,7 +26,7 @@ import pandas as pd
 from flume.rundir import RunDir
 from model.closures import CONTINUUM_CLOSURES, ContinuumParameters
 from model.continuum import SOLVERS, run_continuum
-from model.continuum.advection_diffusion import TIME_SCHEMES
+from model.continuum.advection_diffusion import RECONSTRUCTIONS, TIME_SCHEMES
 from model.continuum.outputs import OUTPUT_FILES, write_results
 from model.continuum.setup import ContinuumConfig, Rheology
 from model.continuum.sweep import SWEEPS, run_sweep
@@ -132,6 +132,9 @@ def _common(p: argparse.ArgumentParser, sweep: bool) -> None:
     p.add_argument("--time-scheme", choices=TIME_SCHEMES, default="implicit",
                    help="advection-diffusion: implicit BDF or explicit forward Euler under the "
                    "CFL and diffusion limits [default: implicit]")  # fmt: skip
+    p.add_argument("--reconstruction", choices=RECONSTRUCTIONS, default="first-order",
+                   help="advection-diffusion: Godunov on the cell averages (first order, the "
+                   "thesis') or MUSCL minmod (second order) [default: first-order]")  # fmt: skip
     p.add_argument("--rtol", type=float, default=1e-6, help="implicit scheme: rtol [1e-6]")
     p.add_argument("--atol", type=float, default=1e-10, help="implicit scheme: atol [1e-10]")
     p.add_argument("--F-l", type=float, default=None, dest="F_l",
@@ -155,7 +158,12 @@ def _common(p: argparse.ArgumentParser, sweep: bool) -> None:
 def _options(args: argparse.Namespace) -> dict[str, Any]:
     if args.solver != "advection-diffusion":
         return {}
-    return {"time_scheme": args.time_scheme, "rtol": args.rtol, "atol": args.atol}
+    return {
+        "time_scheme": args.time_scheme,
+        "reconstruction": args.reconstruction,
+        "rtol": args.rtol,
+        "atol": args.atol,
+    }
 
 
 def _continuum_command(args: argparse.Namespace) -> int:
