@@ -48,8 +48,8 @@ One time step (II.2.4, steps 1-8, in the order used here)
 7. Corrector: w^m, w^f from the pressure gradients (exact: the off-diagonal terms are lagged).
 1. Mixture mass: Phi^{n+1} with the upwind fluxes Phi w^m^{n+1} (the fluxes of step 6).
    Then the small grains' momentum, implicit in w^s (inertia, fluid drag and the stiff granular
-   drag Phi/t_ls: deep in the bed t_ls is 8 orders of magnitude below the flow time scale), with
-   the new w^m, w^f, p_f and p^m.
+   drag Phi/t_ls: t_ls~ = St^p falls to 1e-8 at the bottom of the bed, 8 orders of magnitude
+   below the time step), with the new w^m, w^f, p_f and p^m.
 2. Small-grain mass: Phi^{s,n+1} with the upwind fluxes Phi^s w^s (explicit).
 3.-4., 8. Phi^l = Phi - Phi^s, epsilon = 1 - Phi, w^l from II.47.
 
@@ -73,10 +73,11 @@ Departures from the thesis' appendix A, and why
 -----------------------------------------------
 1. The mixture pressure p^m is implicit. A.12 evaluates p^m at Phi^{n+1} computed with w^m^n
    (step 1 before step 5): that is explicit in the compaction waves of the bed, whose speed is
-   c = sqrt(Phi dp^m/dPhi / (rho_p Phi + rho_f Phi^2/eps)) ~ 30 sqrt(g d_l) near the bottom, so
-   dt~ < dz~/c ~ 0.004 and 1.5e7 steps to t~ = 60000. Here step 6 solves p^m's increment with
-   p_f (a linearised backward-Euler step of the compaction), so the time step is set by the
-   segregation only (about 20 000 steps). Measured in docs/multiphase.md.
+   c = sqrt(Phi dp^m/dPhi / (rho_p Phi + rho_f Phi^2/eps)) = 25 sqrt(g d_l) at the bottom of the
+   equilibrium bed: measured with ``mixture_pressure="explicit"`` (that order, kept as an
+   option), stable up to dt~ = 0.0052 at 80 cells (dz~/c = 0.0050), 1.2e7 steps to t~ = 60000.
+   Here step 6 solves p^m's increment with p_f (a linearised backward-Euler step of the
+   compaction), so the time step is set by the segregation only (about 20 000 steps).
 2. The small grains' momentum is solved multiplied by Phi^s (per unit volume), not divided by it
    as II.62/A.14 print it: where Phi^s -> 0 (most of the bed) the divided form has 0/0 terms,
    while the multiplied form gives the drift of a vanishing phase (w^s - w^m = t_ls/Phi times
@@ -86,12 +87,12 @@ Departures from the thesis' appendix A, and why
 3. The small grains' momentum is solved after the mixture's correction, with the new w^m, w^f
    and p_f, instead of being corrected with its own [A^s]^-1 (A.4): w^s does not enter the
    continuity equation, and its granular drag Phi/t_ls is too stiff to lag w^m.
-4. The fluid momentum is Rc eps Dw^f/Dt (non-conservative, as the text asks) instead of II.63's
+4. The fluid momentum is R eps Dw^f/Dt (non-conservative, as the text asks) instead of II.63's
    d(eps w^f)/dt + w^f d(eps w^f)/dz, and the fluid-solid drag of both phases is implicit in the
    mixture/fluid pair (B (w^f - w^m)); only the drift term E_d is lagged.
 5. Momentum advection is explicit (lagged upwind) instead of implicit in [A^m], so the corrector
-   is exact with one pressure solve (PISO's second corrector would change nothing). |w| dt/dz is
-   below 1e-3 for the mixture and the fluid in every run measured.
+   is exact with one pressure solve (PISO's second corrector would change nothing). Measured:
+   max(|w^m|, |w^f|) dt/dz <= 3e-5 in the comparison runs (``courant_mixture_fluid``).
 6. The top face is closed to the solids (w^m = w^s = 0, hence w^f = 0 since the total volume flux
    vanishes at every face) instead of a zero-gradient condition: a zero gradient lets grains
    leave or enter through the top of the bed, and the mass of each phase would not be conserved
