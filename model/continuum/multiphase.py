@@ -473,6 +473,13 @@ def run_multiphase(
         "t_s_tilde": pb.t_s0 * (1 - s0.Phi.mean()) ** settings.hindrance_exponent,
         "Phi_bed_mean": float(s0.Phi.mean()),
         "Phi_bed_range": [float(s0.Phi.min()), float(s0.Phi.max())],
+        "notes": [
+            "Phi(z) of the bed is the Johnson-Jackson equilibrium (II.41, II.42), not "
+            "config.Phi (which enters rousseau's F_0 only)",
+            "p^m is the model's own mixture pressure; a rheology p~ profile is not used"
+            if config.rheology.p is not None
+            else "p^m is the model's own mixture pressure (II.42), not II.65",
+        ],
         "assumptions": a.to_dict(orient="list"),
         "masses": out.masses.to_dict(orient="list"),
     }
