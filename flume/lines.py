@@ -43,9 +43,11 @@ from flume.waterline import (
 
 __all__ = [
     "LINES_FILE",
+    "MIN_FRAMES_LINES",
     "LineScan",
     "LinesMeasurement",
     "detect_lines",
+    "frame_count_warnings",
     "measure_lines",
     "opaque_diameter_px",
     "sample_indices",
@@ -58,12 +60,44 @@ log = logging.getLogger(__name__)
 #: the lines stage's output file
 LINES_FILE = "lines.json"
 
+#: fewest frames the lines are averaged over without a warning. The bed grey level is set by the
+#: time fraction of bead cover (``bed_occupancy``, 0.5); measured on N independent frames it has a
+#: standard error of 0.5 / sqrt(N), which exceeds 0.05 (a tenth of the fraction) below 100 frames.
+#: Consecutive frames are not independent, so this is a floor.
+MIN_FRAMES_LINES = 100
+
 
 def sample_indices(n_total: int, n_frames: int) -> range:
     """``n_frames`` frame indices evenly spread over a recording of ``n_total`` (all if fewer)."""
     n = max(1, min(int(n_frames), n_total))
     step = max(1, n_total // n)
     return range(0, n * step, step)
+
+
+def frame_count_warnings(n_used: int, n_requested: int, n_recording: int) -> list[str]:
+    """Warnings about the number of frames the lines are averaged over (empty when enough).
+
+    Parameters
+    ----------
+    n_used : int
+        Frames sampled (:func:`sample_indices`).
+    n_requested : int
+        The ``n_frames`` setting.
+    n_recording : int
+        Frames of the recording.
+    """
+    if n_used >= MIN_FRAMES_LINES:
+        return []
+    why = (
+        f"all the recording has (n_frames = {n_requested})"
+        if n_used < n_requested
+        else f"n_frames = {n_requested} of {n_recording}"
+    )
+    return [
+        f"the water line and the bed line are averaged over {n_used} frames, {why}: fewer than "
+        f"the {MIN_FRAMES_LINES} the bed grey level needs (the bead-cover fraction has a standard "
+        "error above 0.05); h_w_mm and the bed line rest on few frames"
+    ]
 
 
 def opaque_diameter_px(exp) -> float:
@@ -238,6 +272,9 @@ def measure_lines(
     source = getattr(recording, "source", "recording")
     idx = sample_indices(len(recording), s.n_frames)
     n = len(idx)
+    frame_warnings = frame_count_warnings(n, s.n_frames, len(recording))
+    for w in frame_warnings:
+        log.warning("%s: %s", source, w)
     d_opq = opaque_diameter_px(exp)
     d_s_px = float(exp.d_s_px)
     probe = [recording[i] for i in idx[:: max(1, n // 24)][:24]]
@@ -322,8 +359,11 @@ def measure_lines(
             "stop": idx.stop,
             "step": idx.step,
             "n": n,
+            "n_requested": int(s.n_frames),
+            "n_recording": len(recording),
             "n_failed": len(failures),
         },
+        "warnings": frame_warnings,
         "water_undetermined_fraction": water.undetermined_fraction,
         "method": {
             "water_band_rows": [band.row0 + y0, band.row1 + y0],
@@ -363,7 +403,8 @@ def detect_lines(
     exp : Experiment
         Scale, bead sizes, ``bottom_row``; defaults from ``exp.processing.lines``.
     n_frames : int, optional
-        Frames averaged, spread evenly over the recording (default ``lines.n_frames``, 1000).
+        Frames averaged, spread evenly over the recording (default ``lines.n_frames``, 1000);
+        every frame of a shorter recording.
     water_grey_level, bed_grey_level : float, optional
         Imposed grey levels G_w and G_b (default: automatic, see the module docstring).
     bed_occupancy : float, optional
@@ -378,12 +419,14 @@ def detect_lines(
     dict
         ``water_line`` and ``bed_line`` (``row_mean``, ``row_std``, ``rows`` per column, ``z_mm``,
         ``z_mm_mean``, ``grey_level``, ``n_frames``), ``h_w_mm``, ``h_w_std_mm``, ``h_b_mm``,
-        ``columns``, ``roi``, ``frames`` and the ``method`` parameters. Rows are full-frame image
-        rows [px]. The water line's ``row_std`` is the standard deviation over frames of its
-        column mean, ``rows_std`` that over frames per column (the waves); the bed line's
-        ``row_std`` is over blocks of frames (``row_std_over`` says which). ``h_w_std_mm``
-        combines both; it measures the fluctuations within one recording, not the spread between
-        repetitions that table IV.3 of the thesis reports.
+        ``columns``, ``roi``, ``frames`` (the sample: ``start, stop, step, n``, with
+        ``n_requested`` and ``n_recording``), ``warnings`` (fewer than :data:`MIN_FRAMES_LINES`
+        frames) and the ``method`` parameters. Rows are full-frame image rows [px]. The water
+        line's ``row_std`` is the standard deviation over frames of its column mean, ``rows_std``
+        that over frames per column (the waves); the bed line's ``row_std`` is over blocks of
+        frames (``row_std_over`` says which). ``h_w_std_mm`` combines both; it measures the
+        fluctuations within one recording, not the spread between repetitions that table IV.3 of
+        the thesis reports.
 
     Raises
     ------

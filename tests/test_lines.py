@@ -210,7 +210,7 @@ def test_real_frames_water_line_on_the_visible_surface(real_frames):
 def test_real_frames_lines_stage(real_frame_glob, tmp_path):
     from flume.config import experiment_from_dict
     from flume.rundir import OutputExistsError, RunDir
-    from flume.stages.lines import run
+    from flume.stages.lines import console_summary, run
 
     exp = experiment_from_dict(
         {
@@ -239,6 +239,10 @@ def test_real_frames_lines_stage(real_frame_glob, tmp_path):
     assert data["h_b_mm"] == pytest.approx((297 - data["bed_line"]["row_mean"]) * 0.2056)
     assert data["h_w_std_mm"] > 0
     assert (run_dir.figures_dir / "lines_overlay.png").stat().st_size > 10_000
+    # 20 frames: averaged over all of them, with a warning in lines.json and on the console
+    assert data["frames"]["n"] == data["frames"]["n_recording"] == 20
+    assert data["warnings"] and "averaged over 20 frames" in data["warnings"][0]
+    assert "\nwarning: the water line and the bed line" in console_summary(res, run_dir)
     with pytest.raises(OutputExistsError):
         run(exp, run_dir, progress=False)
     assert run_dir.read_json("lines.json")["h_w_mm"] == pytest.approx(res["h_w_mm"])

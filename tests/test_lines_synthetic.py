@@ -52,6 +52,32 @@ def test_lines_match_truth(name):
         assert res["h_b_mm"] == 0.0
     assert res["water_line"]["n_frames"] == N_FRAMES
     assert res["water_undetermined_fraction"] < 0.05
+    # 16 frames: the sample is said to be small
+    assert res["frames"]["n"] == res["frames"]["n_requested"] == N_FRAMES
+    assert len(res["warnings"]) == 1 and "averaged over 16 frames" in res["warnings"][0]
+
+
+def test_short_recording_uses_every_frame_and_warns(caplog):
+    """A recording shorter than ``n_frames`` (default 1000) is averaged over all its frames, and
+    lines.json says so; a long enough sample has no warning."""
+    from flume.lines import MIN_FRAMES_LINES, frame_count_warnings
+
+    _, rec, exp = scene_and_experiment("Sh2W2r2.5", n=12)
+    with caplog.at_level("WARNING", logger="flume.lines"):
+        res = detect_lines(rec, exp)
+    assert res["frames"] == {
+        "start": 0,
+        "stop": 12,
+        "step": 1,
+        "n": 12,
+        "n_requested": 1000,
+        "n_recording": 12,
+        "n_failed": 0,
+    }
+    assert "12 frames, all the recording has (n_frames = 1000)" in res["warnings"][0]
+    assert "12 frames" in caplog.text
+    assert frame_count_warnings(MIN_FRAMES_LINES, 1000, 5000) == []
+    assert "n_frames = 50 of 5000" in frame_count_warnings(50, 50, 5000)[0]
 
 
 def test_imposed_bed_grey_level_moves_the_line():

@@ -35,7 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--n-frames",
         type=int,
         default=None,
-        help="frames averaged, spread over the recording [frames] (default 1000)",
+        help="frames averaged, spread over the recording; all of a shorter one [frames] "
+        "(default 1000)",
     )
     parser.add_argument(
         "--water-grey-level",
@@ -102,8 +103,9 @@ def run(
 
 
 def console_summary(result: dict[str, Any], run_dir: RunDir) -> str:
-    return (
+    line = (
         f"h_w = {result['h_w_mm']:.2f} mm (std {result['h_w_std_mm']:.2f} mm), water line row "
         f"{result['water_line']['row_mean']:.1f}, bed line row {result['bed_line']['row_mean']:.1f} "
         f"-> {run_dir / LINES_FILE}"
     )
+    return "\n".join([line, *(f"warning: {w}" for w in result.get("warnings", []))])
