@@ -159,6 +159,13 @@ def test_finer_grid_with_the_same_time_step_is_refused():
         run_multiphase(ContinuumConfig(n_cells=320), closure="constant", t_end=20.0, dt_tilde=1.0)
 
 
+def test_too_many_steps_are_refused_early():
+    with pytest.raises(
+        UnstableRunError, match=r"would need about .* max_steps = 2000.*dz~ = 0\.05"
+    ):
+        run_multiphase(ContinuumConfig(n_cells=200), closure="constant", max_steps=2000)
+
+
 def test_unstable_run_stops_before_nan_and_writes_nothing(tmp_path):
     cfg = ContinuumConfig(n_cells=40)
     with pytest.raises(UnstableRunError, match=r"became unstable.*No results were written"):

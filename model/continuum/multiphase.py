@@ -187,14 +187,16 @@ class MultiphaseOutput:
     wall_s: float
 
 
-def _limits_message(lim: StepLimits, dt: float, pb: Problem) -> str:
+def _limits_message(lim: StepLimits, dt: float, pb: Problem, exceeded: bool = True) -> str:
     which = "CFL (advection)" if lim.dt_cfl <= lim.dt_diffusion else "diffusion"
+    verb = "exceeds" if exceeded else "is set by"
     return (
-        f"dt~ = {dt:.4g} exceeds the stability limit of the explicit small-grain transport "
+        f"dt~ = {dt:.4g} {verb} the stability limit of the explicit small-grain transport "
         f"dt~ <= cfl / (max|w^s|/dz~ + 2 k_max/dz~^2) = {lim.dt_limit:.4g} (cfl = "
         f"{pb.settings.cfl:g}, dz~ = {pb.dz:.4g}; CFL alone {lim.dt_cfl:.4g} with max|w^s| = "
         f"{lim.w_s_max:.3g}, diffusion alone {lim.dt_diffusion:.4g} with k_max = "
-        f"{lim.k_max:.3g}; the {which} limit dominates): lower dt_tilde or use fewer cells"
+        f"{lim.k_max:.3g}; the {which} limit dominates)"
+        + (": lower dt_tilde or use fewer cells" if exceeded else "")
     )
 
 
@@ -333,7 +335,9 @@ def integrate(
                     dt_adapt = min(st.dt_max, 0.95 * lim.dt_limit, 2.0 * max(dt, dt_adapt))
                 elif st.check_limits and dt > lim.dt_limit:
                     raise UnstableRunError(
-                        f"multiphase at t~ = {s.t:.6g}: " + _limits_message(lim, dt, pb)
+                        f"multiphase at t~ = {s.t:.6g} (fixed dt_tilde = {st.dt_tilde:g}, "
+                        "shortened only to land on the stored times): "
+                        + _limits_message(lim, dt, pb)
                     )
                 _check_state(pb, new, dt, lim, c_max)
                 if last:
@@ -344,11 +348,15 @@ def integrate(
                 wmf = max(float(np.max(np.abs(s.w_m))), float(np.max(np.abs(s.w_f))))
                 courant = max(courant, wmf * dt / pb.dz)
                 bar.update(dt)
-                if n_steps >= st.max_steps:
+                step_dt = st.dt_tilde if st.dt_tilde is not None else min(lim.dt_limit, st.dt_max)
+                projected = n_steps + (times[-1] - s.t) / step_dt
+                if n_steps >= st.max_steps or projected > st.max_steps:
                     raise UnstableRunError(
-                        f"multiphase: more than max_steps = {st.max_steps} steps before t~ = "
-                        f"{s.t:.6g} (last dt~ = {dt:.3g}, limit {lim.dt_limit:.3g}); raise "
-                        "max_steps or use fewer cells"
+                        f"multiphase at t~ = {s.t:.6g}: the run would need about "
+                        f"{projected:.3g} steps at the current time step dt~ = {step_dt:.3g}, "
+                        f"more than max_steps = {st.max_steps}. "
+                        + _limits_message(lim, step_dt, pb, exceeded=False)
+                        + ": use fewer cells, or raise max_steps if that is wanted"
                     )
             out_states.append(s.copy())
             diag_rows.append([s.t, *_assumptions(s, s0, terms, layer_threshold)])
