@@ -13,6 +13,7 @@ entries (face 0 the bottom, face n the top; both carry no flux, so their velocit
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -354,6 +355,20 @@ def _pad(F: np.ndarray) -> np.ndarray:
     return out
 
 
+@functools.lru_cache(maxsize=8)
+def _band_index(n: int) -> np.ndarray:
+    """Flat indices into the (7, 2n) banded matrix of the pressure equation for the 16 groups of
+    coefficients assembled in :func:`piso_step` (row offsets 0, 2, 1, 3 times the 4 columns)."""
+    k = np.arange(n - 1)
+    cols = (2 * k, 2 * k + 1, 2 * k + 2, 2 * k + 3)
+    out = []
+    for row_offset in (0, 2, 1, 3):
+        rows = 2 * k + row_offset
+        for col in cols:
+            out.append((3 + rows - col) * (2 * n) + col)
+    return np.concatenate(out)
+
+
 def piso_step(pb: Problem, s: State, dt: float) -> tuple[State, StepLimits, dict[str, np.ndarray]]:
     """Advance ``s`` by ``dt`` (one PISO step; see :mod:`model.continuum.multiphase`).
 
@@ -411,27 +426,20 @@ def piso_step(pb: Problem, s: State, dt: float) -> tuple[State, StepLimits, dict
     else:
         alpha = dpm * dt / dz
     N2 = 2 * n
-    ab = np.zeros((7, N2))
-    k = np.arange(n - 1)  # interior face k between cells k and k + 1
     cM, dM = -Pup * mu_mm / dz, -Pup * mu_mp / dz
     cT, dT = -lam_m / dz, -lam_p / dz
-    cols = (2 * k, 2 * k + 1, 2 * k + 2, 2 * k + 3)
-
-    def add(row_offset: int, factor: np.ndarray, c: np.ndarray, d: np.ndarray, sel=None) -> None:
-        vals = (-c * factor, -d * factor, c * factor, d * factor)
-        for m, col in enumerate(cols):
-            rows = 2 * k + row_offset
-            band = 3 + rows - col
-            if sel is None:
-                ab[band, col] += vals[m]
-            else:
-                ab[band[sel], col[sel]] += vals[m][sel]
-
-    add(0, alpha[:-1], cM, dM)  # face k is the upper face of cell k (E row)
-    add(2, -alpha[1:], cM, dM)  # and the lower face of cell k + 1
-    add(1, np.ones(n - 1), cT, dT)  # continuity row of cell k
-    sel = k + 1 <= n - 2
-    add(3, -np.ones(n - 1), cT, dT, sel)  # continuity row of cell k + 1 (not the top cell)
+    # face k (between cells k and k + 1) enters four rows: the mass row of cell k (+alpha_k) and
+    # of cell k + 1 (-alpha_{k+1}), the continuity row of cell k (+1) and of cell k + 1 (-1, not
+    # for the top cell, whose row is the Dirichlet condition); in each row four columns,
+    # -c, -d, +c, +d at delta p^m_k, p_f_k, delta p^m_{k+1}, p_f_{k+1}
+    top = np.ones(n - 1)
+    top[-1] = 0.0
+    vals = []
+    for f, c, d in ((alpha[:-1], cM, dM), (-alpha[1:], cM, dM), (1.0, cT, dT), (-top, cT, dT)):
+        cf, df = c * f, d * f
+        vals += [-cf, -df, cf, df]
+    ab = np.bincount(_band_index(n), weights=np.concatenate(vals), minlength=7 * N2)
+    ab = ab.reshape(7, N2)
     ab[3, 0::2] += 1.0
     ab[3, N2 - 1] = 1.0  # p_f = 0 in the top cell (its continuity row follows from the others)
     rhs = np.zeros(N2)
