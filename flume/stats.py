@@ -41,8 +41,9 @@ Display step (``position_step_s``)
     The first ``min(2 s, half the plateau)`` of the track (the thesis' 2 s, but never into the
     rise); without a plateau, ``min(2 s, 10 % of the span)``.
 ``approach_window_s``
-    ``min(60 s, twice the rise duration)``: the rise and as long again before it, so the
-    convexity that ends the plateau is shown (figure IV.7); without a rise, ``min(60 s, span)``.
+    ``min(60 s, twice the rise duration, the span to t_end)``: the rise and as long again before
+    it, so the convexity that ends the plateau is shown (figure IV.7); without a rise,
+    ``min(60 s, span)``.
 ``msd_tau_edges_s``
     Decades from the display step up to ``tau_max = span / msd_min_independent``: a lag is used
     only while the track holds at least ``msd_min_independent`` (10) independent displacements of
@@ -1109,8 +1110,10 @@ def analyse_trajectory(
         app_w = st.approach_window_s
         rules["approach_window_s"] = "set in [processing.stats] approach_window_s"
     elif plateau.found:
-        app_w = min(THESIS_APPROACH_WINDOW_S, 2 * (end.t_s - plateau.end_s))
-        rules["approach_window_s"] = f"min({THESIS_APPROACH_WINDOW_S:g} s, twice the rise)"
+        app_w = min(THESIS_APPROACH_WINDOW_S, 2 * (end.t_s - plateau.end_s), end.t_s - t0)
+        rules["approach_window_s"] = (
+            f"min({THESIS_APPROACH_WINDOW_S:g} s, twice the rise, the span to t_end)"
+        )
     else:
         app_w = min(THESIS_APPROACH_WINDOW_S, span)
         rules["approach_window_s"] = f"min({THESIS_APPROACH_WINDOW_S:g} s, the span)"

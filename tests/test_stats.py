@@ -304,7 +304,8 @@ def test_long_recording_keeps_the_thesis_step():
     s = S.analyse_trajectory(obs, lines, {}, exp).summary
     assert s["position_step_s"] == pytest.approx(0.5, abs=0.5 / 260)
     assert s["initial_window_s"] == pytest.approx(2.0)
-    assert s["approach_window_s"] == pytest.approx(2 * (s["t_end_s"] - s["plateau_end_s"]))
+    rise, span = s["t_end_s"] - s["plateau_end_s"], s["t_end_s"] - s["t_start_s"]
+    assert s["approach_window_s"] == pytest.approx(min(60.0, 2 * rise, span))
     assert abs(s["tan_alpha"] / truth["tan_alpha"] - 1) < 0.03
     # a faster rise in a recording as long: the step shrinks to keep 23 positions on it
     df = rising_trajectory(0)  # 8 s rise

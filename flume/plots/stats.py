@@ -225,7 +225,7 @@ def run_figures(
     draw_msd(ax, m["tau_s"], m["msd_mm2"], colour="k", label="MSD")
     _reference_slopes(ax, m["tau_s"], m["msd_mm2"])
     txt = [
-        f"{r['tau_min_s']:g}–{r['tau_max_s']:g} s: slope {r['slope']:.2f}"
+        f"{r['tau_min_s']:.3g}–{r['tau_max_s']:.3g} s: slope {r['slope']:.2f}"
         for r in s.get("msd", [])
         if r.get("slope") is not None and math.isfinite(r["slope"])
     ]
