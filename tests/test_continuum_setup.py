@@ -131,8 +131,12 @@ def test_bad_rheology_profiles():
     z = np.linspace(2, 10, 9)
     with pytest.raises(ValueError, match="covers z~ in"):
         bed_fields(cfg.replace(rheology=Rheology(tau=(z, 0.9 - 0.078 * z))), grid)
-    with pytest.raises(ValueError, match="must be > 0"):
-        Rheology(gdot=(z, z - 3.0))
+    # a table with gdot <= 0 is refused where it is used, with the position
+    zz = np.linspace(0, 12, 13)
+    ok_above = Rheology(gdot=(zz, np.where(zz > 10.5, 0.0, 1e-3 * np.exp(zz))))
+    assert np.all(bed_fields(cfg.replace(rheology=ok_above), grid).faces.gdot_tilde > 0)
+    with pytest.raises(ValueError, match=r"gdot~ \(shear rate\) = -\d.* at z~ = 0"):
+        bed_fields(cfg.replace(rheology=Rheology(gdot=(zz, zz - 3.0))), grid)
     with pytest.raises(ValueError, match="increase strictly"):
         Rheology(tau=(z[::-1], z))
     # the top face (p~ = 0) is never used: fields at the points in use are fine

@@ -69,7 +69,7 @@ def _param(default: Any, doc: str, unit: str = "1") -> Any:
     return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
-def _table(spec: tuple[Any, Any], name: str, log: bool) -> tuple[np.ndarray, np.ndarray]:
+def _table(spec: tuple[Any, Any], name: str) -> tuple[np.ndarray, np.ndarray]:
     try:
         z, v = (np.asarray(a, dtype=float) for a in spec)
     except (TypeError, ValueError) as exc:
@@ -85,12 +85,6 @@ def _table(spec: tuple[Any, Any], name: str, log: bool) -> tuple[np.ndarray, np.
         raise ValueError(f"Rheology.{name}: the table holds NaN or infinite values")
     if np.any(np.diff(z) <= 0):
         raise ValueError(f"Rheology.{name}: z_tilde of the table must increase strictly")
-    if log and np.any(v <= 0):
-        k = int(np.flatnonzero(v <= 0)[0])
-        raise ValueError(
-            f"Rheology.{name}: {name} must be > 0 (interpolated in log), got {v[k]:g} at "
-            f"z~ = {z[k]:g}"
-        )
     return z, v
 
 
@@ -101,7 +95,7 @@ class Rheology:
     By default the DEM fits of Chassagne et al. (2020b), thesis III.1:
     gdot~ = gamma_0 exp(z~/s_0), tau~ = a_0 z~ + tau_0. A profile given as a callable is called
     with an array of z~; a table ``(z_tilde, values)`` is interpolated linearly (gdot~ and p~ in
-    log, since they vary exponentially) and must cover every point used ([0, h~]).
+    log when all their table values are > 0, since they vary exponentially) and must cover every point used ([0, h~]).
 
     Parameters
     ----------
@@ -127,7 +121,7 @@ class Rheology:
         for name in ("gdot", "tau", "p"):
             spec = getattr(self, name)
             if spec is not None and not callable(spec):
-                _table(spec, name, log=name != "tau")
+                _table(spec, name)
         for name in ("gamma_0", "s_0", "dz_derivative"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
@@ -148,13 +142,13 @@ class Rheology:
             if out.shape != z.shape:
                 out = np.broadcast_to(out, z.shape).astype(float)
             return out
-        zt, v = _table(spec, name, log)
+        zt, v = _table(spec, name)
         if z.min() < zt[0] - 1e-12 or z.max() > zt[-1] + 1e-12:
             raise ValueError(
                 f"Rheology.{name}: the table covers z~ in [{zt[0]:g}, {zt[-1]:g}] but the model "
                 f"needs [{z.min():g}, {z.max():g}]; extend the table"
             )
-        if log:
+        if log and np.all(v > 0):  # exponential profiles: exact for an exponential
             return np.exp(np.interp(z, zt, np.log(v)))
         return np.interp(z, zt, v)
 
@@ -183,8 +177,8 @@ class Rheology:
             d = self.dz_derivative
             dp = (self._eval("p", z + d, log=False) - self._eval("p", z - d, log=False)) / (2 * d)
             return p, dp
-        zt, v = _table(self.p, "p", log=False)
-        p = self._eval("p", z, log=False) if np.any(v <= 0) else self._eval("p", z, log=True)
+        zt, v = _table(self.p, "p")
+        p = self._eval("p", z, log=True)
         dp = np.interp(z, 0.5 * (zt[1:] + zt[:-1]), np.diff(v) / np.diff(zt))
         return p, dp
 
