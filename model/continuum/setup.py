@@ -95,7 +95,8 @@ class Rheology:
     By default the DEM fits of Chassagne et al. (2020b), thesis III.1:
     gdot~ = gamma_0 exp(z~/s_0), tau~ = a_0 z~ + tau_0. A profile given as a callable is called
     with an array of z~; a table ``(z_tilde, values)`` is interpolated linearly (gdot~ and p~ in
-    log when all their table values are > 0, since they vary exponentially) and must cover every point used ([0, h~]).
+    log when all their table values are > 0, since they vary exponentially) and must cover
+    every point used ([0, h~]).
 
     Parameters
     ----------
