@@ -178,7 +178,8 @@ def test_write_results_files_and_refusal(tmp_path):
     assert np.allclose(com["z_c_mm"], com["z_c_tilde"] * 6.0)
     prof = pd.read_csv(out / "profiles.csv")
     assert list(prof.columns) == ["t_tilde", "z_tilde", "phi_s"]
-    assert prof["t_tilde"].nunique() >= 20 and prof["t_tilde"].max() == 5000.0
+    assert prof.loc[prof["t_tilde"] > 0, "t_tilde"].nunique() >= 20
+    assert prof["t_tilde"].max() == 5000.0 and prof["t_tilde"].min() == 0.0
     coef = pd.read_csv(out / "coefficients.csv")
     assert {"z_tilde", "p_tilde", "mu", "I", "S_r", "D"} <= set(coef.columns)
     summary = json.loads((out / "summary.json").read_text())

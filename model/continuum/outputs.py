@@ -6,7 +6,8 @@ through a temporary file) and only with ``force`` over existing outputs:
 
 ``center_of_mass.csv``  t_tilde, t_s, z_c_tilde, z_c_mm, mass_tilde at t~ = 0 and every stored time
                         (>= 50 log-spaced)
-``profiles.csv``        t_tilde, z_tilde, phi_s, long format, >= 20 log-spaced times incl. the last
+``profiles.csv``        t_tilde, z_tilde, phi_s, long format: t~ = 0 and 25 log-spaced times
+                        including the last
 ``coefficients.csv``    z_tilde, p_tilde, mu, I, S_r, D at the cell centres at the last time
 ``summary.json``        a1, b, fit_range, mass_error, phi_max_final, n_steps, wall_s, closure,
                         solver, Ns, r, ... plus the configuration, constants and solver settings;
@@ -129,7 +130,7 @@ def output_times(
 ) -> tuple[np.ndarray, np.ndarray]:
     """t~ = 0 and ``n_times`` log-spaced times from ``t_first`` to ``t_end``; profile indices.
 
-    The profiles are ``n_profiles`` of those times, log-spaced, always including the last.
+    The profiles are t~ = 0 and ``n_profiles`` of the log-spaced times, always including the last.
     """
     if not (np.isfinite(t_end) and t_end > t_first > 0):
         raise ValueError(f"t_end = {t_end!r} must be finite and > t_first = {t_first!r} > 0")
@@ -138,8 +139,9 @@ def output_times(
     if not 20 <= n_profiles <= n_times:
         raise ValueError(f"n_profiles = {n_profiles} must be between 20 and n_times = {n_times}")
     times = np.concatenate([[0.0], np.geomspace(t_first, t_end, n_times)])
-    idx = np.unique(np.round(np.linspace(1, n_times, n_profiles)).astype(int))
-    return times, idx
+    # the initial profile too, then n_profiles log-spaced ones
+    idx = np.unique(np.concatenate([[0], np.round(np.linspace(1, n_times, n_profiles))]))
+    return times, idx.astype(int)
 
 
 def fit_log_descent(
