@@ -19,7 +19,8 @@ with the scaled defaults against the same call with the thesis' fixed values (0.
 60 s, lags 0.5-50 s, bed tolerance 0.05 d_s; ratio, same process). The issue's
 criteria: |tan(alpha) error| < 3 %, plateau end and t_end within 2 display steps.
 
-Run: ``python benchmarks/bench_stats.py [--durations 2 4 60 600] [--seeds 0 1 2] [--noise-px 0.1]``.
+Run: ``python benchmarks/bench_stats.py [--durations 2 4 60 600] [--seeds 0 1 2] [--noise-px 0.1]
+[--preset Sh2W2r2.5]``.
 """
 
 from __future__ import annotations
@@ -42,7 +43,9 @@ PLATEAU_FRACTION = 0.35
 RISE_FRACTION = 0.45
 
 
-def synthetic_case(duration_s: float, seed: int = 0, noise_px: float = 0.1):
+def synthetic_case(
+    duration_s: float, seed: int = 0, noise_px: float = 0.1, preset_name: str = PRESET
+):
     """A tracked-looking trajectory of ``duration_s`` from the synthetic truth.
 
     Returns
@@ -59,7 +62,7 @@ def synthetic_case(duration_s: float, seed: int = 0, noise_px: float = 0.1):
     from data_synthetic.writer import experiment_toml
     from flume.config import experiment_from_dict
 
-    p0 = ds.preset(PRESET)
+    p0 = ds.preset(preset_name)
     lam = p0.lambda_ds * p0.d_s_mm
     z0 = p0.start_depth_ds * p0.d_s_mm
     u_b_mm_s = lam * (math.exp(z0 / lam) - 1.0) / (p0.tan_alpha * RISE_FRACTION * duration_s)
@@ -122,12 +125,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--durations", type=float, nargs="+", default=[2.0, 4.0, 60.0, 600.0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--noise-px", type=float, default=0.1)
+    ap.add_argument("--preset", default=PRESET, help=f"data_synthetic preset (default {PRESET})")
     args = ap.parse_args(argv)
 
     rows = []
     for dur in args.durations:
         for seed in args.seeds:
-            obs, lines, exp, truth = synthetic_case(dur, seed, args.noise_px)
+            obs, lines, exp, truth = synthetic_case(dur, seed, args.noise_px, args.preset)
             thesis = dataclasses.replace(
                 exp,
                 processing=dataclasses.replace(
@@ -157,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     df = pd.DataFrame(rows)
     ok = True
     print(
-        f"noise {args.noise_px} px, seeds {args.seeds}; median [worst |.|] over the seeds; "
+        f"{args.preset}, noise {args.noise_px} px, seeds {args.seeds}; median [worst |.|] over the seeds; "
         "time: scaled defaults / thesis' fixed values"
     )
     print(
