@@ -120,10 +120,17 @@ def test_vanishing_small_phase_drifts_at_the_advection_coefficient():
     np.testing.assert_allclose(drift[: zf.size // 2], S_r[: zf.size // 2], rtol=5e-4)
 
 
-@pytest.mark.parametrize("closure", ["rousseau"])
+@pytest.mark.parametrize(
+    "closure",
+    [
+        "rousseau",
+        pytest.param("constant", marks=pytest.mark.slow),  # 21 000 steps: 8-30 s
+        pytest.param("guillard", marks=pytest.mark.slow),
+    ],
+)
 def test_consistent_with_advection_diffusion(closure):
     """III.3: both models give nearly the same z_c(t) and final profile (rousseau runs to
-    t~ = 60000 in a few seconds; constant and guillard are in the benchmark)."""
+    t~ = 60000 in a few seconds, constant and guillard take 21 000 steps)."""
     mp_res = run_multiphase(closure=closure, t_end=60000.0)
     ad_res = run_advection_diffusion(closure=closure, t_end=60000.0)
     np.testing.assert_allclose(mp_res.times_tilde, ad_res.times_tilde)
