@@ -145,6 +145,12 @@ def _mixed_depth(rec):
     return f.name
 
 
+def _missing_frame(rec):
+    f = _frame(rec, 7)
+    f.unlink()
+    return f.name
+
+
 def _missing_folder(rec):
     shutil.rmtree(rec / "frames")
     return "frames"
@@ -157,6 +163,7 @@ def _no_frames(rec):
 
 
 FRAME_CASES = {
+    "missing_frame": (_missing_frame, "missing"),
     "missing_folder": (_missing_folder, "does not exist"),
     "no_frames": (_no_frames, "expected the frames"),
     "empty_frame": (_empty, "cannot be read"),
@@ -171,7 +178,11 @@ PENDING = pytest.mark.xfail(strict=True, reason="fix pending in a file of anothe
 
 
 @pytest.mark.parametrize(
-    "case", [pytest.param(c, marks=PENDING) if c == "mixed_bit_depth" else c for c in FRAME_CASES]
+    "case",
+    [
+        pytest.param(c, marks=PENDING) if c in ("mixed_bit_depth", "missing_frame") else c
+        for c in FRAME_CASES
+    ],
 )
 def test_broken_frames(case, rec, tmp_path, capsys):
     breaker, expected = FRAME_CASES[case]
@@ -239,6 +250,16 @@ def test_broken_experiment_file(case, rec, tmp_path, capsys):
         assert w in msg, (w, msg)
     assert not (run / "lines.json").exists()
     _assert_nothing_lost(run, before)
+
+
+def test_results_are_not_overwritten_without_force(rec, tmp_path, capsys):
+    run = tmp_path / "run"
+    assert _run(["lines", rec / "experiment.toml", "--out", run], capsys)[0] == 0
+    before = _snapshot(run)
+    status, msg = _run(["lines", rec / "experiment.toml", "--out", run], capsys)
+    assert status == 2 and "lines.json" in msg and "--force" in msg, msg
+    _assert_nothing_lost(run, before)
+    assert _snapshot(run) == before
 
 
 def test_missing_experiment_file(tmp_path, capsys):
