@@ -39,12 +39,13 @@ One time step (II.2.4, steps 1-8, in the order used here)
 5. Predictor: the mixture and fluid momentum at every face with the old pressures, the fluid-solid
    drag B implicit (a 2 x 2 system per face), inertia and momentum advection (first-order upwind,
    lagged), gravity; no p_f gradient.
-6. Pressure equation: continuity (II.58) with the corrected velocities gives the Poisson equation
-   of A.19-A.21 for p_f, d/dz(lambda_p dp_f/dz + lambda_m d(delta p^m)/dz) = d w*/dz, with A.3's
-   boundary conditions (the bottom flux balanced: w = 0 there; p_f = 0 at the top). It is solved
-   together with the compaction of the mixture: delta p^m = dp^m/dPhi (Phi^{n+1} - Phi^n) with
-   Phi^{n+1} from step 1. The two pressures form one block-tridiagonal system, solved with
-   :func:`scipy.linalg.solve_banded` (bandwidths 3, 3).
+6. Pressure equation: continuity (II.58) with the corrected velocities, d/dz(lambda_p dp_f/dz +
+   lambda_m d(delta p^m)/dz) = d w*/dz, with the mixture's compaction delta p^m =
+   dp^m/dPhi (Phi^{n+1} - Phi^n), Phi^{n+1} from step 1 with the corrected w^m. In 1D the total
+   flux vanishes at the bottom, so continuity holds face by face; eliminating dp_f/dz there
+   leaves (6a) a tridiagonal system for delta p^m, then (6b) the Poisson equation of A.19-A.21
+   for p_f with A.3's boundary conditions (the bottom gradient balances the predicted flux,
+   p_f = 0 in the top cell), tridiagonal too; both with :func:`scipy.linalg.solve_banded`.
 7. Corrector: w^m, w^f from the pressure gradients (exact: the off-diagonal terms are lagged).
 1. Mixture mass: Phi^{n+1} with the upwind fluxes Phi w^m^{n+1} (the fluxes of step 6).
    Then the small grains' momentum, implicit in w^s (inertia, fluid drag and the stiff granular

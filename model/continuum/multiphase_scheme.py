@@ -13,7 +13,6 @@ entries (face 0 the bottom, face n the top; both carry no flux, so their velocit
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -355,20 +354,6 @@ def _pad(F: np.ndarray) -> np.ndarray:
     return out
 
 
-@functools.lru_cache(maxsize=8)
-def _band_index(n: int) -> np.ndarray:
-    """Flat indices into the (7, 2n) banded matrix of the pressure equation for the 16 groups of
-    coefficients assembled in :func:`piso_step` (row offsets 0, 2, 1, 3 times the 4 columns)."""
-    k = np.arange(n - 1)
-    cols = (2 * k, 2 * k + 1, 2 * k + 2, 2 * k + 3)
-    out = []
-    for row_offset in (0, 2, 1, 3):
-        rows = 2 * k + row_offset
-        for col in cols:
-            out.append((3 + rows - col) * (2 * n) + col)
-    return np.concatenate(out)
-
-
 def piso_step(pb: Problem, s: State, dt: float) -> tuple[State, StepLimits, dict[str, np.ndarray]]:
     """Advance ``s`` by ``dt`` (one PISO step; see :mod:`model.continuum.multiphase`).
 
@@ -413,44 +398,44 @@ def piso_step(pb: Problem, s: State, dt: float) -> tuple[State, StepLimits, dict
     Fm_star = _pad(Pup * wm_star)
     Ft_star = _pad(Pup * wm_star + eup * wf_star)
 
-    # --- 6. pressure equation: continuity (Poisson for p_f) + mixture compaction (delta p^m) ---
-    # unknowns x[2i] = delta p^m_i, x[2i+1] = p_f_i; rows 2i: delta p^m_i + alpha_i (F^m_{i+1}
-    # - F^m_i) = 0 (the mass equation linearised in p^m), rows 2i+1: F^t_{i+1} - F^t_i = 0
-    # (continuity, II.58), the last row p_f = 0 in the top cell (A.3).
+    # --- 6. pressure equation ----------------------------------------------------------------
+    # continuity (II.58): the total flux F^t = F^t* - lam_m g_m - lam_p g_p vanishes at the
+    # bottom face, so d F^t/dz = 0 in every cell is F^t = 0 at every face; with it the mass
+    # equation linearised in p^m, delta p^m_i + alpha_i (F^m_{i+1} - F^m_i) = 0, is a
+    # tridiagonal system for delta p^m (6a); then the Poisson equation of A.21 for p_f,
+    # d/dz(lam_p dp_f/dz) = d/dz(F^t* - lam_m g_m), bottom gradient balancing the flux, p_f = 0
+    # in the top cell (A.3), another tridiagonal system (6b). Both with solve_banded.
     explicit = pb.settings.mixture_pressure == "explicit"
     if explicit:  # appendix A's order: Phi^{n+1} with w^m^n first, then p^m(Phi^{n+1}) (A.12)
         Pup_n = np.where(wm_n > 0, Phi[:-1], np.where(wm_n < 0, Phi[1:], Pw))
         Phi_expl = Phi - dt / dz * np.diff(_pad(Pup_n * wm_n))
-        dpm_fixed = pb.jj(Phi_expl)[0] - pm
-        alpha = np.zeros(n)
+        dpm_new = pb.jj(Phi_expl)[0] - pm
     else:
+        # 6a. with g_p eliminated (F^t = 0), F^m = A - beta g_m at every interior face
         alpha = dpm * dt / dz
-    N2 = 2 * n
-    cM, dM = -Pup * mu_mm / dz, -Pup * mu_mp / dz
-    cT, dT = -lam_m / dz, -lam_p / dz
-    # face k (between cells k and k + 1) enters four rows: the mass row of cell k (+alpha_k) and
-    # of cell k + 1 (-alpha_{k+1}), the continuity row of cell k (+1) and of cell k + 1 (-1, not
-    # for the top cell, whose row is the Dirichlet condition); in each row four columns,
-    # -c, -d, +c, +d at delta p^m_k, p_f_k, delta p^m_{k+1}, p_f_{k+1}
-    top = np.ones(n - 1)
-    top[-1] = 0.0
-    vals = []
-    for f, c, d in ((alpha[:-1], cM, dM), (-alpha[1:], cM, dM), (1.0, cT, dT), (-top, cT, dT)):
-        cf, df = c * f, d * f
-        vals += [-cf, -df, cf, df]
-    ab = np.bincount(_band_index(n), weights=np.concatenate(vals), minlength=7 * N2)
-    ab = ab.reshape(7, N2)
-    ab[3, 0::2] += 1.0
-    ab[3, N2 - 1] = 1.0  # p_f = 0 in the top cell (its continuity row follows from the others)
-    rhs = np.zeros(N2)
-    rhs[0::2] = dpm_fixed if explicit else -alpha * np.diff(Fm_star)
-    rhs[1::2] = -np.diff(Ft_star)
-    rhs[N2 - 1] = 0.0
-    x = solve_banded((3, 3), ab, rhs, overwrite_ab=True, overwrite_b=True, check_finite=False)
-    dpm_new, pf = x[0::2], x[1::2]
+        A = Fm_star[1:-1] - Pup * mu_mp * Ft_star[1:-1] / lam_p
+        beta = Pup * (mu_mm - mu_mp * lam_m / lam_p) / dz
+        bp = _pad(beta)  # beta at every face, 0 on the boundary faces
+        ab = np.zeros((3, n))
+        ab[1] = 1.0 + alpha * (bp[1:] + bp[:-1])
+        ab[0, 1:] = -alpha[:-1] * beta
+        ab[2, :-1] = -alpha[1:] * beta
+        dpm_new = solve_banded(
+            (1, 1), ab, -alpha * np.diff(_pad(A)), overwrite_ab=True, check_finite=False
+        )
+    g_m = np.diff(dpm_new) / dz
+    # 6b. Poisson equation for p_f
+    lp = _pad(lam_p / dz)
+    ab = np.zeros((3, n))
+    ab[1] = -(lp[1:] + lp[:-1])
+    ab[0, 1:] = lam_p / dz
+    ab[2, :-1] = lam_p / dz
+    rhs = np.diff(_pad(Ft_star[1:-1] - lam_m * g_m))
+    ab[1, -1], ab[2, -2], rhs[-1] = 1.0, 0.0, 0.0  # p_f = 0 in the top cell
+    pf = solve_banded((1, 1), ab, rhs, overwrite_ab=True, overwrite_b=True, check_finite=False)
 
     # --- 7. corrector ----------------------------------------------------------------------------
-    g_m, g_p = np.diff(dpm_new) / dz, np.diff(pf) / dz
+    g_p = np.diff(pf) / dz
     wm = wm_star - mu_mm * g_m - mu_mp * g_p
     wf = wf_star - mu_fm * g_m - mu_fp * g_p
     Fm = _pad(Pup * wm)
