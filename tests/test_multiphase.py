@@ -98,6 +98,21 @@ def test_mass_of_each_phase_conserved_to_round_off():
     assert res.z_c_tilde[-1] < res.z_c_tilde[0] - 0.5
 
 
+def test_corrected_velocities_satisfy_continuity_at_every_face():
+    """After the pressure step the total volume flux eps w^f + Phi w^m (with the upwind Phi of
+    the mass fluxes) vanishes at every face: the Poisson equation with A.3's bottom condition."""
+    pb, _ = _problem(closure="constant", params=ContinuumParameters())
+    s = integrate(pb, initial_state(pb), np.array([0.0, 50.0])).states[-1]
+    new, _, _ = piso_step(pb, s, 2.0)
+    wm_n = s.w_m[1:-1]
+    Pw = 0.5 * (s.Phi[:-1] + s.Phi[1:])
+    Pup = np.where(wm_n > 0, s.Phi[:-1], np.where(wm_n < 0, s.Phi[1:], Pw))
+    total = Pup * new.w_m[1:-1] + (1 - Pup) * new.w_f[1:-1]
+    assert np.abs(new.w_m).max() > 1e-9  # the mixture does move (compaction by segregation)
+    # round-off of dp_f/dz taken as differences of p_f (1e-10 relative measured)
+    assert np.abs(total).max() < 1e-9 * np.abs(new.w_m).max()
+
+
 def test_vanishing_small_phase_drifts_at_the_advection_coefficient():
     """Where Phi^s -> 0 the small grains' momentum gives w^s - w^m = S_r of II.72 (the flux II.70
     with phi^s -> 0), the upscaling step of II.3."""
