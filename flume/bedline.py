@@ -1,7 +1,7 @@
 """The bed line of a recording (thesis IV.5, "Water line and bed line detection").
 
-Found once per recording, from the time-averaged and time-variance images of a frame sample
-(:class:`FrameMoments`).
+Found once per recording (:func:`measure_bed_line`), from the time-averaged and time-variance
+images of a frame sample (:class:`FrameMoments`).
 
 The thesis defines the bed line as the limit between beads in enduring contact and the saltating
 layer above, found at a grey level "below which beads are always in contact", chosen by eye. The
@@ -26,6 +26,7 @@ The user can set ``G_b`` (``bed_grey_level``) as in the thesis.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -34,11 +35,13 @@ from scipy import ndimage
 from flume.waterline import bridge_gaps, watershed_below
 
 __all__ = [
+    "BedLine",
     "FrameMoments",
     "bed_grey_level_auto",
     "bed_line_spread",
     "bed_search_top",
     "detect_bed_line",
+    "measure_bed_line",
 ]
 
 
@@ -308,3 +311,94 @@ def bed_line_spread(
         if np.isfinite(r).any():
             means.append(float(np.nanmean(r)))
     return float(np.std(means)) if len(means) > 1 else float("nan")
+
+
+@dataclass(frozen=True)
+class BedLine:
+    """The bed line of a frame sample (:func:`measure_bed_line`).
+
+    Attributes
+    ----------
+    rows : (N,) ndarray
+        Row per column [px, ROI rows], gaps bridged.
+    row_std : float
+        Standard deviation over blocks of frames of its mean row [px] (:func:`bed_line_spread`).
+    grey_level : float
+        G_b used.
+    auto : dict
+        The automatic level's measurements (:func:`bed_grey_level_auto`); empty when imposed.
+    """
+
+    rows: np.ndarray
+    row_std: float
+    grey_level: float
+    auto: dict[str, float]
+
+
+def measure_bed_line(
+    mean_img: np.ndarray,
+    std_img: np.ndarray,
+    block_means: Sequence[np.ndarray],
+    *,
+    top_row: int,
+    d_s_px: float,
+    grey_level: float | None = None,
+    occupancy: float = 0.5,
+    bottom_row: int | None = None,
+    water_row: float | None = None,
+    source: str = "recording",
+) -> BedLine:
+    """Grey level, bed line and its spread over blocks, from the images of a frame sample.
+
+    Parameters
+    ----------
+    mean_img, std_img : (M, N) ndarray
+        Per-pixel mean and standard deviation over the sample (:class:`FrameMoments`).
+    block_means : sequence of (M, N) ndarray
+        Mean image of each block of frames (:meth:`FrameMoments.block_means`).
+    top_row : int
+        First row of clear water under the water line (:func:`bed_search_top`).
+    d_s_px : float
+        Bed-bead diameter [px].
+    grey_level : float, optional
+        Imposed G_b; default :func:`bed_grey_level_auto` at ``occupancy``.
+    occupancy : float
+        Time fraction of bead cover at the bed line (automatic G_b).
+    bottom_row : int, optional
+        Row of the flume bottom (ROI rows).
+    water_row : float, optional
+        Mean water-line row (ROI rows), where clear water is looked for from.
+    source : str
+        Name of the recording in error messages.
+
+    Returns
+    -------
+    BedLine
+
+    Raises
+    ------
+    ValueError
+        If there is no bed below the water line, or the line is undetermined in most columns.
+    """
+    if grey_level is None:
+        auto = bed_grey_level_auto(
+            mean_img,
+            std_img,
+            top_row=top_row,
+            d_s_px=d_s_px,
+            occupancy=occupancy,
+            bottom_row=bottom_row,
+            water_row=water_row,
+        )
+        grey_level = auto["grey_level"]
+    else:
+        auto, grey_level = {}, float(grey_level)
+    rows = detect_bed_line(
+        mean_img, grey_level=grey_level, top_row=top_row, d_s_px=d_s_px, bottom_row=bottom_row
+    )
+    if np.isfinite(rows).mean() < 0.5:
+        raise ValueError(f"{source}: the bed line is undetermined in most columns")
+    spread = bed_line_spread(
+        block_means, grey_level=grey_level, top_row=top_row, d_s_px=d_s_px, bottom_row=bottom_row
+    )
+    return BedLine(bridge_gaps(rows), spread, grey_level, auto)

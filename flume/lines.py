@@ -24,19 +24,12 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from flume._opencv import single_threaded
-from flume.bedline import (
-    FrameMoments,
-    bed_grey_level_auto,
-    bed_line_spread,
-    bed_search_top,
-    detect_bed_line,
-)
+from flume.bedline import FrameMoments, bed_search_top, measure_bed_line
 from flume.calibration import Calibration
 from flume.config import LinesSettings
 from flume.waterline import (
     SurfaceBand,
     average_water_line,
-    bridge_gaps,
     detect_water_line,
     estimate_surface_band,
 )
@@ -304,28 +297,19 @@ def measure_lines(
     bottom = None
     if exp.recording.bottom_row is not None:
         bottom = int(np.floor(exp.recording.bottom_row - y0))
-    if s.bed_grey_level is None:
-        auto = bed_grey_level_auto(
-            mean_img,
-            std_img,
-            top_row=top,
-            d_s_px=d_s_px,
-            occupancy=s.bed_occupancy,
-            bottom_row=bottom,
-            water_row=float(np.mean(water.rows)),
-        )
-        g_bed = auto["grey_level"]
-    else:
-        auto, g_bed = {}, float(s.bed_grey_level)
-    b_rows = detect_bed_line(
-        mean_img, grey_level=g_bed, top_row=top, d_s_px=d_s_px, bottom_row=bottom
+    bed = measure_bed_line(
+        mean_img,
+        std_img,
+        scan.moments.block_means(),
+        top_row=top,
+        d_s_px=d_s_px,
+        grey_level=s.bed_grey_level,
+        occupancy=s.bed_occupancy,
+        bottom_row=bottom,
+        water_row=float(np.mean(water.rows)),
+        source=source,
     )
-    if np.isfinite(b_rows).mean() < 0.5:
-        raise ValueError(f"{source}: the bed line is undetermined in most columns")
-    b_rows = bridge_gaps(b_rows)
-    b_std = bed_line_spread(
-        scan.moments.block_means(), grey_level=g_bed, top_row=top, d_s_px=d_s_px, bottom_row=bottom
-    )
+    b_rows, b_std, g_bed, auto = bed.rows, bed.row_std, bed.grey_level, bed.auto
     # ---- physical units (full-frame rows)
     w_rows_full, b_rows_full = water.rows + y0, b_rows + y0
     w_mean, b_mean = float(np.mean(w_rows_full)), float(np.mean(b_rows_full))
