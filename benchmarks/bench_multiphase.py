@@ -122,7 +122,10 @@ def appendix_order_limit(n_cells: int = 80) -> dict:
         s0.Phi = s0.Phi + 2e-5 * np.sin(2 * np.pi * grid.centres / cfg.h_tilde)
         s0.p_m = pb.jj(s0.Phi)[0]
         try:
-            s = integrate(pb, s0, np.array([0.0, 400 * dt])).states[-1]
+            with np.errstate(
+                all="ignore"
+            ):  # the unstable runs overflow before the guard stops them
+                s = integrate(pb, s0, np.array([0.0, 400 * dt])).states[-1]
         except UnstableRunError:
             return False
         return bool(np.abs(s.w_m).max() < 1e-3)

@@ -407,8 +407,7 @@ def piso_step(pb: Problem, s: State, dt: float) -> tuple[State, StepLimits, dict
     # in the top cell (A.3), another tridiagonal system (6b). Both with solve_banded.
     explicit = pb.settings.mixture_pressure == "explicit"
     if explicit:  # appendix A's order: Phi^{n+1} with w^m^n first, then p^m(Phi^{n+1}) (A.12)
-        Pup_n = np.where(wm_n > 0, Phi[:-1], np.where(wm_n < 0, Phi[1:], Pw))
-        Phi_expl = Phi - dt / dz * np.diff(_pad(Pup_n * wm_n))
+        Phi_expl = Phi - dt / dz * np.diff(_pad(Pup * wm_n))
         dpm_new = pb.jj(Phi_expl)[0] - pm
     else:
         # 6a. with g_p eliminated (F^t = 0), F^m = A - beta g_m at every interior face
