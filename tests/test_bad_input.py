@@ -297,7 +297,21 @@ def _lines_without_bed(run: Path):
     return ["lines.json", "h_b_mm"]
 
 
+def _intruder_above_bed(run: Path):
+    (run / "lines.json").write_text(json.dumps({"h_b_mm": 30.0, "h_w_mm": 9.0}))
+    (run / "intruder.csv").write_text("frame,t_s,x_mm,z_mm\n0,0.0,1.0,31.0\n1,0.01,1.1,31.0\n")
+    return ["frame 0", "starts at or above the bed line"]
+
+
+def _intruder_csv_empty(run: Path):
+    (run / "lines.json").write_text(json.dumps({"h_b_mm": 30.0, "h_w_mm": 9.0}))
+    (run / "intruder.csv").write_text("")
+    return ["no intruder found", "ROI [0, 0, 320, 240] px", "intruder.csv"]
+
+
 RUNDIR_CASES = {
+    "intruder_above_bed_line": _intruder_above_bed,
+    "intruder_csv_empty": _intruder_csv_empty,
     "older_intruder_columns": _old_intruder,
     "summary_not_an_object": _summary_not_object,
     "lines_not_json": _lines_not_json,

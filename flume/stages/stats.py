@@ -140,7 +140,19 @@ def run(
             run_dir.figures_dir, intruder, an, lines, summary, exp, numbers=numbers
         )
     run_dir.update_summary(an.summary)
-    run_dir.record_stage("stats", dataclasses.asdict(exp.processing.stats), exp)
+    resolved = {
+        k: an.summary[k]
+        for k in (
+            "position_step_s",
+            "initial_window_s",
+            "approach_window_s",
+            "msd_tau_edges_s",
+            "bed_reach_tol_mm",
+        )
+    }
+    run_dir.record_stage(
+        "stats", {**dataclasses.asdict(exp.processing.stats), "resolved": resolved}, exp
+    )
     out = {
         k: an.summary[k]
         for k in (
