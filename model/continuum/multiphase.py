@@ -489,6 +489,22 @@ def run_multiphase(
             if config.rheology.p is not None
             else "p^m is the model's own mixture pressure (II.42), not II.65",
         ],
+        "final_fields": {
+            "centres": {
+                "z_tilde": grid.centres.tolist(),
+                "Phi": final.Phi.tolist(),
+                "Phi_s": final.Phi_s.tolist(),
+                "p_m_tilde": final.p_m.tolist(),
+                "p_f_tilde": final.p_f.tolist(),
+            },
+            "faces": {
+                "z_tilde": grid.faces.tolist(),
+                "w_m": final.w_m.tolist(),
+                "w_f": final.w_f.tolist(),
+                "w_s": final.w_s.tolist(),
+                "w_l": final.w_l().tolist(),
+            },
+        },
         "assumptions": a.to_dict(orient="list"),
         "masses": out.masses.to_dict(orient="list"),
     }
