@@ -11,26 +11,33 @@ Method
    percentile of the frame; the opaque level is the darkest box-averaged patch of half a bead
    diameter. Pixels darker than their midpoint are "dark". A frame whose darkest patch still
    transmits more than ``max_transmission`` of the backlight holds no opaque bead.
-2. **Candidates**: the Euclidean distance transform of the dark mask peaks near the centre of every
+2. **Candidates** (:func:`detect_opaque_beads`, every bead of a 2D bed): the Euclidean distance
+   transform of the dark mask peaks near the centre of every
    disc, with height ~R, even when beads touch (the neck between two touching discs is much
    thinner than a disc), whereas rims, the water line and noise are thin (peak << R). Peaks above
    ``min_peak`` R and at least ``min_separation`` D apart are kept (non-maximum suppression).
+   For a single bead in a dense 3D bed, :func:`find_disc_cores` (a matched filter of the disc's
+   core at the opaque level, :meth:`Levels.opaque_threshold`) is used instead: there the whole
+   bed is darker than the midpoint.
 3. **Sub-pixel centre** (:func:`refine_bead`): the image is sampled (bilinear) along rays from the
-   candidate centre; on each ray the edge is the 50 % crossing between the bead interior and the
-   bright level found beyond the edge on that same ray (the edge of a symmetric blur passes through
-   the half level, so the centre is unbiased by focus or motion blur); a ray whose step is flatter
-   at the crossing than the bead's other rays (a neighbour's dark rim right outside the edge, which
-   pushes the crossing outward) is moved inward in proportion. A ray that first crosses a grey
-   patch on the bead (a transparent bead in front of it, W/d_s > 1: refracted backlight, darker
-   than the midpoint but not black) and returns to the interior level well inside the nominal
-   radius is searched again beyond the patch, so the edge seen behind front beads is used. Rays
-   that stay dark (they run into a touching neighbour or the base) or leave the image give no edge
-   point, so only the arc of the boundary that is really seen is used. A circle is fitted to the
-   edge points by Gauss-Newton with a Gaussian prior on the radius (strong when the arc is short, so
-   that a half-seen bead keeps the known radius instead of shrinking towards the visible part),
-   twice with outlier rejection. ``sigma_px`` is the centre standard deviation from the fit
-   covariance; a detection with too few or too one-sided edge points, or a low visible fraction, is
-   marked ``reliable = False``.
+   candidate centre. The edge is where the image leaves the opaque level, whatever lies beyond it:
+   backlight, a grey bed of transparent beads across the flume width (30-60 % of the backlight at
+   W/d_s = 7.5), a neighbour's dark rim touching it, a bead in front. So every level is taken
+   locally: the interior level and the sensor noise from the darkest tenth of the bead's own
+   inner samples, and on each ray the outside level just past the blurred step; the edge is the
+   crossing halfway between the two (a symmetric blur passes through the half level, so the
+   centre is unbiased by focus or motion blur). A ray gives no edge point when its step is too
+   small for the noise, when it rises in stages (wider than the bead's other edges: a bead in
+   front of the edge), when it leaves the frame or ends far from the expected radius; a grey patch
+   on the disc (a transparent bead in front of it) that returns to the opaque level well inside
+   the radius is skipped. A circle is fitted to the edge points by Gauss-Newton with a Gaussian
+   prior on the radius, with outlier rejection; when a second population of points may have
+   pulled it (beads in front of part of the edge), the largest set of points consistent with one
+   circle of the expected radius is taken instead (RANSAC with the radius known). ``sigma_px`` is
+   the centre standard deviation from the fit covariance; a detection resting on less than a third
+   of the perimeter, one-sided edge points, a wrong radius or a low visible fraction is marked
+   ``reliable = False``. Measured against the alternatives (gradient maximum on each ray, RANSAC
+   with scikit-image's ``CircleModel``, and crossings at other levels), see ``docs/validation.md``.
 4. **visible_fraction**: the share of the fitted disc inside the frame, times the share of its
    inner part (1.5 px clear of the blurred edge) that is at the opaque level, i.e. darker than
    midway between the bead's interior and the darkest a non-opaque object looks
@@ -382,7 +389,7 @@ def _edge_points(
     min_step_sigma: float = 8.0,
     cover_margin_px: float = 2.0,
     max_width_ratio: float = 2.0,
-    passes: int = 3,
+    passes: int = 2,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per-ray edge radius [px] and validity, vectorised over rays.
 
@@ -409,12 +416,11 @@ def _edge_points(
     radii = rays.radii[start:]
     tau = dark + leave_sigma * noise
     k1, has = _leave_opaque(seg, radii, tau, radius_px - cover_margin_px)
-    # the outside level is taken just past the blurred step; where that is follows from the
-    # bead's own clean edges (their 25-75 % rise width), so a fixed-point iteration from the
-    # point where the ray leaves the opaque level: a wide blur does not pull the half level,
-    # and the radius, inward
+    # the outside level is taken just past the blurred step: first just beyond the point where
+    # the ray leaves the opaque level, then beyond the first crossing by the bead's median rise
+    # width (25-75 %), so that a wide blur does not pull the half level, and the radius, inward
     k_ref = k1
-    for _ in range(passes):
+    for _ in range(passes):  # two: a third moves the window into what lies beyond (dense beds)
         outside = _outside_level(seg, k_ref, step, outer_px)
         half = 0.5 * (dark + outside)
         r_edge, k, has2 = _half_crossing(seg, radii, k1, half, step)

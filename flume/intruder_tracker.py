@@ -140,6 +140,7 @@ class IntruderTracker:
         self.history: deque = deque(maxlen=2)  # (stride, x, y) of the last well-fitted positions
         self.radii: deque = deque(maxlen=50)
         self._r_app: float | None = None
+        self._n_radii = 0
         self.lost_for: int | None = None  # strides since the last position; None: never seen
         self.t = -1
         self.counts = {"fast": 0, "window": 0, "full": 0}
@@ -147,7 +148,8 @@ class IntruderTracker:
     # ------------------------------------------------------------------ state
     @property
     def r_app(self) -> float:
-        """Apparent radius [px]: median of the last well-seen fits (cached: read every frame)."""
+        """Apparent radius [px]: median of the last well-seen fits (cached: read every frame,
+        refreshed every 10 fits)."""
         if self._r_app is None:
             self._r_app = float(np.median(self.radii)) if len(self.radii) >= 5 else self.R0
         return self._r_app
@@ -321,7 +323,10 @@ class IntruderTracker:
             self.history.append((self.t, res["x_px"], res["y_px"]))
             if res["reliable"] and res["arc_fraction"] > 0.5:
                 self.radii.append(0.5 * res["diameter_px"])
-                self._r_app = None
+                # the median of the last 50 moves slowly: refreshed every 10 fits, not per frame
+                self._n_radii += 1
+                if self._n_radii <= 5 or self._n_radii % 10 == 0:
+                    self._r_app = None
         return res
 
 

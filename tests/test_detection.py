@@ -47,7 +47,10 @@ def test_isolated_and_touching_discs_subpixel(rng):
             errs.append(np.hypot(df.x_px - bx, df.y_px - by).min())
         assert df["reliable"].all()
         assert (df["visible_fraction"] > 0.95).all()
-        assert np.allclose(df["diameter_px"], d, atol=0.6)
+        # the outside level is read just past the blurred step, not on the far plateau (what
+        # lies beyond varies in a bed), so the apparent diameter of a sharp edge reads ~2 % small;
+        # the centre is unaffected (the same on every ray)
+        assert np.allclose(df["diameter_px"], d, atol=1.0)
     errs = np.array(errs)
     assert np.median(errs) < 0.1
     assert errs.max() < 0.3

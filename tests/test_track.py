@@ -22,6 +22,7 @@ def _recording(tmp_path, name="Sh1W1r1", **overrides):
     return load_experiment(toml), scene.truth_intruder()
 
 
+@pytest.mark.slow
 def test_track_intruder_recovers_truth(tmp_path):
     exp, truth = _recording(tmp_path, n_frames=20, seed=3)
     summary = run_stage(exp, RunDir(tmp_path / "run"), "track", progress=False)
@@ -50,6 +51,7 @@ def no_lines(monkeypatch):
     monkeypatch.setattr(flume.stages.track, "_bed_row", lambda exp, run_dir, progress=True: None)
 
 
+@pytest.mark.slow
 def test_every_nth_frame(tmp_path, no_lines):
     exp, _truth = _recording(tmp_path, n_frames=15, seed=1)
     run(exp, RunDir(tmp_path / "run"), every=5, progress=False)
@@ -65,6 +67,7 @@ def test_no_opaque_bead_is_partial_not_invented(tmp_path, no_lines):
     assert pd.read_csv(tmp_path / "run" / "intruder.csv").empty
 
 
+@pytest.mark.slow
 def test_intruder_leaving_the_roi(tmp_path, no_lines):
     exp, _truth = _recording(
         tmp_path, n_frames=25, seed=0, start_x_frac=0.97, intruder_u_m_s=0.3, plateau_s=10.0
@@ -206,6 +209,7 @@ def _match(truth_xy: np.ndarray, det_xy: np.ndarray, radius: float):
     return ti[ok], di[ok]
 
 
+@pytest.mark.slow
 def test_mode_all_bimodal2d_against_truth(tmp_path, no_lines):
     """--mode all on a cropped bimodal2d recording (the 2D real frames' look): every opaque bead
     found, no false detection, sub-0.15 px centres, and each bead keeps one track id.

@@ -1,8 +1,10 @@
 """The ``track`` stage: detect and link the opaque bead(s) of a recording -> ``tracks.csv``,
 ``intruder.csv`` and the overlay and trajectory figures.
 
-The detection and linking are :mod:`flume.track` (modes ``intruder`` and ``all``, see there); the
-heights are measured from the bed line of ``lines.json`` (the ``lines`` stage).
+Mode ``intruder`` follows the single intruder with the window tracker of
+:mod:`flume.intruder_tracker`; mode ``all`` detects every opaque bead in every frame
+(:func:`flume.track.detect_all`); both are linked with trackpy (:mod:`flume.linking`). The heights
+are measured from the bed line of ``lines.json`` (the ``lines`` stage).
 """
 
 from __future__ import annotations
@@ -123,15 +125,59 @@ def run(
     if mode not in ("intruder", "all"):
         raise ValueError(f"mode = {mode!r}; expected 'intruder' or 'all'")
     run_dir.check_writable(OUTPUTS, force)
-    D = exp.d_l_px
-    rec_set = exp.recording
+    bed_row = _bed_row(exp, run_dir, progress)  # before the long part: a missing input fails fast
     search_px = search_range_for(
-        fps=rec_set.fps,
-        mm_per_px=rec_set.mm_per_px,
+        fps=exp.recording.fps,
+        mm_per_px=exp.recording.mm_per_px,
         every=every,
         d_s_mm=exp.grains.d_s_mm,
         max_speed_m_s=settings.max_speed_m_s,
     )
+    det, seen = _detect(exp, mode, every, search_px, progress)
+    # search range for trackpy: one displacement bound per stride; in intruder mode the window
+    # search already associates detections, and trackpy only splits the track at long gaps.
+    predict = mode == "all" and search_px > 0.5 * exp.d_l_px
+    tracks = link_detections(
+        det, search_range_px=search_px, memory=settings.memory, predict=predict
+    )
+    intruder = select_intruder(tracks, exp.d_l_px, max_jump_px=search_px)
+    tracks_out, intruder_out = _physical(exp, tracks, intruder, seen["full_width"], bed_row)
+    status, messages, lost_at, edge = _status(exp, det, intruder_out, every, seen)
+    for m in messages:
+        log.warning(m)
+    summary = _summary(exp, det, tracks, intruder_out, seen, status=status, messages=messages)
+    summary.update(
+        mode=mode,
+        every=every,
+        search_range_px=search_px,
+        lost_at_frame=lost_at,
+        lost_near_edge=edge,
+    )
+    run_dir.write_csv("tracks.csv", tracks_out)
+    run_dir.write_csv("intruder.csv", intruder_out)
+    _figures(run_dir, tracks_out, intruder_out, seen["sample_frames"], exp, status)
+    run_dir.record_stage(
+        "track",
+        {
+            "mode": mode,
+            "every": every,
+            "search_range_px": search_px,
+            "predict": predict,
+            "status": status,
+            "searches": det.attrs.get("searches"),
+        },
+        exp,
+    )
+    return summary
+
+
+def _detect(
+    exp: Experiment, mode: str, every: int, search_px: float, progress: bool
+) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """Stream the recording once: the detections, and what the rest of the stage needs of the
+    recording (frames searched, ROI shape and offset, full width, overlay frames)."""
+    settings = exp.processing.track
+    rec_set = exp.recording
     rec = open_recording(exp)
     try:
         if mode == "intruder":
@@ -139,7 +185,7 @@ def run(
             # per frame (the frame-rate design rule), so this bound covers any real motion
             det = track_intruder(
                 rec,
-                diameter_px=D,
+                diameter_px=exp.d_l_px,
                 settings=settings,
                 every=every,
                 step_px=search_px,
@@ -150,29 +196,33 @@ def run(
         else:
             det = detect_all(
                 rec,
-                diameter_px=D,
+                diameter_px=exp.d_l_px,
                 every=every,
                 max_row=rec_set.bottom_row,
                 min_visible_fraction=settings.min_visible_fraction,
                 progress=progress,
             )
-        frames_searched = int(det.attrs.get("frames_searched", 0))
-        frame_shape = rec.shape
-        full_width = rec.frame_shape[1]
-        roi_offset = rec.roi_offset
-        sample_frames = _sample_frames(det, rec, every)
+        seen = {
+            "frames_searched": int(det.attrs.get("frames_searched", 0)),
+            "last_frame": det.attrs.get("last_frame"),
+            "shape": rec.shape,
+            "full_width": rec.frame_shape[1],
+            "roi_offset": rec.roi_offset,
+            "sample_frames": _sample_frames(det, rec, every),
+        }
     finally:
         rec.close()
+    return det, seen
 
-    # search range for trackpy: one displacement bound per stride; in intruder mode the window
-    # search already associates detections, and trackpy only splits the track at long gaps.
-    predict = mode == "all" and search_px > 0.5 * D
-    tracks = link_detections(
-        det, search_range_px=search_px, memory=settings.memory, predict=predict
-    )
-    intruder = select_intruder(tracks, D, max_jump_px=search_px)
 
-    bed_row = _bed_row(exp, run_dir, progress)
+def _physical(
+    exp: Experiment,
+    tracks: pd.DataFrame,
+    intruder: pd.DataFrame,
+    full_width: int,
+    bed_row: float | None,
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """``tracks`` and ``intruder`` in the output columns, with the physical coordinates."""
     try:
         cal = Calibration.from_experiment(exp, frame_width_px=full_width, bed_row_px=bed_row)
     except ValueError as exc:
@@ -180,74 +230,73 @@ def run(
         cal = None
     tracks_out = to_physical(tracks, cal).drop(columns="depth_mm")
     intruder_out = to_physical(intruder, cal)
-    drop = [c for c in ("score",) if c in tracks_out]
-    tracks_out = tracks_out.drop(columns=drop)
-    intruder_out = intruder_out.drop(columns=[c for c in drop if c in intruder_out])
+    tracks_out = tracks_out.drop(columns=[c for c in ("score",) if c in tracks_out])
+    intruder_out = intruder_out.drop(columns=[c for c in ("score",) if c in intruder_out])
+    return tracks_out, intruder_out
 
-    # -- status: a partial result is written but clearly marked --------------------------------
-    status, messages = "ok", []
-    lost_at, edge = None, None
+
+def _status(
+    exp: Experiment, det: pd.DataFrame, intruder_out: pd.DataFrame, every: int, seen: dict
+) -> tuple[str, list[str], int | None, str | None]:
+    """A partial result is written but clearly marked: no intruder at all, or lost before the
+    end (near which ROI edge, if any). Returns ``(status, messages, lost_at, edge)``."""
+    D = exp.d_l_px
     if intruder_out.empty:
-        status = "partial"
-        messages.append(
-            f"no opaque bead of diameter {D:.1f} px (d_l = {exp.grains.d_l_mm} mm) was found in "
-            f"the {frames_searched} frames searched of {exp.source_path}"
+        return (
+            "partial",
+            [
+                f"no opaque bead of diameter {D:.1f} px (d_l = {exp.grains.d_l_mm} mm) was found "
+                f"in the {seen['frames_searched']} frames searched of {exp.source_path}"
+            ],
+            None,
+            None,
         )
-    else:
-        last = intruder_out.iloc[-1]
-        last_searched = det.attrs.get("last_frame")
-        if (
-            last_searched is not None
-            and int(last["frame"]) < int(last_searched) - every * settings.memory
-        ):
-            lost_at = int(last["frame"])
-            edge = _edge_of(last["x_px"], last["y_px"], frame_shape, roi_offset, 0.75 * D)
-            where = (
-                f"near the {edge} edge of the ROI (it left the field of view)"
-                if edge
-                else ("inside the ROI (hidden or not recognised)")
-            )
-            status = "partial"
-            messages.append(
-                f"intruder lost after frame {lost_at} (t = {lost_at / rec_set.fps:.2f} s), "
-                f"{where}; the trajectory stops there, nothing after it is invented"
-            )
+    last = intruder_out.iloc[-1]
+    last_searched = seen["last_frame"]
+    memory = exp.processing.track.memory
+    if last_searched is None or int(last["frame"]) >= int(last_searched) - every * memory:
+        return "ok", [], None, None
+    lost_at = int(last["frame"])
+    edge = _edge_of(last["x_px"], last["y_px"], seen["shape"], seen["roi_offset"], 0.75 * D)
+    where = (
+        f"near the {edge} edge of the ROI (it left the field of view)"
+        if edge
+        else "inside the ROI (hidden or not recognised)"
+    )
+    msg = (
+        f"intruder lost after frame {lost_at} (t = {lost_at / exp.recording.fps:.2f} s), "
+        f"{where}; the trajectory stops there, nothing after it is invented"
+    )
+    return "partial", [msg], lost_at, edge
+
+
+def _summary(
+    exp: Experiment,
+    det: pd.DataFrame,
+    tracks: pd.DataFrame,
+    intruder_out: pd.DataFrame,
+    seen: dict,
+    *,
+    status: str,
+    messages: list[str],
+) -> dict[str, Any]:
+    """The counts of the stage's returned summary (see :func:`run`)."""
+    n = len(intruder_out)
     n_det = int(det["frame"].nunique()) if len(det) else 0
-    summary = {
+    searched = seen["frames_searched"]
+    return {
         "status": status,
         "message": "; ".join(messages) if messages else "intruder tracked",
-        "mode": mode,
-        "every": every,
-        "frames_searched": frames_searched,
+        "frames_searched": searched,
         "frames_detected": n_det,
-        "detected_fraction": n_det / frames_searched if frames_searched else 0.0,
+        "detected_fraction": n_det / searched if searched else 0.0,
         "n_tracks": int(tracks["particle"].nunique()) if len(tracks) else 0,
-        "intruder_frames": len(intruder_out),
-        "intruder_unreliable": int((~intruder_out["reliable"]).sum()) if len(intruder_out) else 0,
-        "sigma_px_median": float(intruder_out["sigma_px"].median()) if len(intruder_out) else None,
-        "diameter_px_nominal": D,
-        "search_range_px": search_px,
-        "lost_at_frame": lost_at,
-        "lost_near_edge": edge,
+        "intruder_frames": n,
+        "intruder_unreliable": int((~intruder_out["reliable"]).sum()) if n else 0,
+        "sigma_px_median": float(intruder_out["sigma_px"].median()) if n else None,
+        "diameter_px_nominal": exp.d_l_px,
+        "searches": det.attrs.get("searches"),
     }
-    for m in messages:
-        log.warning(m)
-
-    run_dir.write_csv("tracks.csv", tracks_out)
-    run_dir.write_csv("intruder.csv", intruder_out)
-    _figures(run_dir, tracks_out, intruder_out, sample_frames, exp, status)
-    run_dir.record_stage(
-        "track",
-        {
-            "mode": mode,
-            "every": every,
-            "search_range_px": search_px,
-            "predict": predict,
-            "status": status,
-        },
-        exp,
-    )
-    return summary
 
 
 def _sample_frames(det: pd.DataFrame, rec, every: int, n: int = 3) -> dict[int, np.ndarray]:
