@@ -19,8 +19,11 @@ with the scaled defaults against the same call with the thesis' fixed values (0.
 60 s, lags 0.5-50 s, bed tolerance 0.05 d_s; ratio, same process). The issue's
 criteria: |tan(alpha) error| < 3 %, plateau end and t_end within 2 display steps.
 
+``--render DIR`` also renders the 2 s and 4 s recordings (520 and 1,040 frames of 1024 x 500 px)
+and runs ``flume process`` on them with default settings (a few minutes).
+
 Run: ``python benchmarks/bench_stats.py [--durations 2 4 60 600] [--seeds 0 1 2] [--noise-px 0.1]
-[--preset Sh2W2r2.5]``.
+[--preset Sh2W2r2.5] [--render DIR]``.
 """
 
 from __future__ import annotations
@@ -99,6 +102,28 @@ def synthetic_case(
     )
 
 
+def rendered_case(duration_s: float, out: Path, seed: int = 0, preset_name: str = PRESET) -> dict:
+    """Render the same recording, run ``flume process`` on it with default settings, score it."""
+    import data_synthetic as ds
+    from flume import pipeline
+
+    p0 = ds.preset(preset_name)
+    lam = p0.lambda_ds * p0.d_s_mm
+    z0 = p0.start_depth_ds * p0.d_s_mm
+    u_b_mm_s = lam * (math.exp(z0 / lam) - 1.0) / (p0.tan_alpha * RISE_FRACTION * duration_s)
+    p = dataclasses.replace(
+        p0,
+        n_frames=round(duration_s * p0.fps),
+        plateau_s=PLATEAU_FRACTION * duration_s,
+        u_b_m_s=u_b_mm_s / 1000.0,
+        seed=seed,
+    )
+    toml = ds.write_recording(p, out / "recording", fmt="png", progress=False, force=True)
+    summary = pipeline.process(toml, out / "run", force=True, progress=False)
+    truth = synthetic_case(duration_s, seed, 0.0, preset_name)[3]
+    return score(summary, truth) | {"stage_errors": summary.get("stage_errors")}
+
+
 def score(summary: dict, truth: dict) -> dict:
     """Errors of one analysis against the truth (tan in %, times in display steps)."""
     step = summary["position_step_s"]
@@ -126,6 +151,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--noise-px", type=float, default=0.1)
     ap.add_argument("--preset", default=PRESET, help=f"data_synthetic preset (default {PRESET})")
+    ap.add_argument(
+        "--render",
+        type=Path,
+        metavar="DIR",
+        help="also render the 2 s and 4 s recordings into DIR and run `flume process` on them "
+        "(minutes)",
+    )
     args = ap.parse_args(argv)
 
     rows = []
@@ -185,6 +217,16 @@ def main(argv: list[str] | None = None) -> int:
             and (g["plateau_err_steps"].abs() <= 2).all()
             and (g["t_end_err_steps"].abs() <= 2).all()
         )
+    if args.render:
+        for dur in (2.0, 4.0):
+            r = rendered_case(dur, args.render / f"D{dur:g}", args.seeds[0], args.preset)
+            print(
+                f"rendered {dur:g} s, flume process: step {r['step_s']:.4g} s, tan "
+                f"{r['tan_err_pct']:+.3f} %, plateau {r['plateau_err_steps']:+.3f} steps, t_end "
+                f"{r['t_end_err_steps']:+.3f} steps, stage errors {r['stage_errors'] or 'none'}"
+            )
+            ok &= abs(r["tan_err_pct"]) < 3 and abs(r["plateau_err_steps"]) <= 2
+            ok &= abs(r["t_end_err_steps"]) <= 2
     print("criteria (tan < 3 %, plateau and t_end within 2 steps):", "met" if ok else "NOT met")
     return 0 if ok else 1
 
