@@ -6,9 +6,9 @@ The flow is stationary, so the vectors of the whole recording are summed:
 2. :func:`default_gaps` and :func:`plan_pairs`: the frame gaps (1, 2, 4, ...: deep grains move a
    fraction of a pixel per frame, larger gaps measure them) and the frame pairs of each;
 3. :func:`accumulate_vectors`: each needed frame read once (:func:`schedule_frames`); per pair,
-   Shi–Tomasi features on its first frame, pyramidal Lucas–Kanade with the forward–backward check
-   and the outlier filters (:mod:`flume.opticalflow`); the vectors summed on a grid and in row
-   histograms per gap (:mod:`flume.interpolate`), the :class:`FlowAccumulation`.
+   Shi–Tomasi features on its first frame, pyramidal Lucas–Kanade with the forward–backward
+   check and the outlier filters (:mod:`flume.opticalflow`); the vectors summed on a grid and in
+   row histograms per gap (:mod:`flume.interpolate`), the :class:`FlowAccumulation`.
 
 The velocity profile made from it is :mod:`flume.profile`.
 """
@@ -284,7 +284,7 @@ def _pair_vectors(
     gap: int,
     params: FlowParams,
 ) -> np.ndarray:
-    """The filtered vectors (cropped-frame ``x, y, dx, dy, fb``) of one pair ``gap`` frames apart."""
+    """The filtered vectors (cropped frame: ``x, y, dx, dy, fb``) of a pair ``gap`` frames apart."""
     vmax = None if params.max_displacement_px is None else params.max_displacement_px * gap
     arr = lk_vectors(
         img0,

@@ -1,10 +1,10 @@
 """Water line and bed line of a recording, in one pass over a sample of its frames (``lines.json``).
 
-:func:`measure_lines` spreads ``n_frames`` frames evenly over the recording (:func:`sample_indices`),
-estimates the water line's search band on a few of them (:func:`flume.waterline.estimate_surface_band`),
-then reads each sampled frame once (:func:`scan_frames`): its water line
-(:func:`flume.waterline.detect_water_line`) and its contribution to the mean and variance images
-(:class:`flume.bedline.FrameMoments`). The per-frame water lines are averaged
+:func:`measure_lines` spreads ``n_frames`` frames evenly over the recording
+(:func:`sample_indices`), estimates the water line's search band on a few of them
+(:func:`flume.waterline.estimate_surface_band`), then reads each sampled frame once
+(:func:`scan_frames`): its water line (:func:`flume.waterline.detect_water_line`) and its
+contribution to the mean and variance images (:class:`flume.bedline.FrameMoments`). The per-frame water lines are averaged
 (:func:`flume.waterline.average_water_line`); the bed line comes from the images, below the water
 line (:mod:`flume.bedline`). The methods are described in those two modules.
 

@@ -2,9 +2,9 @@
 
 Method (thesis IV.5 and appendix B), each step a function:
 
-1. :func:`flume.flowfield.accumulate_vectors`: the optical-flow vectors of the whole recording (the
-   flow is stationary) streamed into per-gap grid sums, each frame read once (:mod:`flume.flowfield`,
-   the pairs and gaps; :mod:`flume.opticalflow`, the vectors of one pair);
+1. :func:`flume.flowfield.accumulate_vectors`: the optical-flow vectors of the whole recording
+   (the flow is stationary) streamed into per-gap grid sums, each frame read once
+   (:mod:`flume.flowfield`, the pairs and gaps; :mod:`flume.opticalflow`, the vectors of a pair);
 2. :func:`gap_profiles`: Gaussian-kernel interpolation (:mod:`flume.interpolate`) and row means, one
    profile per frame gap;
 3. :func:`merge_gaps` / :func:`velocity_profile`: for each depth the smallest gap whose mean
@@ -40,6 +40,7 @@ __all__ = [
     "ProfileMeasurement",
     "default_fit_range",
     "derived_profiles",
+    "fit_rows",
     "fit_velocity_profile",
     "gap_profiles",
     "inertial_band",
@@ -460,6 +461,26 @@ def fit_velocity_profile(
         depth_range_mm=(float(d[use].min()), float(d[use].max())),
         r2=float(r2),
         n_rows=int(use.sum()),
+    )
+
+
+def fit_rows(profile: pd.DataFrame, fit: ExponentialFit, *, min_vectors_row: int = 1) -> np.ndarray:
+    """The rows of ``profile`` an exponential fit used (the ``in_fit`` column of the profile).
+
+    Reliable rows with ``u > 0``, at least ``min_vectors_row`` vectors, in ``fit.depth_range_mm``:
+    the rows :func:`fit_velocity_profile` selects, given the range it was passed.
+
+    Returns
+    -------
+    (n,) bool ndarray
+    """
+    lo, hi = fit.depth_range_mm
+    return (
+        profile["reliable"].to_numpy(bool)
+        & (profile["depth_mm"] >= lo).to_numpy()
+        & (profile["depth_mm"] <= hi).to_numpy()
+        & (profile["n_vectors"] >= min_vectors_row).to_numpy()
+        & (profile["u_m_s"] > 0).to_numpy()
     )
 
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-__all__ = ["PTV_COLUMNS", "compare_profiles", "ptv_profile", "track_steps"]
+__all__ = ["PTV_COLUMNS", "check_flow_profile", "compare_profiles", "ptv_profile", "track_steps"]
 
 #: columns of ptv_profile.csv
 PTV_COLUMNS = [
@@ -175,3 +175,55 @@ def compare_profiles(
     out = out[np.isfinite(out["u_flow_m_s"]) & sure]
     out["ratio"] = out["u_flow_m_s"] / out["u_ptv_m_s"]
     return out.reset_index(drop=True)
+
+
+def check_flow_profile(
+    tracks: pd.DataFrame,
+    flow: pd.DataFrame,
+    *,
+    h_b_mm: float,
+    bin_mm: float,
+    min_u_m_s: float = 0.0,
+) -> tuple[pd.DataFrame, dict]:
+    """The PTV profile of tracked beads and its agreement with an optical-flow profile.
+
+    Parameters
+    ----------
+    tracks : DataFrame
+        Linked tracks (:func:`track_steps`), ``z_mm`` in the flow profile's z origin.
+    flow : DataFrame
+        ``z_mm, u_m_s`` (``velocity_profile.csv``).
+    h_b_mm : float
+        Bed-line elevation [mm].
+    bin_mm : float
+        Height of the PTV bins [mm].
+    min_u_m_s : float
+        Slowest PTV bin compared [m/s] (:func:`compare_profiles`).
+
+    Returns
+    -------
+    ptv : DataFrame
+        :func:`ptv_profile` (``ptv_profile.csv``).
+    check : dict
+        ``n_tracks, n_bins_compared, bin_mm, min_u_m_s``, ``median_ratio_flow_over_ptv`` and
+        ``max_abs_log_ratio`` (None when no bin is compared).
+
+    Raises
+    ------
+    ValueError
+        If no track has two usable detections (:func:`track_steps`).
+    """
+    steps = track_steps(tracks, h_b_mm=h_b_mm)
+    ptv = ptv_profile(steps, bin_mm=bin_mm, h_b_mm=h_b_mm)
+    cmp = compare_profiles(flow, ptv, min_u_m_s=min_u_m_s)
+    lr = np.log(cmp["ratio"].to_numpy(float)) if len(cmp) else np.zeros(0)
+    lr = lr[np.isfinite(lr)]
+    check = {
+        "n_tracks": int(tracks["particle"].nunique()),
+        "n_bins_compared": int(lr.size),
+        "bin_mm": bin_mm,
+        "min_u_m_s": min_u_m_s,
+        "median_ratio_flow_over_ptv": float(np.exp(np.median(lr))) if lr.size else None,
+        "max_abs_log_ratio": float(np.abs(lr).max()) if lr.size else None,
+    }
+    return ptv, check

@@ -1,4 +1,4 @@
-"""Water line and bed line on hand-made frames and on the real BeadTracking frames; the lines stage."""
+"""Water and bed lines on hand-made frames and on the real BeadTracking frames; the lines stage."""
 
 from __future__ import annotations
 

@@ -17,6 +17,7 @@ from flume.profile import (
     PROFILE_COLUMNS,
     default_fit_range,
     derived_profiles,
+    fit_rows,
     fit_velocity_profile,
     inertial_band,
     merge_gaps,
@@ -119,6 +120,8 @@ def test_fit_velocity_profile_exact_and_errors():
     prof = pd.DataFrame({"depth_mm": d, "u_m_s": 0.08 * np.exp(-d / 1.4), "n_vectors": 100})
     fit = fit_velocity_profile(prof)
     assert fit.lambda_mm == pytest.approx(1.4, rel=1e-9)
+    used = fit_rows(prof.assign(reliable=True), fit)
+    assert used.sum() == fit.n_rows and (prof.depth_mm[used] >= 0).all()
     assert fit.u_b_m_s == pytest.approx(0.08, rel=1e-9)
     assert fit.depth_range_mm[0] >= 0 and fit.r2 == pytest.approx(1.0)
     with pytest.raises(ValueError, match="at least 3"):

@@ -7,7 +7,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from flume.ptv import PTV_COLUMNS, compare_profiles, ptv_profile, track_steps
+from flume.ptv import (
+    PTV_COLUMNS,
+    check_flow_profile,
+    compare_profiles,
+    ptv_profile,
+    track_steps,
+)
 
 
 def _tracks(rng, n=40, frames=12, fps=100.0, u=lambda z: 0.01 * np.exp(z / 4.0)):
@@ -62,6 +68,25 @@ def test_compare_keeps_only_significant_bins():
     c = compare_profiles(flow, ptv)
     assert c["z_mm"].tolist() == [5.0]  # 2 mm: not significant; 20 mm: outside the flow profile
     assert c["ratio"].iloc[0] == pytest.approx(0.15 / 0.16)
+
+
+def test_check_of_a_flow_profile_against_the_beads(rng):
+    u = lambda z: 0.01 * np.exp(z / 4.0)  # noqa: E731
+    tracks = _tracks(rng, u=u)
+    z = np.linspace(-12, 2, 50)
+    ptv, check = check_flow_profile(
+        tracks, pd.DataFrame({"z_mm": z, "u_m_s": u(z)}), h_b_mm=0.0, bin_mm=2.0
+    )
+    assert list(ptv.columns) == PTV_COLUMNS
+    assert check["n_tracks"] == 40 and check["n_bins_compared"] >= 4
+    assert check["median_ratio_flow_over_ptv"] == pytest.approx(1.0, abs=0.05)
+    # a flow profile twice too fast is seen as such
+    _, fast = check_flow_profile(
+        tracks, pd.DataFrame({"z_mm": z, "u_m_s": 2 * u(z)}), h_b_mm=0.0, bin_mm=2.0
+    )
+    assert fast["median_ratio_flow_over_ptv"] == pytest.approx(2.0, abs=0.1)
+    with pytest.raises(ValueError, match="no track has two usable detections"):
+        check_flow_profile(tracks[tracks["frame"] == 0], ptv, h_b_mm=0.0, bin_mm=2.0)
 
 
 REAL_TOML = """\

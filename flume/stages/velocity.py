@@ -25,11 +25,12 @@ from flume.plots.profile import plot_profile, plot_roi_profile
 from flume.profile import (
     PROFILE_COLUMNS,
     derived_profiles,
+    fit_rows,
     inertial_band,
     kernel_sigma_px,
     measure_profile,
 )
-from flume.ptv import compare_profiles, ptv_profile, track_steps
+from flume.ptv import check_flow_profile
 from flume.rundir import RunDir
 
 NAME = "velocity"
@@ -131,14 +132,7 @@ def run(
     params, sigma, dmin = flow_params(exp, s), kernel_sigma_px(exp, s), s.min_displacement_px
     per_gap = prof.attrs.get("per_gap")
     der = derived_profiles(prof, exp, settings=s)
-    lo, hi = fit.depth_range_mm
-    der["in_fit"] = (
-        der["reliable"].to_numpy(bool)
-        & (der["depth_mm"] >= lo)
-        & (der["depth_mm"] <= hi)
-        & (der["n_vectors"] >= s.min_vectors_row)
-        & (der["u_m_s"] > 0)
-    )
+    der["in_fit"] = fit_rows(der, fit, min_vectors_row=s.min_vectors_row)
     band = inertial_band(der)
     run_dir.write_csv("velocity_profile.csv", der[PROFILE_COLUMNS])
     summary = {
@@ -213,25 +207,17 @@ def _ptv_check(
         return None
     tracks = tracks.assign(z_mm=cal.z_mm(tracks["y_px"].to_numpy(float)))
     try:
-        steps = track_steps(tracks, h_b_mm=cal.h_b_mm)
+        return check_flow_profile(
+            tracks,
+            profile,
+            h_b_mm=cal.h_b_mm,
+            bin_mm=0.5 * exp.grains.d_l_mm,
+            # below 5 px per second the few steps of a bin are dominated by the centre noise
+            min_u_m_s=5.0 * exp.recording.mm_per_px / 1000.0,
+        )
     except ValueError as exc:
         log.warning("%s: no PTV check of the profile: %s", exp.name, exc)
         return None
-    ptv = ptv_profile(steps, bin_mm=0.5 * exp.grains.d_l_mm, h_b_mm=cal.h_b_mm)
-    # below 5 px per second the few steps of a bin are dominated by the centre noise
-    slow = 5.0 * exp.recording.mm_per_px / 1000.0
-    cmp = compare_profiles(profile, ptv, min_u_m_s=slow)
-    lr = np.log(cmp["ratio"].to_numpy(float)) if len(cmp) else np.zeros(0)
-    lr = lr[np.isfinite(lr)]
-    check = {
-        "n_tracks": int(tracks["particle"].nunique()),
-        "n_bins_compared": int(lr.size),
-        "bin_mm": 0.5 * exp.grains.d_l_mm,
-        "min_u_m_s": slow,
-        "median_ratio_flow_over_ptv": float(np.exp(np.median(lr))) if lr.size else None,
-        "max_abs_log_ratio": float(np.abs(lr).max()) if lr.size else None,
-    }
-    return ptv, check
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
