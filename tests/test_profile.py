@@ -12,6 +12,7 @@ from flume import rheology
 from flume.calibration import Calibration
 from flume.config import experiment_from_dict
 from flume.flowfield import accumulate_vectors, default_gaps, plan_pairs, schedule_frames
+from flume.io import ArrayRecording
 from flume.opticalflow import FlowParams
 from flume.profile import (
     PROFILE_COLUMNS,
@@ -171,17 +172,6 @@ def test_derived_profiles_analytic():
 # -- end to end on a synthetic recording --------------------------------------------------------
 
 
-class _Frames:
-    def __init__(self, scene, n):
-        self.scene, self.n, self.roi_offset = scene, n, (0, 0)
-
-    def __len__(self):
-        return self.n
-
-    def __getitem__(self, i):
-        return self.scene.frame(i)
-
-
 @pytest.fixture(scope="module")
 def synthetic():
     ds = pytest.importorskip("data_synthetic")
@@ -189,7 +179,8 @@ def synthetic():
     p = dataclasses.replace(p, width_px=512, height_px=320, water_row_px=30.0)
     scene = ds.Scene(p)
     fp = FlowParams(isolated_radius_px=p.d_s_px, max_displacement_px=p.d_s_px)
-    acc = accumulate_vectors(_Frames(scene, p.n_frames), fp, gaps=default_gaps(p.n_frames))
+    rec = ArrayRecording(scene.frame, p.n_frames)
+    acc = accumulate_vectors(rec, fp, gaps=default_gaps(p.n_frames))
     lines = scene.truth_lines()
     cal = Calibration(
         p.mm_per_px,
