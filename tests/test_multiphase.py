@@ -20,7 +20,7 @@ from model.continuum.multiphase import (
     make_problem,
     run_multiphase,
 )
-from model.continuum.multiphase_scheme import piso_step
+from model.continuum.multiphase_scheme import face_values, piso_step
 from model.continuum.outputs import OUTPUT_FILES, write_results
 from model.continuum.setup import ContinuumConfig, FieldsAt, make_grid
 
@@ -106,7 +106,8 @@ def test_corrected_velocities_satisfy_continuity_at_every_face():
     new, _, _ = piso_step(pb, s, 2.0)
     wm_n = s.w_m[1:-1]
     Pw = 0.5 * (s.Phi[:-1] + s.Phi[1:])
-    Pup = np.where(wm_n > 0, s.Phi[:-1], np.where(wm_n < 0, s.Phi[1:], Pw))
+    lo, hi = face_values(s.Phi, pb.settings.reconstruction)
+    Pup = np.where(wm_n > 0, lo, np.where(wm_n < 0, hi, Pw))
     total = Pup * new.w_m[1:-1] + (1 - Pup) * new.w_f[1:-1]
     assert np.abs(new.w_m).max() > 1e-9  # the mixture does move (compaction by segregation)
     # round-off of dp_f/dz taken as differences of p_f (1e-10 relative measured)
@@ -136,28 +137,30 @@ def test_vanishing_small_phase_drifts_at_the_advection_coefficient():
 
 
 @pytest.mark.parametrize(
-    "closure",
+    ("closure", "reconstruction"),
     [
-        "rousseau",
-        pytest.param("constant", marks=pytest.mark.slow),  # 21 000 steps: 8-30 s
-        pytest.param("guillard", marks=pytest.mark.slow),
+        ("rousseau", "muscl"),
+        ("rousseau", "first-order"),
+        pytest.param("constant", "muscl", marks=pytest.mark.slow),  # 21 000 steps: 8-30 s
+        pytest.param("guillard", "muscl", marks=pytest.mark.slow),
     ],
 )
-def test_consistent_with_advection_diffusion(closure):
+def test_consistent_with_advection_diffusion(closure, reconstruction):
     """III.3: both models give nearly the same z_c(t) and final profile (rousseau runs to
-    t~ = 60000 in a few seconds, constant and guillard take 21 000 steps)."""
-    mp_res = run_multiphase(closure=closure, t_end=60000.0)
-    ad_res = run_advection_diffusion(closure=closure, t_end=60000.0)
-    np.testing.assert_allclose(mp_res.times_tilde, ad_res.times_tilde)
-    late = mp_res.times_tilde >= 1000.0
-    assert np.abs(mp_res.z_c_tilde - ad_res.z_c_tilde)[late].max() < 0.2
-    l1 = (
-        np.abs(mp_res.phi[-1] - ad_res.phi[-1]).sum()
-        * mp_res.dz_tilde
-        / ContinuumConfig().layer_mass
-    )
-    assert l1 <= 0.10
-    assert abs(mp_res.summary["a1"] - ad_res.summary["a1"]) < 0.05
+    t~ = 60000 in a few seconds, constant and guillard take 21 000 steps). Compared with the
+    advection-diffusion model's default (first-order Godunov) and with the same reconstruction."""
+    mp_res = run_multiphase(closure=closure, t_end=60000.0, reconstruction=reconstruction)
+    mass = ContinuumConfig().layer_mass
+    for ad_rec in {"first-order", reconstruction}:
+        ad_res = run_advection_diffusion(closure=closure, t_end=60000.0, reconstruction=ad_rec)
+        np.testing.assert_allclose(mp_res.times_tilde, ad_res.times_tilde)
+        late = mp_res.times_tilde >= 1000.0
+        dzc = np.abs(mp_res.z_c_tilde - ad_res.z_c_tilde)[late].max()
+        l1 = np.abs(mp_res.phi[-1] - ad_res.phi[-1]).sum() * mp_res.dz_tilde / mass
+        assert dzc < 0.2 and l1 <= 0.10
+        assert abs(mp_res.summary["a1"] - ad_res.summary["a1"]) < 0.05
+        if ad_rec == reconstruction == "muscl":  # second order on both sides: 1 % apart
+            assert dzc < 0.03 and l1 <= 0.03
     # the II.3 assumptions hold: w^m, the acceleration and the fluid drag are small
     for v in mp_res.summary["assumptions_II3_after_fit_t_min"].values():
         assert v < 1e-3

@@ -31,6 +31,7 @@ from model.continuum.setup import ContinuumConfig, Grid, bed_fields
 
 __all__ = [
     "MIXTURE_PRESSURE",
+    "RECONSTRUCTIONS",
     "MultiphaseSettings",
     "Problem",
     "State",
@@ -38,6 +39,7 @@ __all__ = [
     "UnstableRunError",
     "compaction_wave_speed",
     "equilibrium_bed",
+    "face_values",
     "johnson_jackson",
     "make_problem",
     "piso_step",
@@ -46,6 +48,8 @@ __all__ = [
 
 #: treatments of the mixture pressure (MultiphaseSettings.mixture_pressure)
 MIXTURE_PRESSURE = ("implicit", "explicit")
+#: face values in the upwind fluxes (MultiphaseSettings.reconstruction)
+RECONSTRUCTIONS = ("first-order", "muscl")
 
 
 def _param(default: Any, doc: str, unit: str = "1") -> Any:
@@ -91,6 +95,12 @@ class MultiphaseSettings:
         "order, p^m at Phi^{n+1} advanced with w^m^n (stable only below the compaction-wave "
         "limit dt~ < dz~/c, kept to measure that limit)",
     )
+    reconstruction: str = _param(
+        "muscl",
+        "face values of Phi, Phi^s, Phi^l in the upwind fluxes: `muscl` (minmod-limited linear "
+        "reconstruction in the donor cell, departure 9) or `first-order` (the donor cell's "
+        "value, A.8)",
+    )
     max_steps: int = _param(5_000_000, "the run stops with an error beyond this many steps")
     negative_tolerance: float = _param(
         1e-10, "volume fractions below -tolerance count as an unstable run"
@@ -99,7 +109,12 @@ class MultiphaseSettings:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if f.name in ("dt_tilde", "check_limits", "mixture_pressure"):
+            if f.name in (
+                "dt_tilde",
+                "check_limits",
+                "mixture_pressure",
+                "reconstruction",
+            ):
                 continue
             if not isinstance(v, float | int) or isinstance(v, bool) or not math.isfinite(v):
                 raise ValueError(f"MultiphaseSettings.{f.name} = {v!r} is not a finite number")
@@ -123,6 +138,11 @@ class MultiphaseSettings:
             raise ValueError(
                 f"MultiphaseSettings.mixture_pressure = {self.mixture_pressure!r}; expected one "
                 f"of {', '.join(MIXTURE_PRESSURE)}"
+            )
+        if self.reconstruction not in RECONSTRUCTIONS:
+            raise ValueError(
+                f"MultiphaseSettings.reconstruction = {self.reconstruction!r}; expected one of "
+                f"{', '.join(RECONSTRUCTIONS)}"
             )
         if self.hindrance_exponent < 0:
             raise ValueError("MultiphaseSettings.hindrance_exponent must be >= 0")
@@ -339,6 +359,21 @@ def _face(a: np.ndarray) -> np.ndarray:
     return 0.5 * (a[:-1] + a[1:])
 
 
+def face_values(a: np.ndarray, reconstruction: str) -> tuple[np.ndarray, np.ndarray]:
+    """Values of the cell array ``a`` at the interior faces seen from the cell below and from
+    the cell above: the cells' own values (``first-order``) or a minmod-limited linear
+    reconstruction (``muscl``, flat in the two end cells; it stays between the neighbours'
+    values, so it keeps fractions in their bounds)."""
+    if reconstruction == "first-order":
+        return a[:-1], a[1:]
+    d = np.diff(a)
+    slope = np.zeros_like(a)
+    slope[1:-1] = np.where(
+        d[:-1] * d[1:] > 0, np.sign(d[1:]) * np.minimum(abs(d[:-1]), abs(d[1:])), 0
+    )
+    return a[:-1] + 0.5 * slope[:-1], a[1:] - 0.5 * slope[1:]
+
+
 def _advection(w: np.ndarray, dz: float) -> np.ndarray:
     """w dw/dz at the interior faces, first-order upwind, from face velocities (n + 1)."""
     wi = w[1:-1]
@@ -391,7 +426,9 @@ def piso_step(pb: Problem, s: State, dt: float) -> tuple[State, StepLimits, dict
     mu_mp = (af * Pw + B * ew) / det
     mu_fm = B / det
     mu_fp = (B * Pw + am * ew) / det
-    Pup = np.where(wm_n > 0, Phi[:-1], np.where(wm_n < 0, Phi[1:], Pw))  # upwind mixture fraction
+    rec = pb.settings.reconstruction
+    Phi_lo, Phi_hi = face_values(Phi, rec)
+    Pup = np.where(wm_n > 0, Phi_lo, np.where(wm_n < 0, Phi_hi, Pw))  # upwind mixture fraction
     eup = 1.0 - Pup
     lam_m = Pup * mu_mm + eup * mu_fm
     lam_p = Pup * mu_mp + eup * mu_fp
@@ -466,7 +503,8 @@ def piso_step(pb: Problem, s: State, dt: float) -> tuple[State, StepLimits, dict
     push = F_l * Gpm_lin
     # the lift moves small grains one way and large grains the other: the large grains' fraction
     # in it is taken from the cell they leave (upwind for the large phase)
-    Pl_donor = np.where(push < 0, Phl[:-1], Phl[1:])
+    Phl_lo, Phl_hi = face_values(Phl, rec)
+    Pl_donor = np.where(push < 0, Phl_lo, Phl_hi)
     lift = Pl_donor * push
     drag_ls = Pw / St
     drag_fs = Psw / ts
@@ -475,12 +513,13 @@ def piso_step(pb: Problem, s: State, dt: float) -> tuple[State, StepLimits, dict
     den = inert + drag_fs + drag_ls
     pressure_force = -Gps - Psw * (g_p + Gb)
     ws = (inert * ws_n - adv_s + drag_fs * wf + drag_ls * wm + pressure_force + lift) / den
-    Psup = np.where(ws > 0, Phs[:-1], Phs[1:])
+    Phs_lo, Phs_hi = face_values(Phs, rec)
+    Psup = np.where(ws > 0, Phs_lo, Phs_hi)
     Fs = _pad(Psup * ws)
+    kdiff = Psup * pm_face / (Pw * den)  # diffusivity of the p^s gradient term [d_l^2/t]
     Phs_new = Phs - dt / dz * np.diff(Fs)  # 2. small-grain mass (II.60), conservative upwind
 
     # stability of the explicit small-phase transport, with the velocities just computed
-    kdiff = Psup * pm_face / (Pw * den)  # diffusivity of the p^s gradient term [d_l^2/t]
     wmax = float(np.max(np.abs(ws))) if ws.size else 0.0
     kmax = float(np.max(kdiff)) if kdiff.size else 0.0
     cfl = pb.settings.cfl
