@@ -2,8 +2,8 @@
 
 Every stage is real (lines, track, velocity, numbers, stats, report); the aggregates are checked
 against the ground truth the renderer wrote (``truth/params.json``, ``truth/intruder.csv``).
-Recordings are tiny (560 x 260 px, 150 frames at 260 frames/s), so the display step, the MSD ranges
-and the windows are set in the experiment files to match.
+Recordings are tiny (560 x 260 px, 150 frames at 260 frames/s); the display step, the MSD ranges
+and the windows scale with them (``flume.stats``).
 """
 
 from __future__ import annotations
@@ -21,19 +21,18 @@ data_synthetic = pytest.importorskip("data_synthetic")
 # configuration -> tan(alpha); repetitions -> (start depth in d_s, plateau s, seed)
 CONFIGS = {"Sh1W2r2.5": 0.30, "Sh2W2r2.5": 0.34, "Sh2W2r3": 0.40}
 REPS = {1: (1.2, 0.06, 11), 2: (1.45, 0.09, 12), 3: (1.6, 0.12, 13)}
-WINDOWS = {"Sh1": (1.38, 1.8), "Sh2": (1.38, 1.8)}  # rep 1 (1.2 d_s) is outside
+# initial-depth windows of the t_end statistics, in d_s below the *detected* bed line, which sits
+# 0.1-0.25 d_s above the drawn one: reps 2 and 3 (1.45, 1.6 d_s drawn) inside, rep 1 (1.2) outside
+WINDOWS = {"Sh1": (1.5, 1.9), "Sh2": (1.5, 1.9)}
 
 STATS_TOML = """
 [processing.velocity]
 pairs = 6
 
 [processing.stats]
-position_step_s = 0.0115
-approach_window_s = 1.0
-initial_window_s = 0.03
-msd_tau_edges_s = [0.0115, 0.05, 0.2]
-# the synthetic intruder stops exactly at the bed line, and the detected bed line sits up to
-# ~0.15 d_s above the drawn one (bed roughness 0.25 d_s): accept the bed line within 0.25 d_s
+# the display step, the windows and the MSD lags scale with the recording (flume.stats); the
+# synthetic intruder stops exactly at the bed line, and the detected bed line sits up to ~0.15 d_s
+# above the drawn one (bed roughness 0.25 d_s): accept the bed line within 0.25 d_s
 bed_reach_tol_ds = 0.25
 """
 
@@ -67,6 +66,10 @@ def render_campaign(root: Path) -> dict[str, dict]:
                 "t_end_frame": int(ti.loc[surface[0] - 1, "frame"]) if len(surface) else None,
                 "fps": p.fps,
                 "r": p.d_l_mm / p.d_s_mm,
+                "bed_row_px": json.loads((root / name / "truth" / "lines.json").read_text())[
+                    "bed_line"
+                ]["row_mean"],
+                "ds_px": p.d_s_mm / p.mm_per_px,
             }
     return truth
 
@@ -95,8 +98,12 @@ def test_synthetic_campaign_end_to_end(tmp_path):
         assert abs(row["t_end_s"] * t["fps"] - t["t_end_frame"]) <= 8.01, name
         assert row["tan_alpha"] == pytest.approx(t["tan_alpha"], rel=0.05), name
         assert row["plateau_end_s"] == pytest.approx(t["plateau_s"], abs=0.03), name
-        # depth below the *detected* bed line: its offset (<= 0.15 d_s) shifts every depth
-        assert row["initial_depth_ds"] == pytest.approx(t["depth_ds"], abs=0.16), name
+        # depth below the *detected* bed line, which sits above the drawn one (bed roughness
+        # 0.25 d_s): the depth is the true one plus that offset, to a few hundredths of d_s
+        lines = json.loads((out / "runs" / name / "lines.json").read_text())
+        offset_ds = (t["bed_row_px"] - lines["bed_line"]["row_mean"]) / t["ds_px"]
+        assert 0 <= offset_ds <= 0.25, name
+        assert row["initial_depth_ds"] == pytest.approx(t["depth_ds"] + offset_ds, abs=0.05), name
         assert row["r"] == pytest.approx(t["r"])
         assert np.isfinite(row["Shields"])
     agg = pd.read_csv(out / "configurations.csv").set_index("configuration")
