@@ -205,15 +205,7 @@ class RunDir:
         return write_json(self.path / name, data)
 
     def read_json(self, name: str, default: Any = _REQUIRED) -> Any:
-        """The content of ``name``; ``default`` when the file does not exist (if given).
-
-        Raises
-        ------
-        FileNotFoundError
-            If the file is missing and no default is given.
-        ValueError
-            If the file is not valid JSON, naming it.
-        """
+        """:func:`read_json` of the file ``name`` of the run directory."""
         return read_json(self.path / name, default)
 
     def require(self, name: str, stage: str) -> Path:
