@@ -7,7 +7,9 @@ one multi-phase run (with a tqdm bar) and one advection-diffusion run in the sam
   multi-phase run under 5 min on 2 cores);
 - the consistency (III.3): max |z_c^MP - z_c^AD| over the stored times t~ >= 1000 (target
   0.2 d_l), the L1 difference of the final profiles over the layer's mass (target <= 10 %), a1 of
-  both next to the thesis' 0.49 (multi-phase) and 0.68 (DEM), max phi^s at the end;
+  both next to the thesis' 0.49 (multi-phase) and 0.68 (DEM), max phi^s at the end; against the
+  advection-diffusion default (80 cells, first-order Godunov) and against a converged reference
+  (MUSCL, 320 cells), for the multi-phase fluxes with MUSCL (default) and first-order face values;
 - the II.3 assumptions measured on the multi-phase solution (after t~ = 1000 and over the whole
   run): |Phi^s w^m| / |Phi^s (w^s - w^m)|, |Phi^s Dw^s/Dt| / |granular drag|,
   |fluid drag| / |granular drag|, max |Phi(t) - Phi(0)|;
@@ -19,7 +21,7 @@ appendix's explicit order (bisection) against the compaction-wave estimate dz~/c
 diffusion).
 
     python benchmarks/bench_multiphase.py [--closures constant rousseau guillard] [--refine]
-        [--t-end 60000] [--json OUT.json] [--no-progress]
+        [--reconstructions muscl first-order] [--t-end 60000] [--json OUT.json] [--no-progress]
 """
 
 from __future__ import annotations
@@ -51,21 +53,35 @@ THESIS_A1_MULTIPHASE = 0.49
 THESIS_A1_DEM = 0.68
 
 
-def compare(closure: str, n_cells: int, t_end: float, progress: bool) -> dict:
+def _l1(mp, ad, mass: float) -> float:
+    """L1 difference of the final phi^s profiles over the layer's mass, on the coarser grid."""
+    k = ad.phi.shape[1] // mp.phi.shape[1]
+    ref = ad.phi[-1].reshape(mp.phi.shape[1], k).mean(axis=1)
+    return float(np.abs(mp.phi[-1] - ref).sum() * mp.dz_tilde / mass)
+
+
+def compare(
+    closure: str, n_cells: int, t_end: float, progress: bool, reconstruction: str, reference
+) -> dict:
+    """One multi-phase run against the advection-diffusion default (same grid, first-order
+    Godunov) and against a converged advection-diffusion reference (MUSCL, 4x the cells)."""
     cfg = ContinuumConfig(n_cells=n_cells)
     tic = time.perf_counter()
     ad = run_advection_diffusion(cfg, closure=closure, t_end=t_end)
     t_ad = time.perf_counter() - tic
     tic = time.perf_counter()
-    mp = run_multiphase(cfg, closure=closure, t_end=t_end, progress=progress)
+    mp = run_multiphase(
+        cfg, closure=closure, t_end=t_end, progress=progress, reconstruction=reconstruction
+    )
     t_mp = time.perf_counter() - tic
     late = mp.times_tilde >= 1000.0
     dzc = np.abs(mp.z_c_tilde - ad.z_c_tilde)
-    l1 = float(np.abs(mp.phi[-1] - ad.phi[-1]).sum() * mp.dz_tilde / cfg.layer_mass)
+    dzc_ref = np.abs(mp.z_c_tilde - reference.z_c_tilde)
     s = mp.summary
     return {
         "closure": closure,
         "n_cells": n_cells,
+        "reconstruction": reconstruction,
         "wall_multiphase_s": t_mp,
         "wall_advection_diffusion_s": t_ad,
         "speed_ratio": t_mp / t_ad,
@@ -73,11 +89,15 @@ def compare(closure: str, n_cells: int, t_end: float, progress: bool) -> dict:
         "n_steps_advection_diffusion": ad.summary["n_steps"],
         "dz_c_max_after_1000": float(dzc[late].max()),
         "dz_c_max_whole_run": float(dzc.max()),
-        "L1_final_over_mass": l1,
+        "L1_final_over_mass": _l1(mp, ad, cfg.layer_mass),
+        "dz_c_max_after_1000_vs_reference": float(dzc_ref[late].max()),
+        "L1_final_over_mass_vs_reference": _l1(mp, reference, cfg.layer_mass),
         "a1_multiphase": s["a1"],
         "a1_advection_diffusion": ad.summary["a1"],
+        "a1_reference": reference.summary["a1"],
         "phi_max_multiphase": s["phi_max_final"],
         "phi_max_advection_diffusion": ad.summary["phi_max_final"],
+        "phi_max_reference": reference.summary["phi_max_final"],
         "z_c_final_multiphase": s["z_c_final"],
         "z_c_final_advection_diffusion": ad.summary["z_c_final"],
         "mass_error_by_phase": s["mass_error_by_phase"],
@@ -151,6 +171,12 @@ def main() -> None:
     ap.add_argument("--closures", nargs="+", default=["constant", "rousseau", "guillard"])
     ap.add_argument("--t-end", type=float, default=60000.0)
     ap.add_argument("--refine", action="store_true", help="also at 160 cells")
+    ap.add_argument(
+        "--reconstructions",
+        nargs="+",
+        default=["muscl", "first-order"],
+        help="face values of the multi-phase upwind fluxes to compare",
+    )
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args()
@@ -160,36 +186,45 @@ def main() -> None:
     out["appendix_order"] = appendix_order_limit()
     print("appendix order (explicit p^m):", json.dumps(out["appendix_order"]))
     rows = []
-    for n in (80, 160) if args.refine else (80,):
-        for closure in args.closures:
-            r = compare(closure, n, args.t_end, not args.no_progress)
-            rows.append(r)
-            print(json.dumps(r))
+    for closure in args.closures:
+        reference = run_advection_diffusion(
+            ContinuumConfig(n_cells=320), closure=closure, t_end=args.t_end, reconstruction="muscl"
+        )
+        for n in (80, 160) if args.refine else (80,):
+            for rec in args.reconstructions:
+                r = compare(closure, n, args.t_end, not args.no_progress, rec, reference)
+                rows.append(r)
+                print(json.dumps(r))
     out["comparisons"] = rows
 
     print()
     print(
-        "| closure | cells | MP wall [s] | AD wall [s] | ratio | max dz_c (t~>=1000) [d_l] | "
-        "L1/mass | a1 MP | a1 AD | max phi MP | max phi AD |"
+        "| closure | cells | MP faces | MP wall [s] | AD wall [s] | ratio | max dz_c AD / ref | "
+        "L1 AD / ref | a1 MP | a1 AD / ref | max phi MP | max phi AD / ref |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(
-            f"| {r['closure']} | {r['n_cells']} | {r['wall_multiphase_s']:.1f} | "
-            f"{r['wall_advection_diffusion_s']:.2f} | {r['speed_ratio']:.0f} | "
-            f"{r['dz_c_max_after_1000']:.3f} | {100 * r['L1_final_over_mass']:.1f} % | "
-            f"{r['a1_multiphase']:.3f} | {r['a1_advection_diffusion']:.3f} | "
-            f"{r['phi_max_multiphase']:.3f} | {r['phi_max_advection_diffusion']:.3f} |"
+            f"| {r['closure']} | {r['n_cells']} | {r['reconstruction']} | "
+            f"{r['wall_multiphase_s']:.1f} | {r['wall_advection_diffusion_s']:.2f} | "
+            f"{r['speed_ratio']:.0f} | {r['dz_c_max_after_1000']:.3f} / "
+            f"{r['dz_c_max_after_1000_vs_reference']:.3f} | "
+            f"{100 * r['L1_final_over_mass']:.1f} / "
+            f"{100 * r['L1_final_over_mass_vs_reference']:.1f} % | {r['a1_multiphase']:.3f} | "
+            f"{r['a1_advection_diffusion']:.3f} / {r['a1_reference']:.3f} | "
+            f"{r['phi_max_multiphase']:.3f} | {r['phi_max_advection_diffusion']:.3f} / "
+            f"{r['phi_max_reference']:.3f} |"
         )
     print(f"(thesis: a1 = {THESIS_A1_MULTIPHASE} multi-phase, {THESIS_A1_DEM} DEM; speed-up 1000x)")
     print()
-    print("| closure | cells | w^m share | acceleration / drag | fluid drag / drag | max dPhi | "
-          "mass error (max phase) |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|")
+    print("| closure | cells | MP faces | w^m share | acceleration / drag | fluid drag / drag | "
+          "max dPhi | mass error (max phase) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         a = r["assumptions_after_1000"]
         print(
-            f"| {r['closure']} | {r['n_cells']} | {a['w_m_ratio']:.1e} | {a['inertia_ratio']:.1e} "
+            f"| {r['closure']} | {r['n_cells']} | {r['reconstruction']} | {a['w_m_ratio']:.1e} | "
+            f"{a['inertia_ratio']:.1e} "
             f"| {a['fluid_drag_ratio']:.1e} | {a['Phi_change']:.1e} | "
             f"{max(r['mass_error_by_phase'].values()):.1e} |"
         )

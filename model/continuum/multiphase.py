@@ -16,7 +16,8 @@ Phi w^m = Phi^s w^s + Phi^l w^l, II.47), w^f and w^s; w^l follows from II.47 (st
 Equations
 ---------
 - Mass: dw/dz = 0 with w = epsilon w^f + Phi w^m (II.58); d Phi/dt + d(Phi w^m)/dz = 0 (II.59);
-  d Phi^s/dt + d(Phi^s w^s)/dz = 0 (II.60).
+  d Phi^s/dt + d(Phi^s w^s)/dz = 0 (II.60); conservative upwind fluxes, the donor cell's face
+  value reconstructed (minmod, departure 9) or its cell value (A.8, ``reconstruction``).
 - Momentum (non-conservative form, per unit volume of each phase, II.35-II.37 with the closures):
   mixture  Phi Dw^m/Dt = -dp^m/dz - Phi (dp_f/dz + (1 - R) cos theta) + B (w^f - w^m) - E_d
   fluid    R eps Dw^f/Dt = -eps dp_f/dz - B (w^f - w^m) + E_d
@@ -104,6 +105,13 @@ Departures from the thesis' appendix A, and why
    monotone flux that keeps 0 <= phi^s <= 1 where the layer is pure (the initial peak is 1).
 8. The total flux of the continuity equation uses the upwind mixture fraction of the mass flux
    (epsilon = 1 - Phi^up), so the fluid's volume is conserved exactly with the solids'.
+9. The upwind mass fluxes take the donor cell's minmod-limited linear reconstruction at the face
+   (MUSCL) instead of its cell value (A.8's first-order upwind, ``reconstruction="first-order"``).
+   The first-order fluxes diffuse the layer: measured against a converged advection-diffusion
+   solution (MUSCL, 320 cells), the final profile differs by 11 % of the layer's mass for
+   rousseau at 80 cells (halving with each refinement), against 1 % with the reconstruction. The
+   reconstruction stays between the neighbours' values, so the fluxes keep the fractions in their
+   bounds under the same time-step limit (cfl = 0.5).
 """
 
 from __future__ import annotations
