@@ -189,14 +189,24 @@ class RayGeometry:
 
     @classmethod
     def for_radius(
-        cls, radius_px: float, *, r0: float = 0.35, r1: float = 1.6, step_px: float | None = None
+        cls,
+        radius_px: float,
+        *,
+        r0: float = 0.35,
+        r1: float | None = None,
+        step_px: float | None = None,
     ) -> RayGeometry:
-        # About one ray per 1.5 px of perimeter: enough points for a 0.1 px centre while keeping
+        # About one ray per 1.5 px of perimeter (at most 160: a large bead has edge points to spare):
+        # enough points for a 0.1 px centre while keeping
         # neighbouring rays roughly independent. Radial step: a quarter pixel for small beads, up to
         # half a pixel for large ones (the bilinear profile is then still resolved; cost is linear).
+        # Rays end 5 px beyond the farthest edge accepted (1.3 R): room for the blurred step and
+        # the outside level read past it (default ``r1``).
+        if r1 is None:
+            r1 = 1.3 + 5.0 / radius_px
         if step_px is None:
             step_px = float(np.clip(radius_px / 60.0, 0.25, 0.5))
-        n = int(np.clip(round(2 * np.pi * radius_px / 1.5), 24, 256))
+        n = int(np.clip(round(2 * np.pi * radius_px / 1.5), 24, 160))
         ang = np.arange(n) * (2 * np.pi / n)
         radii = np.arange(r0 * radius_px, r1 * radius_px + step_px, step_px)
         c, s = np.cos(ang), np.sin(ang)
@@ -261,7 +271,8 @@ def refine_bead(
         spread`` (resultant length of the edge directions: 0 all round, 1 a short arc),
         ``interior_transmission``, ``well_fitted`` (the edge geometry alone passes: a third of
         the perimeter, not one-sided, the expected radius; ``reliable`` adds the visible
-        fraction and a centre inside the frame), or None when fewer than 5 edge points are found (no disc edge
+        fraction, a centre inside the frame and ``on_circle``, the share of the edge points found
+        that lie on the final circle, of at least one half), or None when fewer than 5 edge points are found (no disc edge
         visible there).
     """
     R0 = rays.radius_px
@@ -299,6 +310,10 @@ def refine_bead(
             break
     assert fit is not None
     n_edge = fit["n"]
+    # share of the edge points found that lie on the final circle: well below one, a second
+    # population (beads in front of part of the edge, dark enough to pass for it) may still bias
+    # the centre by a pixel
+    on_circle = n_edge / max(int(np.count_nonzero(ok)), 1)
     # a pixel is the opaque bead seen directly when it is nearer the interior level than the
     # darkest a non-opaque object gets (``max_transmission`` of the range): the midpoint
     vis = _visible_fraction(
@@ -312,7 +327,13 @@ def refine_bead(
         and fit["spread"] < 0.8
         and abs(fit["r"] - Rp) < 0.2 * Rp
     )
-    reliable = bool(well_fitted and vis >= min_visible_fraction and 0 <= x < W and 0 <= y < H)
+    reliable = bool(
+        well_fitted
+        and on_circle >= 0.5
+        and vis >= min_visible_fraction
+        and 0 <= x < W
+        and 0 <= y < H
+    )
     return {
         "x_px": x,
         "y_px": y,
@@ -325,6 +346,7 @@ def refine_bead(
         "arc_fraction": n_edge / rays.n_rays,
         "spread": fit["spread"],
         "well_fitted": well_fitted,
+        "on_circle": on_circle,
     }
 
 
