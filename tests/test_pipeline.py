@@ -161,3 +161,18 @@ def test_every_registered_stage_is_a_sub_command_with_its_options(capsys):
     with pytest.raises(SystemExit):
         parser.parse_args(["velocity", "e.toml", "--out", "r", "--gaps", "0"])
     assert "expected gaps >= 1" in capsys.readouterr().err
+
+
+def test_the_stage_table_of_the_architecture_page_matches_the_registry():
+    import re
+    from pathlib import Path
+
+    from flume.stages import STAGES
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "architecture.md").read_text()
+    rows = dict(re.findall(r"^\| `(\w+)` \| ([^|]+) \| `", page, flags=re.MULTILINE))
+    for name, stage in STAGES.items():
+        needs = re.sub(r"\(.*?\)", "", rows[name]).replace("–", "")
+        assert {n.strip() for n in needs.split(",") if n.strip()} == set(stage.NEEDS), name
+        outputs = re.search(rf"^\| `{name}` \| [^|]+ \| ([^|]+) \|", page, flags=re.MULTILINE)
+        assert set(re.findall(r"`([^`]+)`", outputs.group(1))) == set(stage.OUTPUTS), name
