@@ -85,7 +85,9 @@ Departures from the thesis' appendix A, and why
    while the multiplied form gives the drift of a vanishing phase (w^s - w^m = t_ls/Phi times
    the forces), as II.70 does. II.62 as printed also misses the 1/Phi^s of the interaction terms
    and writes w^f/t_ls for the fluid drag w^f/t_s; the appendix's [A^sf], [A^sm] (K_ls) agree with
-   the form used here, derived from II.37, II.38, II.40 and II.44.
+   the form used here, derived from II.37, II.38, II.40 and II.44. II.62/A.14 also write the
+   segregation function F(mu) = 1/Phi + F_l(mu) (II.17) where II.40 and II.64 have the lift F_l:
+   the 1/Phi (buoyancy) part is already in -dp^s/dz through the partition II.44, so F_l is used.
 3. The small grains' momentum is solved after the mixture's correction, with the new w^m, w^f
    and p_f, instead of being corrected with its own [A^s]^-1 (A.4): w^s does not enter the
    continuity equation, and its granular drag Phi/t_ls is too stiff to lag w^m.
