@@ -969,7 +969,10 @@ def analyse_trajectory(
     # mean over the display step once that is known).
     noise0 = noise if math.isfinite(noise) else 0.0
     tol_set = st.bed_reach_tol_ds * d_s if st.bed_reach_tol_ds is not None else None
-    end = end_at(tol_set if tol_set is not None else 3 * noise0, None)
+    try:
+        end = end_at(tol_set if tol_set is not None else 3 * noise0, None)
+    except ValueError as exc:  # the intruder starts above the bed line
+        raise ValueError(f"intruder.csv: {exc}") from None
     upto = reliable_upto(end)
     dt_track = float(np.median(np.diff(upto["t_s"]))) if len(upto) > 1 else dt_rec
     min_rise = st.plateau_min_rise_ds * d_s

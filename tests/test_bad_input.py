@@ -300,7 +300,7 @@ def _lines_without_bed(run: Path):
 def _intruder_above_bed(run: Path):
     (run / "lines.json").write_text(json.dumps({"h_b_mm": 30.0, "h_w_mm": 9.0}))
     (run / "intruder.csv").write_text("frame,t_s,x_mm,z_mm\n0,0.0,1.0,31.0\n1,0.01,1.1,31.0\n")
-    return ["frame 0", "starts at or above the bed line"]
+    return ["intruder.csv", "frame 0", "starts at or above the bed line"]
 
 
 def _intruder_csv_empty(run: Path):
