@@ -4,6 +4,8 @@ comparisons are in benchmarks/bench_multiphase.py."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -229,6 +231,26 @@ def test_interrupted_run_leaves_no_output(tmp_path, monkeypatch):
         cli.main([*argv, "--t-end", "3000", "--out", str(out), "--no-progress"])
     assert calls["n"] > 50
     assert not any((out / f).exists() for f in OUTPUT_FILES)
+
+
+def test_command_line_settings_and_unstable_time_step(tmp_path, capsys):
+    from model import cli
+
+    base = ["continuum", "--solver", "multiphase", "--closure", "constant", "--cells", "40"]
+    out = tmp_path / "bad"
+    rc = cli.main([*base, "--t-end", "2000", "--mp-set", "dt_tilde=30", "--out", str(out)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "stability limit" in err and "dt_tilde = 30" in err
+    assert not any((out / f).exists() for f in OUTPUT_FILES)
+    assert cli.main([*base, "--t-end", "10", "--mp-set", "nope=1", "--out", str(out)]) == 2
+    assert "--mp-set 'nope=1'" in capsys.readouterr().err
+    good = tmp_path / "good"
+    argv = [*base, "--t-end", "50", "--mp-set", "reconstruction=first-order", "--no-figures"]
+    assert cli.main([*argv, "--no-progress", "--out", str(good)]) == 0
+    summary = json.loads((good / "summary.json").read_text())
+    assert summary["solver"] == "multiphase"
+    assert summary["solver_settings"]["settings"]["reconstruction"] == "first-order"
 
 
 def test_solver_switch_and_outputs(tmp_path):

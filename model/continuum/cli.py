@@ -27,6 +27,7 @@ from flume.rundir import RunDir
 from model.closures import CONTINUUM_CLOSURES, ContinuumParameters
 from model.continuum import SOLVERS, run_continuum
 from model.continuum.advection_diffusion import RECONSTRUCTIONS, TIME_SCHEMES
+from model.continuum.multiphase import multiphase_options
 from model.continuum.outputs import OUTPUT_FILES, write_results
 from model.continuum.setup import ContinuumConfig, Rheology
 from model.continuum.sweep import SWEEPS, run_sweep
@@ -145,6 +146,9 @@ def _common(p: argparse.ArgumentParser, sweep: bool) -> None:
     p.add_argument("--D0", type=float, default=None, help="chassagne: D_0 [0.01]")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override any ContinuumConfig or ContinuumParameters field (repeatable)")  # fmt: skip
+    p.add_argument("--mp-set", action="append", default=[], metavar="NAME=VALUE",
+                   help="multiphase: override a MultiphaseSettings field, e.g. dt_tilde=0.5, cfl, "
+                   "dt_max, reconstruction, mixture_pressure, eta_f_Pa_s (repeatable)")  # fmt: skip
     p.add_argument("--rheology", metavar="FILE.csv", default=None,
                    help="own rheology profiles: z_tilde, gdot_tilde, tau_tilde [, p_tilde] or "
                    "z_m, gdot_1_s, tau_Pa [default: DEM fits III.1]")  # fmt: skip
@@ -156,6 +160,8 @@ def _common(p: argparse.ArgumentParser, sweep: bool) -> None:
 
 
 def _options(args: argparse.Namespace) -> dict[str, Any]:
+    if args.solver == "multiphase":
+        return multiphase_options(args.mp_set)
     if args.solver != "advection-diffusion":
         return {}
     return {

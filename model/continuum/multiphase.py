@@ -118,6 +118,7 @@ Departures from the thesis' appendix A, and why
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -154,6 +155,7 @@ __all__ = [
     "integrate",
     "johnson_jackson",
     "make_problem",
+    "multiphase_options",
     "run_multiphase",
 ]
 
@@ -416,6 +418,38 @@ def live_fields(pb: Problem, s: State) -> FieldsAt:
         I=pb.gdot_c / np.sqrt(p),
         mu_bed_min=pb.mu_bed_min,
     )
+
+
+def multiphase_options(pairs: list[str] | None) -> dict[str, Any]:
+    """``NAME=VALUE`` strings (the command line's ``--mp-set``) -> MultiphaseSettings overrides.
+
+    Numbers, ``true``/``false`` for ``check_limits``, ``none`` for ``dt_tilde``, names for
+    ``mixture_pressure`` and ``reconstruction``; validated by building the settings once.
+    """
+    fields = {f.name: f for f in dataclasses.fields(MultiphaseSettings)}
+    out: dict[str, Any] = {}
+    for item in pairs or []:
+        name, sep, text = (x.strip() for x in item.partition("="))
+        if not sep or name not in fields:
+            raise ValueError(
+                f"--mp-set {item!r}: expected NAME=VALUE with NAME one of {', '.join(fields)}"
+            )
+        default = fields[name].default
+        if isinstance(default, bool):
+            if text.lower() not in ("true", "false"):
+                raise ValueError(f"--mp-set {name}={text}: expected true or false")
+            out[name] = text.lower() == "true"
+        elif isinstance(default, str):
+            out[name] = text
+        elif default is None and text.lower() == "none":
+            out[name] = None
+        else:
+            try:
+                out[name] = int(text) if isinstance(default, int) else float(text)
+            except ValueError as exc:
+                raise ValueError(f"--mp-set {name}={text}: expected a number") from exc
+    MultiphaseSettings(**out)  # the settings' own validation, before any computing
+    return out
 
 
 def run_multiphase(
