@@ -39,9 +39,8 @@ def _params(**overrides):
     import data_synthetic as ds
 
     p = ds.preset("Sh2W2r2.5", n_frames=N_FRAMES, seed=3)
-    return dataclasses.replace(
-        p, width_px=320, height_px=240, water_row_px=60.0, start_x_frac=0.35, **overrides
-    )
+    small = {"width_px": 320, "height_px": 240, "water_row_px": 60.0, "start_x_frac": 0.35}
+    return dataclasses.replace(p, **(small | overrides))
 
 
 def _render(out: Path, **overrides) -> Path:
@@ -381,6 +380,21 @@ def test_no_intruder_process(tiny_no_intruder, tmp_path, capsys):
     assert summary["finished"] is False and "stats" in summary["stage_errors"]
     assert "cannot convert" not in msg
     _assert_nothing_lost(run, before)
+
+
+@pytest.mark.slow
+def test_intruder_leaving_the_roi_keeps_the_sound_results(tmp_path, capsys, caplog):
+    """Carried out of the frame before it rises: a named end, the initial depth kept, warned."""
+    rec = _render(tmp_path / "rec", start_x_frac=0.75, intruder_u_m_s=0.2)
+    run = tmp_path / "run"
+    status, msg = _run(["process", rec / "experiment.toml", "--out", run], capsys)
+    assert status == 0, msg
+    s = json.loads((run / "summary.json").read_text())
+    assert s["end_reason"] == "left_roi" and s["reached_bed_line"] is False
+    assert s["initial_depth_ds"] == pytest.approx(2.0, abs=0.1)
+    assert s["tan_alpha"] is None
+    assert any("left_roi" in w for w in s["stats_warnings"])
+    assert "left_roi" in caplog.text  # logged: on the console too
 
 
 def _uniform_frames(rec: Path):
