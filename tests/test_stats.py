@@ -265,6 +265,11 @@ def test_run_merges_summary_and_writes_outputs(tmp_path):
     for fig in ("stats_z_t", "stats_z_x", "stats_approach", "stats_msd"):
         assert (run.path / "figures" / f"{fig}.png").is_file()
         assert (run.path / "figures" / f"{fig}.pdf").is_file()
+    settings = json.loads((run.path / "settings.json").read_text())["stages"]["stats"]
+    assert settings["options"]["position_step_s"] is None  # auto, and what auto chose:
+    assert settings["options"]["resolved"]["position_step_s"] == summary["position_step_s"]
+    text = stats_stage.console_summary(out, run)
+    assert "tan(alpha) 0.34" in text and "display step" in text
     with pytest.raises(OutputExistsError):
         stats_stage.run(exp, run)
     stats_stage.run(exp, run, force=True)
