@@ -1,8 +1,8 @@
 """The ``velocity`` stage: the granular velocity profile of a recording -> ``velocity_profile.csv``,
 ``ptv_profile.csv`` (with many tracked beads), the fit and inertial band in ``summary.json``, figures.
 
-The measurement is :func:`flume.profile.measure_profile` (see :mod:`flume.profile` for the method);
-the bed line comes from ``lines.json`` (the ``lines`` stage).
+The measurement is :func:`flume.profile.measure_profile` (the method: :mod:`flume.flowfield`, then
+:mod:`flume.profile`); the bed line comes from ``lines.json`` (the ``lines`` stage).
 """
 
 from __future__ import annotations
