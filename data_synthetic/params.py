@@ -42,6 +42,7 @@ class SceneParams:
 
     # --- identity and experiment description (written to experiment.toml) ---
     name: str = _f("synthetic", "recording name (experiment.toml `name`)", "")
+    # field names follow the experiment file (flume.config): fps, mm_per_px, rho_p, rho_f, nu, ...
     fps: float = _f(260.0, "frame rate (experiment.toml recording.fps)", "frames/s")
     mm_per_px: float = _f(0.1, "image scale", "mm/px")
     flow: str = _f("left-to-right", "streamwise direction in the image", "")
@@ -51,10 +52,10 @@ class SceneParams:
     sediment_discharge_kg_h: float = _f(30.0, "sediment feed rate Q_s", "kg/h")
     d_s_mm: float = _f(2.0, "bed (transparent) bead diameter d_s", "mm")
     d_l_mm: float = _f(5.0, "intruder diameter d_l", "mm")
-    rho_p_kg_m3: float = _f(2500.0, "grain density", "kg/m^3")
+    rho_p: float = _f(2500.0, "grain density", "kg/m^3")
     phi_max: float = _f(0.61, "random close volume fraction", "1")
-    rho_f_kg_m3: float = _f(1000.0, "fluid density", "kg/m^3")
-    nu_m2_s: float = _f(1.0e-6, "kinematic viscosity", "m^2/s")
+    rho_f: float = _f(1000.0, "fluid density", "kg/m^3")
+    nu: float = _f(1.0e-6, "kinematic viscosity", "m^2/s")
 
     # --- frames ---
     n_frames: int = _f(200, "number of frames", "frames")

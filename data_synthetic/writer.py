@@ -73,12 +73,12 @@ def experiment_toml(p: SceneParams, source: str) -> str:
         "[grains]",
         f"d_s_mm = {f(p.d_s_mm)}",
         f"d_l_mm = {f(p.d_l_mm)}",
-        f"rho_p = {f(p.rho_p_kg_m3)}",
+        f"rho_p = {f(p.rho_p)}",
         f"phi_max = {f(p.phi_max)}",
         "",
         "[fluid]",
-        f"rho_f = {f(p.rho_f_kg_m3)}",
-        f"nu = {f(p.nu_m2_s)}",
+        f"rho_f = {f(p.rho_f)}",
+        f"nu = {f(p.nu)}",
         "",
     ]
     return "\n".join(lines)
