@@ -606,7 +606,9 @@ def _fit_circle(px, py, x0, y0, r_prior, r_sigma, rounds: int = 3):
             cx += delta[0]
             cy += delta[1]
             r += delta[2]
-            if max(abs(delta[0]), abs(delta[1]), abs(delta[2])) < 1e-4:
+            if (
+                max(abs(delta[0]), abs(delta[1]), abs(delta[2])) < 1e-3
+            ):  # px, << the 0.05 px scatter
                 break
         res_all = np.hypot(px - cx, py - cy) - r
         res_in = res_all if keep is None else res_all[keep]
