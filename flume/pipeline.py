@@ -22,7 +22,6 @@ from typing import Any
 
 import pandas as pd
 
-import data_synthetic
 from flume import report
 from flume.config import Experiment, load_experiment
 from flume.rundir import OutputExistsError, RunDir
@@ -206,6 +205,8 @@ def demo(
     Writes ``OUT/recording/`` (frames, experiment.toml, truth/), ``OUT/run/`` (the run directory) and
     ``OUT/run/model/`` (the model prediction). Returns a dict of the main results with their truth.
     """
+    import data_synthetic  # lazy: the renderer (0.4 s to import) serves only the demo
+
     out = Path(out_dir).expanduser().resolve()
     rec_dir = out / "recording"
     if rec_dir.exists() and any(rec_dir.iterdir()) and not force:
