@@ -211,6 +211,12 @@ def write_run_report(run_dir: RunDir | str | Path) -> Path:
                 ]
             )
         )
+        if lines.get("warnings"):
+            parts.append(
+                "<p class='bad'>"
+                + "<br>".join(html.escape(str(w)) for w in lines["warnings"])
+                + "</p>"
+            )
     if num:
         rows = [
             (k, v, FLOW_NUMBER_UNITS.get(k, ""))
