@@ -220,24 +220,10 @@ def detect_water_line(
     has = below.any(axis=0)
     first = np.argmax(below, axis=0)  # first "below" pixel per column
     cols = np.arange(w)
-    # crest of the ridge: the watershed boundary lies on it to a pixel; take the maximum of the
-    # smoothed elevation around it, then the vertex of a least-squares parabola through the
-    # unsmoothed pixels k-m .. k+m (more smoothing would shift the crest of an asymmetric band,
-    # soft meniscus above and sharp edge below, towards the meniscus)
     raw = np.maximum(np.float32(grey_level) - frame[r0:r1].astype(np.float32), 0.0)
-    win = np.clip(first[None, :] + np.arange(-3, 3)[:, None], 0, h - 1)
-    k = win[np.argmax(elev[win, cols[None, :]], axis=0), cols]
+    k, rows = _crest_rows(elev, raw, first)
     m = _CREST_HALF_WIDTH
-    x = np.arange(-m, m + 1, dtype=np.float32)[:, None]
-    y = raw[np.clip(k[None, :] + x.astype(int), 0, h - 1), cols[None, :]]
-    q = x**2 - np.mean(x**2)  # orthogonal to 1 and x on the symmetric stencil
-    a = (q * y).sum(axis=0) / (q**2).sum()
-    b = (x * y).sum(axis=0) / (x**2).sum()
-    with np.errstate(invalid="ignore", divide="ignore"):
-        off = np.where(a < 0, -b / (2 * a), 0.0)
-    rows = k + np.clip(off, -m, m)
-    e0 = raw[k, cols]
-    ok = has & (e0 > 0)
+    ok = has & (raw[k, cols] > 0)
     if ok.mean() < 0.5:
         raise ValueError(
             f"{frame_label}: no water surface visible: only {100 * ok.mean():.0f} % of the columns "
@@ -254,13 +240,44 @@ def detect_water_line(
     win = int(2 * (bead_diameter_px or 8) / column_step) | 1
     rows = _drop_jumps(rows, max_jump_px, win=max(win, 3))
     if column_step > 1:
-        # back to every column: interpolate between sampled columns, keep gaps as gaps
-        x = np.arange(full_width)
-        xs = np.arange(0, full_width, column_step)
-        filled = np.interp(x, xs, bridge_gaps(rows)) if np.isfinite(rows).any() else np.nan + x
-        near_gap = np.interp(x, xs, (~np.isfinite(rows)).astype(float)) > 0
-        rows = np.where(near_gap, np.nan, filled)
+        rows = _every_column(rows, full_width, column_step)
     return rows
+
+
+def _crest_rows(
+    elev: np.ndarray, raw: np.ndarray, first: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Crest of the highlighted ridge per column: its pixel row ``k`` and sub-pixel row.
+
+    The watershed boundary (``first``, the first "below" row) lies on the crest to a pixel; the
+    crest pixel is the maximum of the smoothed elevation ``elev`` around it, then the vertex of a
+    least-squares parabola through the unsmoothed elevation ``raw`` at k-m .. k+m (more smoothing
+    would shift the crest of an asymmetric band, soft meniscus above and sharp edge below, towards
+    the meniscus).
+    """
+    h, w = elev.shape
+    cols = np.arange(w)
+    win = np.clip(first[None, :] + np.arange(-3, 3)[:, None], 0, h - 1)
+    k = win[np.argmax(elev[win, cols[None, :]], axis=0), cols]
+    m = _CREST_HALF_WIDTH
+    x = np.arange(-m, m + 1, dtype=np.float32)[:, None]
+    y = raw[np.clip(k[None, :] + x.astype(int), 0, h - 1), cols[None, :]]
+    q = x**2 - np.mean(x**2)  # orthogonal to 1 and x on the symmetric stencil
+    a = (q * y).sum(axis=0) / (q**2).sum()
+    b = (x * y).sum(axis=0) / (x**2).sum()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        off = np.where(a < 0, -b / (2 * a), 0.0)
+    return k, k + np.clip(off, -m, m)
+
+
+def _every_column(rows: np.ndarray, width: int, column_step: int) -> np.ndarray:
+    """A line found on every ``column_step``-th column, interpolated back to every column; the
+    columns next to a gap stay gaps."""
+    x = np.arange(width)
+    xs = np.arange(0, width, column_step)
+    filled = np.interp(x, xs, bridge_gaps(rows)) if np.isfinite(rows).any() else np.nan + x
+    near_gap = np.interp(x, xs, (~np.isfinite(rows)).astype(float)) > 0
+    return np.where(near_gap, np.nan, filled)
 
 
 def watershed_below(
