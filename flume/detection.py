@@ -52,6 +52,7 @@ centre of the top-left pixel. Adding the ROI offset back is the caller's job.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from dataclasses import dataclass
@@ -214,6 +215,11 @@ class RayGeometry:
         off_y = (s[:, None] * radii[None, :]).astype(np.float32)
         return cls(radius_px, n, radii, c, s, off_x, off_y)
 
+    @functools.cached_property
+    def tables(self) -> _RayTables:
+        """Index tables of the edge search (:func:`_edge_points`), built on first use."""
+        return _RayTables.build(self)
+
 
 def _as_float(frame: np.ndarray) -> np.ndarray:
     if frame.ndim != 2:
@@ -280,7 +286,7 @@ def refine_bead(
     H, W = img.shape
     fit = None
     r_max = float(rays.radii[-1])
-    n_inner = int(np.searchsorted(rays.radii, 0.6 * R0))
+    n_inner = rays.tables.n_inner
     dark = levels.dark
     for it in range(iterations):
         prof = _ray_profiles(img, x, y, rays)
@@ -291,7 +297,8 @@ def refine_bead(
             return None
         dark, noise = interior
         r_edge, ok = _edge_points(prof, rays, dark, noise, Rp, inside=inside)
-        if ok.sum() < 5:
+        n_ok = int(np.count_nonzero(ok))
+        if n_ok < 5:
             return None
         px = x + rays.cos[ok] * r_edge[ok]
         py = y + rays.sin[ok] * r_edge[ok]
@@ -299,11 +306,13 @@ def refine_bead(
         if fit is not None and _suspect(fit, px, py, Rp, radius_prior_sigma * Rp):
             fit = _consensus_fit(px, py, x, y, Rp, radius_prior_sigma * Rp)
         # a fit that diverged or wandered off the candidate is not this bead
-        if fit is None or not np.isfinite([fit["x"], fit["y"], fit["r"]]).all():
+        if fit is None or not (
+            math.isfinite(fit["x"]) and math.isfinite(fit["y"]) and math.isfinite(fit["r"])
+        ):
             return None
-        if np.hypot(fit["x"] - x, fit["y"] - y) > R0 or not 0.5 * R0 < fit["r"] < 2 * R0:
+        shift = math.hypot(fit["x"] - x, fit["y"] - y)
+        if shift > R0 or not 0.5 * R0 < fit["r"] < 2 * R0:
             return None
-        shift = np.hypot(fit["x"] - x, fit["y"] - y)
         x, y = fit["x"], fit["y"]
         # a start within a small fraction of a pixel: another pass would not move the centre
         if it + 1 < iterations and shift < converge_px:
@@ -313,7 +322,7 @@ def refine_bead(
     # share of the edge points found that lie on the final circle: well below one, a second
     # population (beads in front of part of the edge, dark enough to pass for it) may still bias
     # the centre by a pixel
-    on_circle = n_edge / max(int(np.count_nonzero(ok)), 1)
+    on_circle = n_edge / max(n_ok, 1)
     # a pixel is the opaque bead seen directly when it is nearer the interior level than the
     # darkest a non-opaque object gets (``max_transmission`` of the range): the midpoint
     vis = _visible_fraction(
@@ -371,9 +380,7 @@ def _interior_level(inner: np.ndarray, inside: bool) -> tuple[float, float] | No
     percentile plus 1.28 sigma (the mean of the uncovered part). The noise is at least half a
     grey level (quantisation of a noiseless frame).
     """
-    a = inner.ravel()
-    if not inside:
-        a = a[np.isfinite(a)]
+    a = inner.reshape(-1) if inside else inner[np.isfinite(inner)]
     if a.size < 20:
         return None
     k02, k10 = int(0.02 * a.size), int(0.10 * a.size)
@@ -422,36 +429,64 @@ def _edge_points(
     1. :func:`_leave_opaque`: the first sample ``leave_sigma`` noise sigma above the interior
        level, from half the radius on; a grey patch on the disc (a transparent bead in front)
        that returns to the interior level well inside the radius is skipped.
-    2. :func:`_outside_level`: the mean of the samples ``outer_px`` beyond that point (past the
+    2. The outside level: the mean of the samples ``outer_px`` beyond that point (past the
        blurred step, before the next rim further out).
-    3. :func:`_half_crossing`: the crossing of the level halfway between the interior and that
-       outside level (a symmetric blur passes through the half level at the edge).
+    3. The crossing of the level halfway between the interior and that outside level (a
+       symmetric blur passes through the half level at the edge), searched from 1.5 px before
+       the point of step 1, linearly interpolated between samples.
     4. :func:`_clean_edges`: rays whose step is below ``min_step_sigma`` noise sigma (the edge
        cannot be placed to a fraction of a pixel), whose rise is more than ``max_width_ratio``
        times the bead's median rise (a staged edge: a bead in front of it, or a rim merged with
        it), that leave the frame or that end far from ``radius_px`` give no point.
     ``inside``: every sample is in the frame (no NaN).
+
+    This runs once or twice per frame on ~100 rays of ~60 samples, where NumPy's per-call
+    overhead, not arithmetic, is the cost: samples are gathered by flat index
+    (:class:`_RayTables`, built once per geometry) and every step is one call over all rays.
     """
-    step = rays.radii[1] - rays.radii[0]
-    start = int(np.searchsorted(rays.radii, 0.5 * rays.radius_px))
-    seg = prof[:, start:]
-    radii = rays.radii[start:]
+    tb = rays.tables
+    if (outer_px[0], outer_px[1]) != tb.outer_px:
+        tb = _RayTables.build(rays, outer_px)
+    step = tb.step
+    seg = prof[:, tb.start :]
+    flat = prof.reshape(-1)  # a view: remap returns a contiguous array
     tau = dark + leave_sigma * noise
-    k1, has = _leave_opaque(seg, radii, tau, radius_px - cover_margin_px)
+    k_back = int(np.searchsorted(tb.radii, radius_px - cover_margin_px))
+    k1, has = _leave_opaque(seg, tau, k_back)
+    # the crossing is searched from 1.5 px before the leaving point, in both passes
+    k0 = np.maximum(k1 - round(1.5 / step), 1)
+    from_k0 = tb.cols >= k0[:, None]
     # the outside level is taken just past the blurred step: first just beyond the point where
     # the ray leaves the opaque level, then beyond the first crossing by the bead's median rise
     # width (25-75 %), so that a wide blur does not pull the half level, and the radius, inward
     k_ref = k1
-    for _ in range(passes):  # two: a third moves the window into what lies beyond (dense beds)
-        outside = _outside_level(seg, k_ref, step, outer_px)
+    for p in range(passes):  # two: a third moves the window into what lies beyond (dense beds)
+        idx = k_ref[:, None] + tb.outer_win
+        np.minimum(idx, tb.n_seg - 1, out=idx)
+        idx += tb.row_off
+        outside = np.add.reduce(flat.take(idx), axis=1)
+        # np.mean's division (by an intp count), so the levels match it to the last bit
+        np.true_divide(outside, tb.n_outer, out=outside, casting="unsafe")
         half = 0.5 * (dark + outside)
-        r_edge, k, has2 = _half_crossing(seg, radii, k1, half, step)
+        above = seg >= half[:, None]
+        above &= from_k0
+        k = np.argmax(above, axis=1)
+        has2 = above.reshape(-1).take(tb.row_seg + k)
+        np.maximum(k, 1, out=k)
+        kk = tb.row_off[:, 0] + k
+        v0 = flat.take(kk - 1)
+        v1 = flat.take(kk)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            frac = (half - v0) / (v1 - v0)
+        np.maximum(frac, 0.0, out=frac)  # np.clip's dispatch costs more than the two calls
+        np.minimum(frac, 1.0, out=frac)
+        r_edge = tb.radii[0] + (k - 1 + frac) * step
         ok = has & has2
         clean, width = _clean_edges(
-            seg, k, dark, outside, noise, step, min_step_sigma, max_width_ratio, ok
+            flat, tb, k, dark, outside, noise, min_step_sigma, max_width_ratio, ok
         )
         good = ok & clean
-        if np.count_nonzero(good) < 5:
+        if np.count_nonzero(good) < 5 or p + 1 == passes:
             break
         w_med = _median(width[good])
         k_ref = k + max(0, round((w_med - outer_px[0]) / step))
@@ -459,110 +494,132 @@ def _edge_points(
     if not inside:
         # a NaN before the crossing means the ray left the frame: the edge there is not seen
         w = max(2, round(outer_px[1] / step))
-        seen = np.cumsum(np.isnan(seg), axis=1)[
-            np.arange(seg.shape[0]), np.minimum(k + w, seg.shape[1] - 1)
-        ]
+        seen = np.cumsum(np.isnan(seg), axis=1)[tb.rows, np.minimum(k + w, seg.shape[1] - 1)]
         ok &= seen == 0
     ok &= np.isfinite(r_edge) & (np.abs(r_edge - radius_px) < 0.3 * radius_px)
     return r_edge, ok
 
 
-def _leave_opaque(
-    seg: np.ndarray, radii: np.ndarray, tau: float, r_back: float
-) -> tuple[np.ndarray, np.ndarray]:
+@dataclass(frozen=True)
+class _RayTables:
+    """Index tables of the edge search for one :class:`RayGeometry`, built once: the per-frame
+    search then gathers samples by flat index into the (N, K) profiles instead of building index
+    grids on every call."""
+
+    start: int  # first sample of the edge search (half the nominal radius)
+    n_inner: int  # samples inside 0.6 R: the interior level
+    n_seg: int  # samples from there to the end of the ray
+    step: float  # radial step [px]
+    radii: np.ndarray  # (n_seg,) radii of those samples [px]
+    rows: np.ndarray  # (N,) ray numbers
+    cols: np.ndarray  # (1, n_seg) sample numbers of the search segment
+    row_off: np.ndarray  # (N, 1) flat index of each ray's first search sample in the profiles
+    row_seg: np.ndarray  # (N,) flat index of each ray's first sample in an (N, n_seg) array
+    outer_px: tuple[float, float]  # where the outside level is read, past the leaving point [px]
+    outer_win: np.ndarray  # (1, m) sample offsets of that window
+    n_outer: np.intp  # m
+    span: int  # samples searched either side of the crossing for the rise width (3 px)
+    around: np.ndarray  # (1, 2 span): offsets 0..span-1 then -1..-span
+
+    @classmethod
+    def build(cls, rays: RayGeometry, outer_px: tuple[float, float] = (0.75, 1.5)) -> _RayTables:
+        step = float(rays.radii[1] - rays.radii[0])
+        start = int(np.searchsorted(rays.radii, 0.5 * rays.radius_px))
+        K = rays.radii.size
+        n_seg = K - start
+        rows = np.arange(rays.n_rays)
+        win = np.arange(round(outer_px[0] / step), max(2, round(outer_px[1] / step)) + 1)
+        span = round(3.0 / step)
+        around = np.concatenate([np.arange(span), -1 - np.arange(span)])
+        return cls(
+            start=start,
+            n_inner=int(np.searchsorted(rays.radii, 0.6 * rays.radius_px)),
+            n_seg=n_seg,
+            step=step,
+            radii=rays.radii[start:],
+            rows=rows,
+            cols=np.arange(n_seg)[None, :],
+            row_off=(rows * K + start)[:, None],
+            row_seg=rows * n_seg,
+            outer_px=(float(outer_px[0]), float(outer_px[1])),
+            outer_win=win[None, :],
+            n_outer=np.intp(win.size),
+            span=span,
+            around=around[None, :],
+        )
+
+
+def _leave_opaque(seg: np.ndarray, tau: float, k_back: int) -> tuple[np.ndarray, np.ndarray]:
     """First sample above ``tau`` on each ray, skipping grey patches on the disc.
 
     A transparent bead in front of the opaque one (W/d_s > 1) is a grey patch on it; a ray that
-    crosses such a patch and returns below ``tau`` before ``r_back`` [px] has not reached the
-    edge yet: it is searched again beyond the patch (twice: two front beads on one ray).
+    crosses such a patch and returns below ``tau`` before sample ``k_back`` (the expected radius
+    less a margin) has not reached the edge yet: it is searched again beyond the patch (twice:
+    two front beads on one ray). In runs of samples above ``tau``: the start of run 1 + s, s the
+    number of runs that end before ``k_back`` and are followed by another, at most 2. Returns
+    the sample indices and whether the ray rises above ``tau`` at all.
     """
-    n_rays, K = seg.shape
-    rows = np.arange(n_rays)
+    K = seg.shape[1]
     above = seg > tau
-    k1 = np.argmax(above, axis=1)
-    has = above[rows, k1]  # argmax gives 0 for a row without any True: test the sample itself
-    jj = np.arange(K)[None, :]
-    for _ in range(2):
-        cand = has & (radii[k1] < r_back)
-        if not cand.any():
-            break
-        ci = np.flatnonzero(cand)
-        sub = seg[ci]
-        back = (sub <= tau) & (jj > k1[ci, None])
-        kb = np.argmax(back, axis=1)
-        ri = np.arange(ci.size)
-        ok_b = back[ri, kb] & (radii[kb] < r_back)
-        again = (sub > tau) & (jj > kb[:, None])
-        kn = np.argmax(again, axis=1)
-        ok_b &= again[ri, kn]
-        if not ok_b.any():
-            break
-        k1[ci[ok_b]] = kn[ok_b]
-    return k1, has
-
-
-def _outside_level(
-    seg: np.ndarray, k1: np.ndarray, step: float, outer_px: tuple[float, float]
-) -> np.ndarray:
-    """Mean of each ray's samples ``outer_px`` [px] beyond index ``k1`` (NaN: left the frame)."""
-    K = seg.shape[1]
-    win = np.arange(round(outer_px[0] / step), max(2, round(outer_px[1] / step)) + 1)
-    idx = np.minimum(k1[:, None] + win[None, :], K - 1)
-    return seg[np.arange(seg.shape[0])[:, None], idx].mean(axis=1)
-
-
-def _half_crossing(
-    seg: np.ndarray, radii: np.ndarray, k1: np.ndarray, half: np.ndarray, step: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Radius [px] where each ray first reaches ``half``, searched from 1.5 px before ``k1``
-    (linear interpolation between samples), the sample index after it, and whether it exists."""
-    K = seg.shape[1]
-    rows = np.arange(seg.shape[0])
-    k0 = np.maximum(k1 - round(1.5 / step), 1)
-    jj = np.arange(K)[None, :]
-    above = (seg >= half[:, None]) & (jj >= k0[:, None])
-    k = np.argmax(above, axis=1)
-    has = above[rows, k]
-    np.maximum(k, 1, out=k)
-    v0 = seg[rows, k - 1]
-    v1 = seg[rows, k]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        frac = np.clip((half - v0) / (v1 - v0), 0.0, 1.0)
-    return radii[0] + (k - 1 + frac) * step, k, has
+    # run starts: a sample above after one that is not
+    start = np.empty_like(above)
+    start[:, 0] = above[:, 0]
+    np.greater(above[:, 1:], above[:, :-1], out=start[:, 1:])
+    k1 = np.argmax(start, axis=1)  # the first run: the first sample above tau
+    su = start.view(np.uint8)
+    total = np.add.reduce(su, axis=1, dtype=np.int16)
+    k_back = min(max(k_back, 0), K)
+    if k_back == 0:
+        return k1, total > 0
+    # runs over before k_back (the one holding sample k_back - 1 is not); one is skipped only
+    # when another follows it
+    ended = np.add.reduce(su[:, :k_back], axis=1, dtype=np.int16) - above[:, k_back - 1]
+    skips = np.minimum(np.where(total > ended, ended, ended - 1), 2)
+    redo = np.flatnonzero(skips > 0)
+    if redo.size:
+        # run numbers on those rays only (a cumulative sum is costly per row)
+        run = np.cumsum(start[redo], axis=1, dtype=np.int16)
+        k1[redo] = np.argmax(run > skips[redo, None], axis=1)
+    return k1, total > 0
 
 
 def _clean_edges(
-    seg: np.ndarray,
+    flat: np.ndarray,
+    tb: _RayTables,
     k: np.ndarray,
     dark: float,
     outside: np.ndarray,
     noise: float,
-    step: float,
     min_step_sigma: float,
     max_width_ratio: float,
     usable: np.ndarray,
-) -> np.ndarray:
+) -> tuple[np.ndarray, np.ndarray]:
     """Rays whose edge is a clean step: high enough above the noise, and rising as fast as the
     bead's other edges (the blur sets the width of a clean step; a bead in front of the edge or
-    a rim merged with it makes a wider, staged rise). Returns the mask and the rise widths [px]."""
+    a rim merged with it makes a wider, staged rise). ``flat``: the ray profiles, flattened;
+    ``k``: each ray's first sample past the half crossing. Returns the mask and the rise widths
+    [px]."""
     rise = outside - dark
     ok = rise > min_step_sigma * noise
     # rise width: from the last sample below the 25 % level before the crossing to the first
-    # one above the 75 % level after it (the contiguous rise, not later structure)
-    K = seg.shape[1]
-    span = round(3.0 / step)
-    rows = np.arange(seg.shape[0])[:, None]
-    fwd = seg[rows, np.minimum(k[:, None] + np.arange(span)[None, :], K - 1)]
-    bwd = seg[rows, np.maximum(k[:, None] - 1 - np.arange(span)[None, :], 0)]
-    hi_hit = fwd >= (dark + 0.75 * rise)[:, None]
-    lo_hit = bwd <= (dark + 0.25 * rise)[:, None]
-    kf = np.where(hi_hit.any(axis=1), np.argmax(hi_hit, axis=1), span)
-    kb = np.where(lo_hit.any(axis=1), np.argmax(lo_hit, axis=1), span)
-    width = (kf + kb + 1) * step
+    # one above the 75 % level after it (the contiguous rise, not later structure), within
+    # ``span`` samples either way; a column of True after each half gives ``span`` when none is
+    span = tb.span
+    idx = k[:, None] + tb.around
+    np.maximum(idx, 0, out=idx)
+    np.minimum(idx, tb.n_seg - 1, out=idx)
+    idx += tb.row_off
+    near = flat.take(idx)
+    hit = np.ones((k.size, 2 * span + 2), dtype=bool)
+    np.greater_equal(near[:, :span], (dark + 0.75 * rise)[:, None], out=hit[:, :span])
+    np.less_equal(near[:, span:], (dark + 0.25 * rise)[:, None], out=hit[:, span + 1 : -1])
+    kf = np.argmax(hit[:, : span + 1], axis=1)
+    kb = np.argmax(hit[:, span + 1 :], axis=1)
+    width = (kf + kb + 1) * tb.step
     good = ok & usable
     if np.count_nonzero(good) >= 5:
-        w_med = _median(width[good].astype(float))
-        ok &= width <= max_width_ratio * max(w_med, step)
+        w_med = _median(width[good])
+        ok &= width <= max_width_ratio * max(w_med, tb.step)
     return ok, width
 
 
@@ -571,46 +628,52 @@ def _fit_circle(px, py, x0, y0, r_prior, r_sigma, rounds: int = 3):
 
     Hand-written Gauss-Newton (3 parameters, a few dozen points): scipy.optimize.least_squares
     costs ~1 ms per call, too slow for a per-frame loop at thousands of frames/s, and the prior on
-    the radius is a single extra residual row. The normal equations are built from one (3, n)
-    matrix product per iteration: at this size NumPy's per-call overhead, not arithmetic, is the
-    cost.
+    the radius is a single extra residual row. At this size NumPy's per-call overhead, not
+    arithmetic, is the cost, so the points are complex numbers z: with w = (z - c) / |z - c| the
+    unit edge directions, the normal matrix needs only sum(w), sum(w^2) (the sums of ux^2 - uy^2
+    and 2 ux uy; ux^2 + uy^2 = 1) and the point count, and the right-hand side sum(w d), sum(d).
     """
     # start from the candidate centre: with a one-sided arc the mean of the points is off-centre
-    cx, cy = float(x0), float(y0)
+    c = complex(float(x0), float(y0))
     r = float(r_prior)
-    n_all = px.size
+    z_all = px + 1j * py
+    n_all = z_all.size
     keep = None  # None: every point (no copy)
     sigma_e = 0.3
-    U = np.empty((3, n_all))
-    U[2] = 1.0
     for rnd in range(rounds):
-        qx, qy = (px, py) if keep is None else (px[keep], py[keep])
-        u = U if keep is None else U[:, : qx.size]
+        z = z_all if keep is None else z_all[keep]
+        n = z.size
         wp2 = (sigma_e / r_sigma) ** 2  # prior row, weighted relative to the edge noise
         for _ in range(6):
-            dx = qx - cx
-            dy = qy - cy
-            d = np.sqrt(dx * dx + dy * dy)
+            t = z - c
+            d = np.abs(t)
             np.maximum(d, 1e-9, out=d)
-            np.divide(dx, d, out=u[0])
-            np.divide(dy, d, out=u[1])
+            t /= d  # unit directions w
             d -= r  # residuals
-            # J = -u.T: A = J.T J = u u.T, b = J.T res = -u res
-            A = u @ u.T
-            A[2, 2] += wp2
-            b = u @ d
-            b[2] -= wp2 * (r - r_prior)
-            delta = _solve3(A, b)
+            s1 = complex(t.sum())
+            s2 = complex(np.dot(t, t))
+            sd = complex(np.dot(t, d))
+            # J = -(ux, uy, 1): A = J.T J, b = J.T res (with the prior row on r)
+            delta = _solve3(
+                0.5 * (n + s2.real),
+                0.5 * s2.imag,
+                s1.real,
+                0.5 * (n - s2.real),
+                s1.imag,
+                n + wp2,
+                sd.real,
+                sd.imag,
+                float(d.sum()) - wp2 * (r - r_prior),
+            )
             if delta is None:
                 return None
-            cx += delta[0]
-            cy += delta[1]
+            c += complex(delta[0], delta[1])
             r += delta[2]
             if (
                 max(abs(delta[0]), abs(delta[1]), abs(delta[2])) < 1e-3
             ):  # px, << the 0.05 px scatter
                 break
-        res_all = np.hypot(px - cx, py - cy) - r
+        res_all = np.abs(z_all - c) - r
         res_in = res_all if keep is None else res_all[keep]
         n = res_in.size
         if n < 5:
@@ -623,28 +686,28 @@ def _fit_circle(px, py, x0, y0, r_prior, r_sigma, rounds: int = 3):
             n_new = int(np.count_nonzero(new_keep))
             if n_new < 5 or (
                 n_new == (n_all if keep is None else n)
-                and (keep is None or np.array_equal(new_keep, keep))
+                and (keep is None or bool((new_keep == keep).all()))
             ):
                 break
             keep = None if n_new == n_all else new_keep
-    qx, qy = (px, py) if keep is None else (px[keep], py[keep])
-    u = U[:, : qx.size]
-    dx = qx - cx
-    dy = qy - cy
-    d = np.sqrt(dx * dx + dy * dy)
-    np.divide(dx, d, out=u[0])
-    np.divide(dy, d, out=u[1])
-    (a, b_, c), (_, e, f), (_, _, n) = (u @ u.T).tolist()  # n: number of points
+    z = z_all if keep is None else z_all[keep]
+    t = z - c
+    t /= np.abs(t)
+    n = z.size
+    s1 = complex(t.sum())
+    s2 = complex(np.dot(t, t))
+    a, b_, c_ = 0.5 * (n + s2.real), 0.5 * s2.imag, s1.real
+    e, f = 0.5 * (n - s2.real), s1.imag
     i = n + (sigma_e / r_sigma) ** 2
     # diagonal of the inverse normal matrix (adjugate / determinant): the centre variances
-    det = a * (e * i - f * f) + b_ * (c * f - b_ * i) + c * (b_ * f - c * e)
+    det = a * (e * i - f * f) + b_ * (c_ * f - b_ * i) + c_ * (b_ * f - c_ * e)
     if not det > 0:
         return None
     var_x = sigma_e**2 * (e * i - f * f) / det
-    var_y = sigma_e**2 * (a * i - c * c) / det
-    spread = float(np.hypot(c, f)) / n  # resultant length of the unit edge directions
-    sigma = float(np.sqrt(0.5 * (var_x + var_y)))
-    return {"x": cx, "y": cy, "r": r, "sigma": sigma, "n": int(d.size), "spread": spread}
+    var_y = sigma_e**2 * (a * i - c_ * c_) / det
+    spread = math.hypot(c_, f) / n  # resultant length of the unit edge directions
+    sigma = math.sqrt(0.5 * (var_x + var_y))
+    return {"x": c.real, "y": c.imag, "r": r, "sigma": sigma, "n": n, "spread": spread}
 
 
 def _suspect(fit: dict, px: np.ndarray, py: np.ndarray, r_prior: float, r_sigma: float) -> bool:
@@ -705,11 +768,12 @@ def _consensus_fit(px, py, x0, y0, r_prior, r_sigma, n_pairs: int = 48) -> dict 
     return _fit_circle(px[keep], py[keep], cand_x[best], cand_y[best], r_prior, r_sigma)
 
 
-def _solve3(A: np.ndarray, b: np.ndarray) -> tuple[float, float, float] | None:
-    """Solution of the symmetric 3x3 system A d = b by Cramer's rule (np.linalg.solve's
-    dispatch costs ~10 times the arithmetic here), or None when A is singular."""
-    (a, b_, c), (_, e, f), (_, _, i) = A.tolist()
-    u, v, w = b.tolist()
+def _solve3(
+    a: float, b_: float, c: float, e: float, f: float, i: float, u: float, v: float, w: float
+) -> tuple[float, float, float] | None:
+    """Solution of the symmetric 3x3 system ((a, b_, c), (b_, e, f), (c, f, i)) d = (u, v, w)
+    by Cramer's rule (np.linalg.solve's dispatch costs ~10 times the arithmetic here), or None
+    when the matrix is singular."""
     c0 = e * i - f * f
     c1 = c * f - b_ * i
     c2 = b_ * f - c * e

@@ -195,5 +195,27 @@ def test_small_array_helpers_match_numpy(rng):
     for _ in range(5):
         m = rng.normal(size=(3, 8))
         A, b = m @ m.T, rng.normal(size=3)
-        assert np.allclose(_solve3(A, b), np.linalg.solve(A, b))
-    assert _solve3(np.zeros((3, 3)), np.ones(3)) is None
+        upper = (A[0, 0], A[0, 1], A[0, 2], A[1, 1], A[1, 2], A[2, 2])
+        assert np.allclose(_solve3(*upper, *b), np.linalg.solve(A, b))
+    assert _solve3(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0) is None
+
+
+def test_leave_opaque_skips_at_most_two_grey_patches_inside_the_disc():
+    from flume.detection import _leave_opaque
+
+    # rays of 30 samples at the opaque level (0) with the edge (100) from sample 20 on
+    ray = np.zeros(30, np.float32)
+    ray[20:] = 100.0
+    one = ray.copy()
+    one[5:8] = 40.0  # a grey patch that returns to the opaque level
+    three = one.copy()
+    three[10:12] = 40.0
+    three[14:16] = 40.0
+    dark_end = np.zeros(30, np.float32)
+    dark_end[5:8] = 40.0  # a patch, then opaque to the end: no edge beyond it
+    late = ray.copy()
+    late[17:19] = 40.0  # a patch past the search limit (k_back = 16) is the edge
+    seg = np.stack([ray, one, three, dark_end, late, np.zeros(30, np.float32)])
+    k1, has = _leave_opaque(seg, tau=10.0, k_back=16)
+    assert k1.tolist() == [20, 20, 14, 5, 17, 0]
+    assert has.tolist() == [True, True, True, True, True, False]
