@@ -522,7 +522,10 @@ def _build(cls: type, table: Any, where: str, prefix: str):
                 )
             continue
         kwargs[name] = _coerce(table[name], hints[name], f, where, key)
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except ConfigError as exc:  # a __post_init__ check knows the key, not the file
+        raise ConfigError(f"{where}: {exc}") from None
 
 
 def _coerce(value: Any, hint: Any, f: dataclasses.Field, where: str, key: str):
@@ -586,6 +589,14 @@ def _check_consistency(exp: Experiment, where: str) -> None:
             UserWarning,
             stacklevel=3,
         )
+    for key in ("d_s_mm", "d_l_mm"):
+        size_px = getattr(exp.grains, key) / exp.recording.mm_per_px
+        if size_px < 1.0:
+            raise ConfigError(
+                f"{where}: grains.{key} = {getattr(exp.grains, key)} mm is {size_px:.3g} px at "
+                f"recording.mm_per_px = {exp.recording.mm_per_px} mm/px; expected a bead of at "
+                "least a few pixels (a value in metres, or a scale in um/px?)"
+            )
     if exp.grains.d_s_mm > exp.flume.width_mm:
         raise ConfigError(
             f"{where}: grains.d_s_mm = {exp.grains.d_s_mm} mm is wider than the flume "

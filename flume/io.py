@@ -43,6 +43,21 @@ def _natural_key(name: str) -> list:
     return [int(tok) if tok.isdigit() else tok.lower() for tok in _DIGITS.split(name)]
 
 
+def _check_numbering(folder: Path, numbers: np.ndarray, pre: str, suf: str, width: int) -> None:
+    """A frame missing from a regular numbering would shift t = index / fps of every later one."""
+    step = np.diff(numbers)
+    if step.size < 2 or (step == step.min()).all():
+        return
+    i = int(np.flatnonzero(step != step.min())[0])
+    missing = int((numbers[-1] - numbers[0]) // step.min() + 1 - numbers.size)
+    name = f"{pre}{numbers[i] + step.min():0{width}d}{suf}"
+    raise FrameReadError(
+        f"{folder / name} is missing: the frame numbers go from {numbers[i]} to {numbers[i + 1]} "
+        f"({max(missing, 1)} frame(s) missing in all); every later frame would be timed "
+        "wrongly (t = index / fps). Restore the frames, or cut the recording where they are"
+    )
+
+
 class _FileList(Sequence):
     """The frame files of a folder, stored compactly.
 
@@ -63,6 +78,7 @@ class _FileList(Sequence):
                 self._prefix, self._suffix, self._width = pre, suf, widths.pop()
                 self._numbers = np.array([int(p.group(2)) for p in parts], dtype=np.int64)
                 self._names = None
+                _check_numbering(folder, self._numbers, pre, suf, self._width)
 
     def __len__(self) -> int:
         return len(self._numbers) if self._numbers is not None else len(self._names)
@@ -293,6 +309,7 @@ class Recording(FrameSequence):
             self._bit_shift = bits - 8
         elif first.dtype != np.uint8:
             raise FrameReadError(f"{self._frame_name(0)}: unsupported pixel type {first.dtype}")
+        self._dtype = first.dtype
         rows, cols = self.frame_shape
         if roi is None:
             roi = (0, 0, cols, rows)
@@ -389,6 +406,12 @@ class Recording(FrameSequence):
             raise FrameReadError(
                 f"{self._frame_name(index)} is {img.shape[1]}x{img.shape[0]} px; expected "
                 f"{self.frame_shape[1]}x{self.frame_shape[0]} like the first frame"
+            )
+        if img.dtype != self._dtype:
+            raise FrameReadError(
+                f"{self._frame_name(index)} is {8 * img.dtype.itemsize}-bit; expected "
+                f"{8 * self._dtype.itemsize}-bit like the first frame (mixed bit depths would be "
+                "scaled differently)"
             )
         x0, y0, x1, y1 = self.roi
         img = img[y0:y1, x0:x1]

@@ -173,16 +173,7 @@ FRAME_CASES = {
 }
 
 
-PENDING = pytest.mark.xfail(strict=True, reason="fix pending in a file of another owner")
-
-
-@pytest.mark.parametrize(
-    "case",
-    [
-        pytest.param(c, marks=PENDING) if c in ("mixed_bit_depth", "missing_frame") else c
-        for c in FRAME_CASES
-    ],
-)
+@pytest.mark.parametrize("case", list(FRAME_CASES))
 def test_broken_frames(case, rec, tmp_path, capsys):
     breaker, expected = FRAME_CASES[case]
     named = breaker(rec)
@@ -229,13 +220,7 @@ CONFIG_CASES = {
 }
 
 
-@pytest.mark.parametrize(
-    "case",
-    [
-        pytest.param(c, marks=PENDING) if c in ("metres_for_mm", "stats_tau_edges") else c
-        for c in CONFIG_CASES
-    ],
-)
+@pytest.mark.parametrize("case", list(CONFIG_CASES))
 def test_broken_experiment_file(case, rec, tmp_path, capsys):
     pattern, repl, words = CONFIG_CASES[case]
     toml = rec / "experiment.toml"
@@ -334,7 +319,6 @@ def test_run_directory_of_another_layout(case, rec, tmp_path, capsys):
     _assert_nothing_lost(run, before)
 
 
-@PENDING
 def test_full_disk_leaves_no_half_file(rec, tmp_path, capsys, monkeypatch):
     """ENOSPC while lines.json is written: a clear error, no partial file, the rest untouched."""
     import flume.rundir
