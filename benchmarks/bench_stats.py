@@ -46,6 +46,23 @@ PLATEAU_FRACTION = 0.35
 RISE_FRACTION = 0.45
 
 
+def scene_params(duration_s: float, seed: int = 0, preset_name: str = PRESET):
+    """The preset played so that its plateau and rise fill ``duration_s`` (module docstring)."""
+    import data_synthetic as ds
+
+    p0 = ds.preset(preset_name)
+    lam = p0.lambda_ds * p0.d_s_mm
+    z0 = p0.start_depth_ds * p0.d_s_mm
+    u_b_mm_s = lam * (math.exp(z0 / lam) - 1.0) / (p0.tan_alpha * RISE_FRACTION * duration_s)
+    return dataclasses.replace(
+        p0,
+        n_frames=round(duration_s * p0.fps),
+        plateau_s=PLATEAU_FRACTION * duration_s,
+        u_b_m_s=u_b_mm_s / 1000.0,
+        seed=seed,
+    )
+
+
 def synthetic_case(
     duration_s: float, seed: int = 0, noise_px: float = 0.1, preset_name: str = PRESET
 ):
@@ -65,17 +82,7 @@ def synthetic_case(
     from data_synthetic.writer import experiment_toml
     from flume.config import experiment_from_dict
 
-    p0 = ds.preset(preset_name)
-    lam = p0.lambda_ds * p0.d_s_mm
-    z0 = p0.start_depth_ds * p0.d_s_mm
-    u_b_mm_s = lam * (math.exp(z0 / lam) - 1.0) / (p0.tan_alpha * RISE_FRACTION * duration_s)
-    p = dataclasses.replace(
-        p0,
-        n_frames=round(duration_s * p0.fps),
-        plateau_s=PLATEAU_FRACTION * duration_s,
-        u_b_m_s=u_b_mm_s / 1000.0,
-        seed=seed,
-    )
+    p = scene_params(duration_s, seed, preset_name)
     # The intruder's path does not depend on the bed beads (none lies in front of it without a
     # wall gap): leave them out of the scene, which only packs them (8x faster, same truth).
     scene = ds.Scene(dataclasses.replace(p, bed_area_fraction=0.0, saltating_beads_per_m=0.0))
@@ -107,17 +114,7 @@ def rendered_case(duration_s: float, out: Path, seed: int = 0, preset_name: str 
     import data_synthetic as ds
     from flume import pipeline
 
-    p0 = ds.preset(preset_name)
-    lam = p0.lambda_ds * p0.d_s_mm
-    z0 = p0.start_depth_ds * p0.d_s_mm
-    u_b_mm_s = lam * (math.exp(z0 / lam) - 1.0) / (p0.tan_alpha * RISE_FRACTION * duration_s)
-    p = dataclasses.replace(
-        p0,
-        n_frames=round(duration_s * p0.fps),
-        plateau_s=PLATEAU_FRACTION * duration_s,
-        u_b_m_s=u_b_mm_s / 1000.0,
-        seed=seed,
-    )
+    p = scene_params(duration_s, seed, preset_name)
     toml = ds.write_recording(p, out / "recording", fmt="png", progress=False, force=True)
     summary = pipeline.process(toml, out / "run", force=True, progress=False)
     truth = synthetic_case(duration_s, seed, 0.0, preset_name)[3]
