@@ -18,6 +18,7 @@ from __future__ import annotations
 import logging
 import re
 import threading
+from collections import deque
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -119,13 +120,22 @@ class FrameSequence:
         return range(*slice(start, stop, step).indices(self._n))
 
     def iter_frames(
-        self, start: int = 0, stop: int | None = None, step: int = 1, *, prefetch: int = 4
+        self,
+        start: int = 0,
+        stop: int | None = None,
+        step: int = 1,
+        *,
+        prefetch: int = 4,
+        batch: int = 8,
     ) -> Iterator[tuple[int, np.ndarray]]:
         """Yield ``(index, frame)`` for ``start:stop:step``, reading ahead in a background thread.
 
         Decoding (PNG, TIFF, video) releases the GIL, so reading the next frames while the caller
         processes the current one uses the second core; ``prefetch=0`` reads in the caller's thread.
-        Memory stays bounded by ``prefetch`` frames.
+        The thread reads ``batch`` frames per task: one hand-off between the threads per frame
+        (a future, a wake-up, the GIL changing hands) costs about as much CPU as a fast per-frame
+        step (``benchmarks/bench_track.py``). Memory stays bounded by ``prefetch`` frames plus
+        two batches. A frame that cannot be read raises when its turn comes.
         """
         idx = self.indices(start, stop, step)
         if self.kind == "video":
@@ -134,19 +144,33 @@ class FrameSequence:
             for i in idx:
                 yield i, self.read(i)
             return
+        batch = max(1, int(batch))
+        chunks = [idx[a : a + batch] for a in range(0, len(idx), batch)]
+        ahead = max(1, -(-prefetch // batch))  # chunks in flight besides the one being used
         with ThreadPoolExecutor(max_workers=1) as pool:
-            pending = []
-            it = iter(idx)
-            for i in it:
-                pending.append((i, pool.submit(self.read, i)))
-                if len(pending) > prefetch:
-                    break
+            pending = deque(pool.submit(self._read_many, c) for c in chunks[: ahead + 1])
+            nxt = ahead + 1
             while pending:
-                i, fut = pending.pop(0)
-                nxt = next(it, None)
-                if nxt is not None:
-                    pending.append((nxt, pool.submit(self.read, nxt)))
-                yield i, fut.result()
+                frames = pending.popleft().result()
+                if nxt < len(chunks):
+                    pending.append(pool.submit(self._read_many, chunks[nxt]))
+                    nxt += 1
+                for i, frame in frames:
+                    if isinstance(frame, BaseException):
+                        raise frame
+                    yield i, frame
+
+    def _read_many(self, indices: range) -> list[tuple[int, np.ndarray | BaseException]]:
+        """``(index, frame)`` of several frames, an exception in place of a frame that fails (the
+        caller raises it in order, after the frames before it)."""
+        out: list[tuple[int, np.ndarray | BaseException]] = []
+        for i in indices:
+            try:
+                out.append((i, self.read(i)))
+            except Exception as exc:
+                out.append((i, exc))
+                break
+        return out
 
     def iter_chunks(
         self, chunk_size: int = 64, start: int = 0, stop: int | None = None, step: int = 1
