@@ -470,7 +470,7 @@ def _edge_points(
         half = 0.5 * (dark + outside)
         above = seg >= half[:, None]
         above &= from_k0
-        k = np.argmax(above, axis=1)
+        k = above.argmax(axis=1)  # the method: np.argmax's dispatch costs as much here
         has2 = above.reshape(-1).take(tb.row_seg + k)
         np.maximum(k, 1, out=k)
         kk = tb.row_off[:, 0] + k
@@ -565,7 +565,7 @@ def _leave_opaque(seg: np.ndarray, tau: float, k_back: int) -> tuple[np.ndarray,
     start = np.empty_like(above)
     start[:, 0] = above[:, 0]
     np.greater(above[:, 1:], above[:, :-1], out=start[:, 1:])
-    k1 = np.argmax(start, axis=1)  # the first run: the first sample above tau
+    k1 = start.argmax(axis=1)  # the first run: the first sample above tau
     su = start.view(np.uint8)
     total = np.add.reduce(su, axis=1, dtype=np.int16)
     k_back = min(max(k_back, 0), K)
@@ -579,7 +579,7 @@ def _leave_opaque(seg: np.ndarray, tau: float, k_back: int) -> tuple[np.ndarray,
     if redo.size:
         # run numbers on those rays only (a cumulative sum is costly per row)
         run = np.cumsum(start[redo], axis=1, dtype=np.int16)
-        k1[redo] = np.argmax(run > skips[redo, None], axis=1)
+        k1[redo] = (run > skips[redo, None]).argmax(axis=1)
     return k1, total > 0
 
 
@@ -613,8 +613,8 @@ def _clean_edges(
     hit = np.ones((k.size, 2 * span + 2), dtype=bool)
     np.greater_equal(near[:, :span], (dark + 0.75 * rise)[:, None], out=hit[:, :span])
     np.less_equal(near[:, span:], (dark + 0.25 * rise)[:, None], out=hit[:, span + 1 : -1])
-    kf = np.argmax(hit[:, : span + 1], axis=1)
-    kb = np.argmax(hit[:, span + 1 :], axis=1)
+    kf = hit[:, : span + 1].argmax(axis=1)
+    kb = hit[:, span + 1 :].argmax(axis=1)
     width = (kf + kb + 1) * tb.step
     good = ok & usable
     if np.count_nonzero(good) >= 5:
