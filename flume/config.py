@@ -313,7 +313,7 @@ class VelocitySettings:
 @dataclass(frozen=True)
 class StatsSettings:
     """Trajectory statistics (``flume.stats``). A window left out (None) scales with the recording:
-    the rules are in the ``flume.stats`` docstring and the values used go to ``summary.json``."""
+    the rules are in the ``flume.windows`` docstring and the values used go to ``summary.json``."""
 
     position_step_s: float | None = _opt(
         None,

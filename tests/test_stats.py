@@ -11,7 +11,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from flume import msd as M
 from flume import stats as S
+from flume import trajectory as T
+from flume import windows as W
 from flume.config import ConfigError, experiment_from_dict
 from flume.rundir import OutputExistsError, RunDir
 from flume.stages import stats as stats_stage
@@ -159,8 +162,8 @@ def _positions(z, step=None):
 def test_msd_random_walk_slope_one():
     rng = np.random.default_rng(6)
     z = np.cumsum(rng.normal(0, 0.1, 20000))
-    m = S.msd(_positions(z), 0.5, max_lag_s=60.0)
-    (r,) = S.msd_slopes(m, [0.5, 10.0])
+    m = M.msd(_positions(z), 0.5, max_lag_s=60.0)
+    (r,) = M.msd_slopes(m, [0.5, 10.0])
     assert abs(r["slope"] - 1.0) < 0.1
     # and the amplitude: MSD = sigma^2 tau / step
     assert m["msd_mm2"].iloc[0] == pytest.approx(0.01, rel=0.05)
@@ -168,8 +171,8 @@ def test_msd_random_walk_slope_one():
 
 def test_msd_ballistic_slope_two():
     z = 0.3 * np.arange(400) * 0.5  # 0.3 mm/s
-    m = S.msd(_positions(z), 0.5)
-    r = S.msd_slopes(m, [0.5, 5.0, 50.0])
+    m = M.msd(_positions(z), 0.5)
+    r = M.msd_slopes(m, [0.5, 5.0, 50.0])
     assert all(abs(x["slope"] - 2.0) < 0.1 for x in r)
     assert m["msd_mm2"].iloc[1] == pytest.approx((0.3 * 1.0) ** 2)
 
@@ -179,7 +182,7 @@ def test_msd_respects_gaps():
     z = np.cumsum(rng.normal(0, 0.1, 300))
     steps = np.arange(300)
     keep = (steps < 100) | (steps >= 140)  # a 40-step gap
-    m = S.msd(_positions(z[keep], steps[keep]), 0.5, max_lag_s=30.0)
+    m = M.msd(_positions(z[keep], steps[keep]), 0.5, max_lag_s=30.0)
     # By hand: pairs only where both ends exist, never bridging the gap.
     zz = np.where(keep, z, np.nan)
     for lag in (1, 5, 30, 60):
@@ -202,11 +205,11 @@ def test_display_positions_step_and_gaps():
         }
     )
     gap = df[(df["t_s"] < 5.2) | (df["t_s"] > 6.8)]
-    pos = S.display_positions(gap, 0.5)
+    pos = T.display_positions(gap, 0.5)
     assert np.allclose(np.diff(pos["t_s"])[:5], 0.5, atol=1 / FPS)
     assert {11, 12, 13}.isdisjoint(pos["step"]) and 14 in set(pos["step"])
     with pytest.raises(ValueError, match="positive display step"):
-        S.display_positions(df, 0.0)
+        T.display_positions(df, 0.0)
 
 
 def test_rescaled_approach_window():
@@ -338,7 +341,7 @@ def test_a_set_step_is_used_as_it_is():
 @pytest.mark.parametrize("tol", [0.03, 0.01, 0.003])
 def test_rise_points_needed_bounds_the_foot_bias(tol):
     """One plateau position at the foot of n rise positions lowers the slope by 6/((n+1)(n+2))."""
-    n = S.rise_points_needed(tol, 3)
+    n = W.rise_points_needed(tol, 3)
 
     def bias(n):
         x = np.arange(-1, n, dtype=float)
@@ -346,9 +349,9 @@ def test_rise_points_needed_bounds_the_foot_bias(tol):
 
     assert bias(n) <= tol * (1 + 1e-9) < bias(n - 1)
     # noise adds its own need: sigma sqrt(12 / n) / rise <= tol
-    assert S.rise_points_needed(tol, 3, noise_mm=0.1, rise_mm=1.0) >= 12 * (0.1 / tol) ** 2
+    assert W.rise_points_needed(tol, 3, noise_mm=0.1, rise_mm=1.0) >= 12 * (0.1 / tol) ** 2
     with pytest.raises(ValueError, match="rel_tol"):
-        S.rise_points_needed(0.0)
+        W.rise_points_needed(0.0)
 
 
 def test_too_few_positions_are_not_reported_as_sound():
@@ -367,14 +370,14 @@ def test_position_noise_from_second_differences():
     rng = np.random.default_rng(3)
     t = np.arange(5000) / FPS
     df = pd.DataFrame({"frame": np.arange(5000), "z_mm": 3 * t**2 + rng.normal(0, 0.05, 5000)})
-    assert S.position_noise_mm(df) == pytest.approx(0.05, rel=0.08)
+    assert T.position_noise_mm(df) == pytest.approx(0.05, rel=0.08)
 
 
 def test_auto_msd_edges():
-    assert S.auto_msd_tau_edges(0.5, 600.0, 10) == pytest.approx([0.5, 5.0, 60.0])
-    assert S.auto_msd_tau_edges(0.5, 3000.0, 10) == pytest.approx([0.5, 5.0, 50.0, 300.0])
-    assert S.auto_msd_tau_edges(0.01, 1.0, 10) == pytest.approx([0.01, 0.1])
-    assert S.auto_msd_tau_edges(0.5, 10.0, 10) == []
+    assert M.auto_msd_tau_edges(0.5, 600.0, 10) == pytest.approx([0.5, 5.0, 60.0])
+    assert M.auto_msd_tau_edges(0.5, 3000.0, 10) == pytest.approx([0.5, 5.0, 50.0, 300.0])
+    assert M.auto_msd_tau_edges(0.01, 1.0, 10) == pytest.approx([0.01, 0.1])
+    assert M.auto_msd_tau_edges(0.5, 10.0, 10) == []
 
 
 # --------------------------------------------------------------------------------------------------
