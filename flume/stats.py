@@ -663,6 +663,34 @@ def _msd_with_slopes(
     return msd_df, edges, rule, slopes
 
 
+def _end_summary(end: TEnd, end_reason: str, t_start_s: float) -> dict[str, Any]:
+    """The ``summary.json`` keys of t_end and the segregation time (s)."""
+    return {
+        "t_start_s": t_start_s,
+        "t_end_s": end.t_s,
+        "t_end_frame": end.frame,
+        "t_end_uncertainty_s": end.uncertainty_s,
+        "reached_bed_line": end.reached_bed_line,
+        "end_reason": end_reason,
+        "z_end_mm": end.z_mm,
+        "segregation_time_s": end.t_s - t_start_s,
+    }
+
+
+def _rise_summary(fit: RiseFit | None, reported_fit: RiseFit | None) -> dict[str, Any]:
+    """The ``summary.json`` keys of the rise fit: tan(alpha) if reported, the fit range always."""
+    return {
+        "tan_alpha": reported_fit.tan_alpha if reported_fit else math.nan,
+        "tan_alpha_se": reported_fit.tan_alpha_se if reported_fit else math.nan,
+        "tan_alpha_r2": reported_fit.r2 if reported_fit else math.nan,
+        "alpha_deg": math.degrees(math.atan(reported_fit.tan_alpha)) if reported_fit else math.nan,
+        "fit_range_s": list(fit.t_range_s) if fit else None,
+        "fit_range_x_mm": list(fit.x_range_mm) if fit else None,
+        "fit_n_points": fit.n_points if fit else 0,
+        "fit_intercept_mm": fit.intercept_mm if fit else math.nan,
+    }
+
+
 def analyse_trajectory(
     intruder_df: pd.DataFrame,
     lines: dict[str, Any],
@@ -762,27 +790,13 @@ def analyse_trajectory(
         "n_plateau_positions": n_plateau,
         "n_unreliable_positions": n_unreliable,
         "gaps": gaps_summary,
-        "t_start_s": float(traj["t_s"].iloc[0]),
-        "t_end_s": end.t_s,
-        "t_end_frame": end.frame,
-        "t_end_uncertainty_s": end.uncertainty_s,
-        "reached_bed_line": end.reached_bed_line,
-        "end_reason": end_reason,
-        "z_end_mm": end.z_mm,
-        "segregation_time_s": end.t_s - float(traj["t_s"].iloc[0]),
+        **_end_summary(end, end_reason, float(traj["t_s"].iloc[0])),
         "plateau_found": plateau.found,
         "plateau_end_s": plateau_end,
         "plateau_duration_s": plateau_end - plateau.start_s,
         "plateau_z_mm": plateau.z_mm,
         "plateau_x_break_mm": plateau.x_break_mm,
-        "tan_alpha": reported_fit.tan_alpha if reported_fit else math.nan,
-        "tan_alpha_se": reported_fit.tan_alpha_se if reported_fit else math.nan,
-        "tan_alpha_r2": reported_fit.r2 if reported_fit else math.nan,
-        "alpha_deg": math.degrees(math.atan(reported_fit.tan_alpha)) if reported_fit else math.nan,
-        "fit_range_s": list(fit.t_range_s) if fit else None,
-        "fit_range_x_mm": list(fit.x_range_mm) if fit else None,
-        "fit_n_points": fit.n_points if fit else 0,
-        "fit_intercept_mm": fit.intercept_mm if fit else math.nan,
+        **_rise_summary(fit, reported_fit),
         **init,
         "initial_depth_ds": depth0 / d_s,
         "initial_regime": regime,
