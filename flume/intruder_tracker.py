@@ -47,6 +47,7 @@ from flume.detection import (
     estimate_levels,
     find_disc_cores,
     refine_bead,
+    refine_beads_batch,
 )
 
 __all__ = ["IntruderTracker", "TrackerLimits", "progress_bar", "track_intruder"]
@@ -138,6 +139,8 @@ class IntruderTracker:
         self.crop_half = math.ceil(float(self.rays.radii[-1])) + 2
         self.levels: Levels | None = None
         self.history: deque = deque(maxlen=2)  # (stride, x, y) of the last well-fitted positions
+        # the last few, for the batched fast path's extrapolation over a batch (step_batch)
+        self.recent: deque = deque(maxlen=6)
         self.radii: deque = deque(maxlen=50)
         self._r_app: float | None = None
         self._n_radii = 0
@@ -179,6 +182,7 @@ class IntruderTracker:
             res = self.acquire(frame)
             if res is not None:
                 self.history.clear()  # a re-acquisition: no velocity across the gap
+                self.recent.clear()
         res = self._accept(res, frame.shape)
         if res is None:
             if self.lost_for is not None:
@@ -186,6 +190,100 @@ class IntruderTracker:
             return None
         self.lost_for = 0
         return res
+
+    def step_batch(self, frames: list[np.ndarray]) -> list[dict | None]:
+        """:meth:`step` on several consecutive (strided) frames, the fast path fitted on all of
+        them in one batch (:func:`flume.detection.refine_beads_batch`).
+
+        While the bead is followed frame by frame, the fits at the predictions of the next
+        frames depend on each other only through the prediction, and the bead moves well under
+        its radius per frame: the frames are fitted together, started on the straight line
+        through the last positions. Each fit is then taken in turn where :meth:`step` would take
+        its fast path: the start of its last pass within ``max_start_px`` of :meth:`prediction`
+        (updated by the frames before it), reliable, mostly visible, within
+        ``fast_max_shift_px`` of the prediction, of the nominal size. A frame whose fit does not
+        pass goes through :meth:`step` itself (window search, re-acquisition, as ever). Returns
+        one detection or None per frame, as :meth:`step` would.
+        """
+        fits = self._batch_fits(frames) if len(frames) > 1 else None
+        out: list[dict | None] = []
+        for j, frame in enumerate(frames):
+            res = None if fits is None else self._take(fits, j, frame.shape)
+            out.append(res if res is not None else self.step(frame))
+        return out
+
+    #: largest distance [px] between the start of a batched fit's last pass and the frame's own
+    #: prediction: a fit started this close gives the same centre within its scatter (a pass
+    #: that moves the centre by more than ``converge_px`` is followed by a second one, started
+    #: at its centre, as frame by frame)
+    max_start_px = 1.0
+
+    def _batch_fits(self, frames: list[np.ndarray]) -> list | None:
+        """Fits of the fast path on ``frames`` in one batch (:func:`refine_beads_batch`: per
+        frame a detection in frame coordinates, or None where the batch cannot stand for
+        :func:`refine_bead`), or None when the bead is not being followed frame by frame."""
+        lim = self.lim
+        if not (self.lost_for == 0 and self.levels is not None and len(self.history) == 2):
+            return None
+        (t0, x0, y0), (t1, x1, y1) = self.history
+        if t0 != t1 - 1 or t1 != self.t:
+            return None
+        B = len(frames)
+        k = np.arange(1, B + 1)
+        rec = np.array(self.recent, dtype=float)
+        if len(rec) == self.recent.maxlen and rec[-1, 0] - rec[0, 0] == len(rec) - 1:
+            # a straight line through the last 6 positions: the two-point velocity of
+            # prediction() scatters by ~0.04 px per frame, which over 16 frames would put most
+            # starts beyond converge_px and cost a second pass (a parabola through the last 10
+            # scatters more: measured, not taken); the path's curvature still moves the last
+            # starts of a batch by up to ~1 px, a jolt by several (a second pass then)
+            tt = rec[:, 0] - rec[:, 0].mean()
+            vx = float(tt @ rec[:, 1]) / float(tt @ tt)
+            vy = float(tt @ rec[:, 2]) / float(tt @ tt)
+            xs = rec[:, 1].mean() + vx * (tt[-1] + k)
+            ys = rec[:, 2].mean() + vy * (tt[-1] + k)
+        else:
+            xs = x1 + (x1 - x0) * k
+            ys = y1 + (y1 - y0) * k
+        return refine_beads_batch(
+            frames,
+            xs,
+            ys,
+            rays=self.rays,
+            levels=self.levels,
+            radius_prior_px=self.r_app,
+            radius_prior_sigma=self._prior_sigma(),
+            min_visible_fraction=lim.min_visible_fraction,
+            max_transmission=lim.max_transmission,
+            converge_px=lim.converge_px,
+        )
+
+    def _take(self, fits: list, j: int, shape: tuple[int, int]) -> dict | None:
+        """Frame ``j`` of a batch (:meth:`_batch_fits`) as the fast path of :meth:`step`: the
+        detection with the state updated, or None (nothing changed) where :meth:`step` must
+        run."""
+        lim = self.lim
+        if j >= len(fits) or fits[j] is None or not self.history or self.lost_for != 0:
+            return None
+        px, py, gap = self.prediction(self.t + 1)
+        res = dict(fits[j])
+        if gap != 1 or math.hypot(res["start_x"] - px, res["start_y"] - py) > self.max_start_px:
+            return None
+        # the checks of fit_at, then those of _accept: a fit failing any of them is left to
+        # step, which redoes it and goes on to the window search
+        if math.hypot(res["x_px"] - px, res["y_px"] - py) > lim.fast_max_shift_px:
+            return None
+        if not res["reliable"] or res["visible_fraction"] < lim.min_visible_fraction:
+            return None
+        if abs(res["diameter_px"] - lim.diameter_px) > lim.size_tolerance * lim.diameter_px:
+            return None
+        if lim.max_row is not None and res["y_px"] > lim.max_row:
+            return None
+        res["score"] = res["visible_fraction"]
+        self.t += 1
+        self.counts["fast"] += 1
+        self.lost_for = 0
+        return self._accept(res, shape)
 
     def _follow(self, frame: np.ndarray) -> dict | None:
         px, py, gap = self.prediction(self.t)
@@ -321,6 +419,7 @@ class IntruderTracker:
             return None
         if res["well_fitted"]:
             self.history.append((self.t, res["x_px"], res["y_px"]))
+            self.recent.append((self.t, res["x_px"], res["y_px"]))
             if res["reliable"] and res["arc_fraction"] > 0.5:
                 self.radii.append(0.5 * res["diameter_px"])
                 # the median of the last 50 moves slowly: refreshed every 10 fits, not per frame
@@ -342,6 +441,7 @@ def track_intruder(
     fps: float | None = None,
     max_row: float | None = None,
     progress: bool = True,
+    batch: int = 16,
 ) -> pd.DataFrame:
     """Detections of the single opaque intruder in every ``every``-th frame of a recording.
 
@@ -367,6 +467,12 @@ def track_intruder(
         Largest admissible centre row of the full frame [px] (the flume bottom row).
     progress : bool
         Show a tqdm progress bar.
+    batch : int
+        Frames fitted together on the fast path (:meth:`IntruderTracker.step_batch`; 1: frame
+        by frame). The batch starts each fit on a line through the last positions, not at the
+        frame's own prediction, so centres differ from those frame by frame within their
+        scatter (median 0.01-0.02 px, at most ~0.2 px on 400 frames of dense beds); which
+        frames are found, flagged or searched is the same.
 
     Returns
     -------
@@ -391,14 +497,22 @@ def track_intruder(
     )
     trk = IntruderTracker(limits)
     idx = recording.indices(start, stop, every)
-    rows = []
-    frame = None
+    rows: list[dict] = []
+    shape = None
     with single_threaded():
         frames = recording.iter_frames(start, stop, every)
-        for i, frame in progress_bar(frames, len(idx), progress, "track"):
-            res = trk.step(frame)
-            if res is not None:
-                rows.append({"frame": int(i), **{k: res[k] for k in DETECTION_COLUMNS}})
+        buf: list[tuple[int, np.ndarray]] = []
+        for item in progress_bar(frames, len(idx), progress, "track"):
+            # frames are fitted ``batch`` at a time (the fast path's NumPy calls shared by all
+            # of them); only this many frames are held, never the recording
+            buf.append(item)
+            shape = item[1].shape
+            if len(buf) < batch:
+                continue
+            _track_batch(trk, buf, rows)
+            buf = []
+        if buf:
+            _track_batch(trk, buf, rows)
     df = pd.DataFrame(rows, columns=["frame", *DETECTION_COLUMNS])
     df["x_px"] += x_off
     df["y_px"] += y_off
@@ -409,10 +523,20 @@ def track_intruder(
         first_frame=idx[0] if len(idx) else None,
         last_frame=idx[-1] if len(idx) else None,
         levels=None if trk.levels is None else (trk.levels.dark, trk.levels.bright),
-        frame_shape=None if frame is None else tuple(frame.shape),
+        frame_shape=None if shape is None else tuple(shape),
         searches=dict(trk.counts),
     )
     return df
+
+
+def _track_batch(trk: IntruderTracker, buf: list[tuple[int, np.ndarray]], rows: list[dict]):
+    """Frames ``buf`` (index, frame) through :meth:`IntruderTracker.step_batch`; the detections
+    are appended to ``rows``."""
+    frames = [f for _, f in buf]
+    results = trk.step_batch(frames) if len(frames) > 1 else [trk.step(frames[0])]
+    for (i, _), res in zip(buf, results):
+        if res is not None:
+            rows.append({"frame": int(i), **{k: res[k] for k in DETECTION_COLUMNS}})
 
 
 def progress_bar(iterable, total: int, enabled: bool, desc: str):

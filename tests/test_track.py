@@ -122,6 +122,22 @@ def test_fast_path_matches_window_search():
     assert np.median(err) <= 0.15 and np.percentile(err, 99) <= 0.5
 
 
+def test_batched_fast_path_matches_frame_by_frame():
+    from flume.intruder_tracker import track_intruder
+
+    rec, truth, d = _rendered("Sh2W2r2.5", 40, 5)
+    one = track_intruder(rec, diameter_px=d, progress=False, batch=1)
+    many = track_intruder(rec, diameter_px=d, progress=False, batch=16)
+    assert list(one["frame"]) == list(many["frame"]) == list(truth["frame"])
+    assert many.attrs["searches"] == one.attrs["searches"]
+    both = one.merge(many, on="frame", suffixes=("", "_b"))
+    diff = np.hypot(both["x_px"] - both["x_px_b"], both["y_px"] - both["y_px_b"])
+    # the batch starts at an extrapolation, not each frame's own prediction: equal within the
+    # centre's scatter (0.02-0.05 px), not to the bit
+    assert np.median(diff) < 0.02 and diff.max() < 0.1
+    assert (both["reliable"] == both["reliable_b"]).all()
+
+
 def test_partly_hidden_intruder_is_within_1px_or_flagged():
     from flume.intruder_tracker import track_intruder
 
