@@ -63,6 +63,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
+from flume.jsonsafe import sanitize_json
 from flume.msd import MSD_MIN_LAGS, msd, msd_slopes
 from flume.plateau import Plateau, RiseFit, fit_rise_slope
 from flume.trajectory import check_trajectory, position_noise_mm, trajectory_gaps
@@ -313,20 +314,6 @@ def roi_x_mm(exp: Experiment, frame_width_px: int | None = None) -> tuple[float,
     if frame_width_px is None:
         return None
     return ((frame_width_px - roi[2]) * s, (frame_width_px - 1 - roi[0]) * s)
-
-
-def _finite_or_none(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, np.floating | np.integer):
-        return _finite_or_none(v.item())
-    if isinstance(v, np.bool_):
-        return bool(v)
-    if isinstance(v, dict):
-        return {k: _finite_or_none(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_finite_or_none(x) for x in v]
-    return v
 
 
 # --------------------------------------------------------------------------------------------------
@@ -807,7 +794,7 @@ def analyse_trajectory(
     }
     for w in notes.warnings:
         logger.warning("%s: %s", exp.name, w)
-    return TrajectoryAnalysis(_finite_or_none(summary), positions, msd_df, approach, notes.warnings)
+    return TrajectoryAnalysis(sanitize_json(summary), positions, msd_df, approach, notes.warnings)
 
 
 def _median_step(traj: pd.DataFrame) -> int:
