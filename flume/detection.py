@@ -555,8 +555,10 @@ class _RayTables:
         )
 
 
-def _leave_opaque(seg: np.ndarray, tau: float, k_back: int) -> tuple[np.ndarray, np.ndarray]:
-    """First sample above ``tau`` on each ray, skipping grey patches on the disc.
+def _leave_opaque(
+    seg: np.ndarray, tau: float | np.ndarray, k_back: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """First sample above ``tau`` (one level, or one per ray) on each ray, skipping grey patches.
 
     A transparent bead in front of the opaque one (W/d_s > 1) is a grey patch on it; a ray that
     crosses such a patch and returns below ``tau`` before sample ``k_back`` (the expected radius
@@ -566,7 +568,7 @@ def _leave_opaque(seg: np.ndarray, tau: float, k_back: int) -> tuple[np.ndarray,
     the sample indices and whether the ray rises above ``tau`` at all.
     """
     K = seg.shape[1]
-    above = seg > tau
+    above = seg > (tau[:, None] if np.ndim(tau) else tau)
     # run starts: a sample above after one that is not
     start = np.empty_like(above)
     start[:, 0] = above[:, 0]
@@ -1241,7 +1243,7 @@ def _edge_points_batch(prof, rays: RayGeometry, dark, noise, radius_px: float, B
     flat = prof.reshape(-1)
     tau = np.repeat((dark + 4.0 * noise).astype(np.float32), N)
     k_back = int(np.searchsorted(tb.radii, radius_px - 2.0))
-    k1, has = _leave_opaque_rows(seg, tau, k_back)
+    k1, has = _leave_opaque(seg, tau, k_back)
     k0 = np.maximum(k1 - round(1.5 / step), 1)
     from_k0 = tb.cols >= k0[:, None]
     k_ref = k1
@@ -1279,28 +1281,6 @@ def _edge_points_batch(prof, rays: RayGeometry, dark, noise, radius_px: float, B
     ok &= clean
     ok &= np.isfinite(r_edge) & (np.abs(r_edge - radius_px) < 0.3 * radius_px)
     return r_edge, ok, enough
-
-
-def _leave_opaque_rows(seg: np.ndarray, tau: np.ndarray, k_back: int):
-    """:func:`_leave_opaque` with a level ``tau`` per ray (rows of ``seg``)."""
-    K = seg.shape[1]
-    above = seg > tau[:, None]
-    start = np.empty_like(above)
-    start[:, 0] = above[:, 0]
-    np.greater(above[:, 1:], above[:, :-1], out=start[:, 1:])
-    k1 = start.argmax(axis=1)
-    su = start.view(np.uint8)
-    total = np.add.reduce(su, axis=1, dtype=np.int16)
-    k_back = min(max(k_back, 0), K)
-    if k_back == 0:
-        return k1, total > 0
-    ended = np.add.reduce(su[:, :k_back], axis=1, dtype=np.int16) - above[:, k_back - 1]
-    skips = np.minimum(np.where(total > ended, ended, ended - 1), 2)
-    redo = np.flatnonzero(skips > 0)
-    if redo.size:
-        run = np.cumsum(start[redo], axis=1, dtype=np.int16)
-        k1[redo] = (run > skips[redo, None]).argmax(axis=1)
-    return k1, total > 0
 
 
 def _clean_edges_batch(flat, tb: _RayTables, row_off, k, dark_r, outside, noise_r, usable, B):

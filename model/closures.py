@@ -59,8 +59,28 @@ def _param(default: Any, doc: str, unit: str = "1") -> Any:
     return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
+class DocumentedFields:
+    """Mixin of the frozen settings dataclasses (intruder and continuum): ``to_dict`` and ``describe``.
+
+    Fields carry ``metadata={"unit": ..., "doc": ...}`` (see ``_param``); ``describe`` lists the
+    fields with a plain default (not those built by a default factory).
+    """
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def describe(cls) -> list[tuple[str, str, str, str]]:
+        """(name, default, unit, doc) of every plain field, for --help texts and docs."""
+        return [
+            (f.name, repr(f.default), f.metadata["unit"], f.metadata["doc"])
+            for f in dataclasses.fields(cls)
+            if f.default is not dataclasses.MISSING
+        ]
+
+
 @dataclass(frozen=True)
-class ModelParameters:
+class ModelParameters(DocumentedFields):
     """Constants of the rheology and of the closures (all overridable, all documented).
 
     Defaults are the values the thesis uses (IV.8: Maurin et al. 2016; II.17: Guillard et al. 2016;
@@ -99,17 +119,6 @@ class ModelParameters:
     def mu_c_value(self) -> float:
         """mu_c of the `guillard` lift function (mu_s unless set)."""
         return self.mu_s if self.mu_c is None else float(self.mu_c)
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def describe(cls) -> list[tuple[str, str, str, str]]:
-        """(name, default, unit, doc) of every field, for --help texts."""
-        return [
-            (f.name, repr(f.default), f.metadata["unit"], f.metadata["doc"])
-            for f in dataclasses.fields(cls)
-        ]
 
 
 def check_closure(name: str) -> str:
@@ -232,26 +241,6 @@ def lift_function_scalar(
 CONTINUUM_CLOSURES = ("guillard", "constant", "rousseau", "chassagne")
 #: closures that are forces (F_l, c) and so also serve the multi-phase model
 CONTINUUM_FORCE_CLOSURES = ("guillard", "constant", "rousseau")
-
-
-class DocumentedFields:
-    """Mixin of the continuum's frozen settings dataclasses: ``to_dict`` and ``describe``.
-
-    Fields carry ``metadata={"unit": ..., "doc": ...}`` (see ``_param``); ``describe`` lists the
-    fields with a plain default (not those built by a default factory).
-    """
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def describe(cls) -> list[tuple[str, str, str, str]]:
-        """(name, default, unit, doc) of every plain field, for --help texts and docs."""
-        return [
-            (f.name, repr(f.default), f.metadata["unit"], f.metadata["doc"])
-            for f in dataclasses.fields(cls)
-            if f.default is not dataclasses.MISSING
-        ]
 
 
 @dataclass(frozen=True)

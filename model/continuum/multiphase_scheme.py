@@ -23,6 +23,7 @@ from scipy.optimize import brentq
 
 from model.closures import (
     ContinuumParameters,
+    DocumentedFields,
     check_continuum_closure,
     drag_coefficient_continuum,
     lift_function_continuum,
@@ -61,7 +62,7 @@ class UnstableRunError(RuntimeError):
 
 
 @dataclass(frozen=True)
-class MultiphaseSettings:
+class MultiphaseSettings(DocumentedFields):
     """Physical constants of the three-phase model that the advection-diffusion model does not
     need, and the solver's settings (every one documented and overridable).
 
@@ -151,17 +152,6 @@ class MultiphaseSettings:
 
     def replace(self, **changes: Any) -> MultiphaseSettings:
         return dataclasses.replace(self, **changes)
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def describe(cls) -> list[tuple[str, str, str, str]]:
-        """(name, default, unit, doc) of every field, for --help texts."""
-        return [
-            (f.name, repr(f.default), f.metadata["unit"], f.metadata["doc"])
-            for f in dataclasses.fields(cls)
-        ]
 
 
 def johnson_jackson(
