@@ -95,9 +95,6 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-#: inertial numbers bounding the quasi-static / liquid transition band (thesis IV.6, figure IV.5)
-I_LIQUID = 1e-2
-I_QUASI_STATIC = 1e-3
 #: files the stats stage writes into the run directory
 OUTPUT_FILES = ("trajectory.csv", "msd.csv", "approach.csv")
 #: fewest display positions on the plateau for its end to be resolved (a level and a break)
