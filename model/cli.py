@@ -138,10 +138,20 @@ def _params(args) -> ModelParameters:
     return ModelParameters(**kw)
 
 
-def _solver_options(args) -> SolverOptions:
-    return SolverOptions(
-        method=args.method, solver=args.solver, rtol=args.rtol, eps_switch=args.eps_switch
-    )
+def _run_options(args) -> dict:
+    """The keyword arguments of predict_run and fit_runs that come from _add_model_options."""
+    return {
+        "closure": args.closure,
+        "params": _params(args),
+        "out_dir": args.out,
+        "force": args.force,
+        "profile": args.profile,
+        "config": args.config,
+        "n_start": args.n_start,
+        "options": SolverOptions(
+            method=args.method, solver=args.solver, rtol=args.rtol, eps_switch=args.eps_switch
+        ),
+    }
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -241,18 +251,11 @@ def build_parser() -> argparse.ArgumentParser:
 def _predict_command(args) -> int:
     pred = predict_run(
         args.run,
-        closure=args.closure,
         beta=args.beta,
-        params=_params(args),
-        out_dir=args.out,
-        force=args.force,
         depth0_mm=args.depth0_mm,
-        profile=args.profile,
-        config=args.config,
-        n_start=args.n_start,
         compare=args.compare,
         mean_slope=args.mean_slope,
-        options=_solver_options(args),
+        **_run_options(args),
     )
     out = Path(args.out) if args.out else Path(args.run) / "model"
     info = read_json(out / "prediction.json")
@@ -272,19 +275,12 @@ def _predict_command(args) -> int:
 def _fit_command(args) -> int:
     res = fit_runs(
         args.runs,
-        closure=args.closure,
         fit_sr0=args.fit == "sr0",
         beta0=args.beta0,
-        params=_params(args),
-        out_dir=args.out,
-        force=args.force,
-        profile=args.profile,
-        config=args.config,
-        n_start=args.n_start,
         n_bootstrap=args.bootstrap,
         seed=args.seed,
-        options=_solver_options(args),
         progress=True,
+        **_run_options(args),
     )
     out = Path(args.out) if args.out else Path(args.runs[0]) / "model"
     text = ", ".join(f"{k} = {v:.4g} ± {res.stderr[k]:.2g}" for k, v in res.estimates.items())
