@@ -162,9 +162,7 @@ def _common(p: argparse.ArgumentParser, sweep: bool) -> None:
 def _options(args: argparse.Namespace) -> dict[str, Any]:
     if args.solver == "multiphase":
         return multiphase_options(args.mp_set)
-    if args.solver != "advection-diffusion":
-        return {}
-    return {
+    return {  # advection-diffusion (argparse allows only SOLVERS)
         "time_scheme": args.time_scheme,
         "reconstruction": args.reconstruction,
         "rtol": args.rtol,
