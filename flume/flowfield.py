@@ -29,7 +29,7 @@ from flume.opticalflow import (
     FlowParams,
     detect_features,
     filter_array,
-    lk_vectors,
+    pair_vectors,
     to_grey_u8,
     vector_positions,
 )
@@ -285,18 +285,7 @@ def _pair_vectors(
     params: FlowParams,
 ) -> np.ndarray:
     """The filtered vectors (cropped frame: ``x, y, dx, dy, fb``) of a pair ``gap`` frames apart."""
-    vmax = None if params.max_displacement_px is None else params.max_displacement_px * gap
-    arr = lk_vectors(
-        img0,
-        img1,
-        pts0,
-        win_size_px=params.win_size_px,
-        pyramid_levels=params.pyramid_levels,
-        fb_max_px=params.fb_max_px,
-        max_displacement_px=vmax,
-        report_xy=at0,
-    )
-    return filter_array(arr, params)
+    return filter_array(pair_vectors(img0, img1, pts0, params, gap=gap, report_xy=at0), params)
 
 
 def _vectors_table(kept: list[np.ndarray]) -> pd.DataFrame:

@@ -28,6 +28,7 @@ __all__ = [
     "filter_isolated",
     "filter_vectors",
     "lk_vectors",
+    "pair_vectors",
     "to_grey_u8",
     "track_features",
     "track_pair",
@@ -355,6 +356,30 @@ def lk_vectors(
     return np.column_stack([at[keep], d[keep], fb[keep]]).astype(float)
 
 
+def pair_vectors(
+    frame0: np.ndarray,
+    frame1: np.ndarray,
+    points0: np.ndarray,
+    params: FlowParams,
+    *,
+    gap: int = 1,
+    report_xy: np.ndarray | None = None,
+) -> np.ndarray:
+    """:func:`lk_vectors` with the LK settings of ``params``, the displacement limit scaled by
+    ``gap`` (unfiltered; :func:`track_pair` and the streaming loop of :mod:`flume.flowfield`)."""
+    vmax = None if params.max_displacement_px is None else params.max_displacement_px * gap
+    return lk_vectors(
+        frame0,
+        frame1,
+        points0,
+        win_size_px=params.win_size_px,
+        pyramid_levels=params.pyramid_levels,
+        fb_max_px=params.fb_max_px,
+        max_displacement_px=vmax,
+        report_xy=report_xy,
+    )
+
+
 def track_pair(
     frame0: np.ndarray,
     frame1: np.ndarray,
@@ -408,18 +433,8 @@ def track_pair(
             f"frame0: {len(pts)} good features to track found (quality_level="
             f"{params.quality_level}); expected at least 3 - is the frame blank or the ROI wrong?"
         )
-    vmax = None if params.max_displacement_px is None else params.max_displacement_px * gap
-    df = track_features(
-        f0,
-        f1,
-        pts,
-        win_size_px=params.win_size_px,
-        pyramid_levels=params.pyramid_levels,
-        fb_max_px=params.fb_max_px,
-        max_displacement_px=vmax,
-        report_xy=vector_positions(f0, pts, params),
-    )
-    return filter_vectors(df, params) if filters else df
+    arr = pair_vectors(f0, f1, pts, params, gap=gap, report_xy=vector_positions(f0, pts, params))
+    return _frame(filter_array(arr, params) if filters else arr)
 
 
 def _neighbour_pairs(xy: np.ndarray, radius_px: float) -> np.ndarray:
