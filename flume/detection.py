@@ -324,23 +324,43 @@ def refine_bead(
         if it + 1 < iterations and shift < converge_px:
             break
     assert fit is not None
-    n_edge = fit["n"]
-    # share of the edge points found that lie on the final circle: well below one, a second
-    # population (beads in front of part of the edge, dark enough to pass for it) may still bias
-    # the centre by a pixel
-    on_circle = n_edge / max(n_ok, 1)
     # a pixel is the opaque bead seen directly when it is nearer the interior level than the
     # darkest a non-opaque object gets (``max_transmission`` of the range): the midpoint
     vis = _visible_fraction(
         img, x, y, fit["r"], dark + 0.5 * max_transmission * (levels.bright - dark)
     )
+    return _bead_result(
+        x,
+        y,
+        fit["r"],
+        fit["sigma"],
+        fit["spread"],
+        fit["n"],
+        n_ok,
+        dark / max(levels.bright, 1e-9),
+        vis,
+        rays=rays,
+        Rp=Rp,
+        shape=(H, W),
+        min_visible_fraction=min_visible_fraction,
+    )
+
+
+def _bead_result(
+    x, y, r, sigma, spread, n_edge, n_ok, interior, vis, *, rays, Rp, shape, min_visible_fraction
+) -> dict:
+    """The result dict of :func:`refine_bead` (and of :func:`refine_beads_batch`) from a final
+    fit: centre ``x, y``, radius ``r``, ``sigma``, ``spread`` and ``n_edge`` points kept of the
+    ``n_ok`` found, interior transmission and visible fraction ``vis``; adds the flags."""
+    H, W = shape
+    # share of the edge points found that lie on the final circle: well below one, a second
+    # population (beads in front of part of the edge, dark enough to pass for it) may still bias
+    # the centre by a pixel
+    on_circle = n_edge / max(n_ok, 1)
     # a centre resting on less than a third of the perimeter (beads in front of most of the
     # edge) is ambiguous even with the radius known: kept, flagged
     well_fitted = bool(
-        n_edge >= 8
-        and n_edge >= rays.n_rays / 3
-        and fit["spread"] < 0.8
-        and abs(fit["r"] - Rp) < 0.2 * Rp
+        n_edge >= 8 and n_edge >= rays.n_rays / 3 and spread < 0.8 and abs(r - Rp) < 0.2 * Rp
     )
     reliable = bool(
         well_fitted
@@ -352,14 +372,14 @@ def refine_bead(
     return {
         "x_px": x,
         "y_px": y,
-        "interior_transmission": dark / max(levels.bright, 1e-9),
-        "sigma_px": fit["sigma"],
-        "diameter_px": 2 * fit["r"],
+        "interior_transmission": interior,
+        "sigma_px": sigma,
+        "diameter_px": 2 * r,
         "visible_fraction": vis,
         "reliable": reliable,
         "n_edge": n_edge,
         "arc_fraction": n_edge / rays.n_rays,
-        "spread": fit["spread"],
+        "spread": spread,
         "well_fitted": well_fitted,
         "on_circle": on_circle,
     }
@@ -1119,40 +1139,21 @@ def refine_beads_batch(
     for j, b in enumerate(idx):
         if interior[j] > max_transmission:
             continue
-        n_edge = int(s["n"][j])
-        n_ok = int(s["n_ok"][j])
-        r = float(s["r"][j])
-        xj, yj = float(s["x"][j]), float(s["y"][j])
-        on_circle = n_edge / max(n_ok, 1)
-        well_fitted = bool(
-            n_edge >= 8
-            and n_edge >= rays.n_rays / 3
-            and s["spread"][j] < 0.8
-            and abs(r - Rp) < 0.2 * Rp
-        )
-        reliable = bool(
-            well_fitted
-            and on_circle >= 0.5
-            and vis[j] >= min_visible_fraction
-            and 0 <= xj < W
-            and 0 <= yj < H
-        )
-        out[b] = {
-            "x_px": xj,
-            "y_px": yj,
-            "interior_transmission": float(interior[j]),
-            "sigma_px": float(s["sigma"][j]),
-            "diameter_px": 2 * r,
-            "visible_fraction": float(vis[j]),
-            "reliable": reliable,
-            "n_edge": n_edge,
-            "arc_fraction": n_edge / rays.n_rays,
-            "spread": float(s["spread"][j]),
-            "well_fitted": well_fitted,
-            "on_circle": on_circle,
-            "start_x": float(s["start_x"][j]),
-            "start_y": float(s["start_y"][j]),
-        }
+        out[b] = _bead_result(
+            float(s["x"][j]),
+            float(s["y"][j]),
+            float(s["r"][j]),
+            float(s["sigma"][j]),
+            float(s["spread"][j]),
+            int(s["n"][j]),
+            int(s["n_ok"][j]),
+            float(interior[j]),
+            float(vis[j]),
+            rays=rays,
+            Rp=Rp,
+            shape=(H, W),
+            min_visible_fraction=min_visible_fraction,
+        ) | {"start_x": float(s["start_x"][j]), "start_y": float(s["start_y"][j])}
     return out
 
 
