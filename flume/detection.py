@@ -415,12 +415,6 @@ def _interior_level(inner: np.ndarray, inside: bool) -> tuple[float, float] | No
     return float(part[k10]) + 1.2816 * noise, noise
 
 
-def _quantile(a: np.ndarray, q: float) -> float:
-    """Lower ``q``-quantile (a sample of ``a``, no interpolation) of a 1-D array without NaN."""
-    k = min(a.size - 1, int(q * a.size))
-    return float(np.partition(a, k)[k])
-
-
 def _median(a: np.ndarray) -> float:
     """Median of a 1-D array without NaN (np.median's dispatch costs ~10x the work here)."""
     n = a.size
