@@ -83,13 +83,7 @@ def run_continuum(
                 "the multi-phase solver is not available: model/continuum/multiphase.py (issue 15) "
                 "does not exist yet; use --solver advection-diffusion"
             ) from exc
-        run = getattr(multiphase, "run_multiphase", None)
-        if run is None:
-            raise RuntimeError(
-                "model.continuum.multiphase has no run_multiphase(config, *, closure, params, "
-                "t_end, progress, **options) function"
-            )
-        return run(
+        return multiphase.run_multiphase(
             config, closure=closure, params=params, t_end=t_end, progress=progress, **options
         )
     raise ValueError(f"unknown solver {solver!r}; expected one of {', '.join(SOLVERS)}")
