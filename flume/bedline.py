@@ -122,9 +122,9 @@ def _smooth_along(img: np.ndarray, d_s_px: float) -> np.ndarray:
 
 
 def _profiles(mean_img: np.ndarray, std_img: np.ndarray, d_s_px: float):
-    """Mean and std images smoothed over one bead diameter, and their column medians."""
+    """Column medians of the mean and std images smoothed over one bead diameter."""
     m, s = _smooth_along(mean_img, d_s_px), _smooth_along(std_img, d_s_px)
-    return m, s, np.median(m, axis=1), np.median(s, axis=1)
+    return np.median(m, axis=1), np.median(s, axis=1)
 
 
 def bed_grey_level_auto(
@@ -168,7 +168,7 @@ def bed_grey_level_auto(
     """
     if not 0 < occupancy < 1:
         raise ValueError(f"bed_occupancy = {occupancy!r}; expected a fraction in (0, 1)")
-    _, _, m, s = _profiles(mean_img, std_img, d_s_px)
+    m, s = _profiles(mean_img, std_img, d_s_px)
     if bottom_row is not None:
         stop = int(bottom_row - 0.5 * d_s_px)
         if stop <= top_row + 3:
