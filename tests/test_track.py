@@ -48,7 +48,7 @@ def no_lines(monkeypatch):
     """Skip the bed-line stage where a test does not need depth_mm (it is tested on its own)."""
     import flume.stages.track
 
-    monkeypatch.setattr(flume.stages.track, "_bed_row", lambda exp, run_dir, progress=True: None)
+    monkeypatch.setattr(flume.stages.track, "_bed_row", lambda run_dir: None)
 
 
 @pytest.mark.slow

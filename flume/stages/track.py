@@ -59,7 +59,7 @@ def options_from_args(args: argparse.Namespace) -> dict[str, Any]:
     return {"mode": args.mode, "every": args.every}
 
 
-def _bed_row(exp: Experiment, run_dir: RunDir, progress: bool = True) -> float:
+def _bed_row(run_dir: RunDir) -> float:
     """Mean bed-line row [px, full frame] from ``lines.json`` (the ``lines`` stage)."""
     path = run_dir.require("lines.json", "lines")
     lines = run_dir.read_json("lines.json")
@@ -125,7 +125,7 @@ def run(
     if mode not in ("intruder", "all"):
         raise ValueError(f"mode = {mode!r}; expected 'intruder' or 'all'")
     run_dir.check_writable(OUTPUTS, force)
-    bed_row = _bed_row(exp, run_dir, progress)  # before the long part: a missing input fails fast
+    bed_row = _bed_row(run_dir)  # before the long part: a missing input fails fast
     search_px = search_range_for(
         fps=exp.recording.fps,
         mm_per_px=exp.recording.mm_per_px,
@@ -142,7 +142,7 @@ def run(
     )
     intruder = select_intruder(tracks, exp.d_l_px, max_jump_px=search_px)
     tracks_out, intruder_out = _physical(exp, tracks, intruder, seen["full_width"], bed_row)
-    status, messages, lost_at, edge = _status(exp, det, intruder_out, every, seen)
+    status, messages, lost_at, edge = _status(exp, intruder_out, every, seen)
     for m in messages:
         log.warning(m)
     summary = _summary(exp, det, tracks, intruder_out, seen, status=status, messages=messages)
@@ -208,7 +208,7 @@ def _detect(
             "shape": rec.shape,
             "full_width": rec.frame_shape[1],
             "roi_offset": rec.roi_offset,
-            "sample_frames": _sample_frames(det, rec, every),
+            "sample_frames": _sample_frames(det, rec),
         }
     finally:
         rec.close()
@@ -236,7 +236,7 @@ def _physical(
 
 
 def _status(
-    exp: Experiment, det: pd.DataFrame, intruder_out: pd.DataFrame, every: int, seen: dict
+    exp: Experiment, intruder_out: pd.DataFrame, every: int, seen: dict
 ) -> tuple[str, list[str], int | None, str | None]:
     """A partial result is written but clearly marked: no intruder at all, or lost before the
     end (near which ROI edge, if any). Returns ``(status, messages, lost_at, edge)``."""
@@ -299,7 +299,7 @@ def _summary(
     }
 
 
-def _sample_frames(det: pd.DataFrame, rec, every: int, n: int = 3) -> dict[int, np.ndarray]:
+def _sample_frames(det: pd.DataFrame, rec, n: int = 3) -> dict[int, np.ndarray]:
     """A few frames (first, middle, last detected) kept for the overlay figures."""
     frames = np.sort(det["frame"].unique()) if len(det) else np.array([0])
     pick = sorted({int(frames[0]), int(frames[len(frames) // 2]), int(frames[-1])})[:n]
