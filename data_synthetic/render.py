@@ -59,9 +59,14 @@ def bead_profile(s: np.ndarray, interior: float, rim: float, width: float = 0.15
     refracts the backlight out of the camera's aperture).
     """
     s = np.asarray(s, dtype=float)
-    inner = np.maximum(1.0 - width - s, 0.0)
-    g = interior - (interior - rim) * np.exp(-((inner / width) ** 2))
+    g = interior - (interior - rim) * _rim_weight(s, width)
     return g * (1.0 + 0.02 * np.clip(1.0 - s * s, 0.0, 1.0))
+
+
+def _rim_weight(s: np.ndarray, width: float) -> np.ndarray:
+    """Rim weight of :func:`bead_profile` at relative radius ``s`` (0 interior, 1 rim)."""
+    inner = np.maximum(1.0 - width - s, 0.0)
+    return np.exp(-((inner / width) ** 2))
 
 
 def rim_share(width: float) -> float:
@@ -71,9 +76,7 @@ def rim_share(width: float) -> float:
     which lets the interior be solved from a prescribed mean.
     """
     s = np.linspace(0.0, 1.0, 4001)
-    inner = np.maximum(1.0 - width - s, 0.0)
-    e = np.exp(-((inner / width) ** 2))
-    return float(np.sum(e * s) / np.sum(s))
+    return float(np.sum(_rim_weight(s, width) * s) / np.sum(s))
 
 
 def make_sprites(
