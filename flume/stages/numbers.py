@@ -93,7 +93,7 @@ def run(
     FileNotFoundError
         If ``water_depth_mm`` is not given and ``lines.json`` is missing.
     """
-    run_dir.check_writable(["numbers.json"], force=force)
+    run_dir.check_writable(OUTPUTS, force=force)
     if water_depth_mm is None:
         h_mm, std_mm, source = _depth_from_lines(run_dir)
     else:
