@@ -437,7 +437,7 @@ class Scene:
             y[k] = cy + uy * rmin
             rho[push] = rmin
         if p.front_overlap:
-            over = (self._dt_px[j] < 0) & (rho < 0.5 * (p.d_l_px + self.bd[j])) & ~deep
+            over = (self._dt_px[j] < 0) & (rho < reach[j]) & ~deep
             front[j[over]] = True
         front &= ~gone
         return x, y, front, gone
