@@ -156,9 +156,12 @@ class _System:
         return total, bL, bR
 
     def rhs(self, t: float, phi: np.ndarray) -> np.ndarray:
+        return self.divergence(self.fluxes(phi)[0])
+
+    def divergence(self, total: np.ndarray) -> np.ndarray:
+        """-d(flux)/dz~ per cell from the interior-face fluxes (one right-hand side evaluation)."""
         self.n_rhs += 1
-        total = self.fluxes(phi)[0]
-        out = np.empty_like(phi)
+        out = np.empty(total.size + 1)
         # no flux at both ends: the boundary faces carry exactly 0
         out[0] = -total[0]
         out[1:-1] = -(total[1:] - total[:-1])
@@ -277,7 +280,7 @@ def solve(
     elif times.size > 1:
         for k in range(1, times.size):
             while t < times[k]:
-                _, s, D, dD = system.fluxes(phi)
+                total, s, D, dD = system.fluxes(phi)  # for dt, and the update at phi
                 uL, uR = phi[:-1], phi[1:]
                 speed = np.abs(s) * np.maximum(np.abs(1 - 2 * uL), np.abs(1 - 2 * uR))
                 if muscl:  # reconstructed states reach further: bound |1 - 2u| by 1
@@ -287,10 +290,10 @@ def solve(
                 dt = (0.5 if muscl else 1.0) * cfl / rate if rate > 0 else np.inf
                 dt = min(dt, times[k] - t)
                 if muscl:  # Heun / SSP-RK2 keeps MUSCL's limiter effective in time
-                    stage = phi + dt * system.rhs(t, phi)
+                    stage = phi + dt * system.divergence(total)
                     phi = 0.5 * (phi + stage + dt * system.rhs(t + dt, stage))
                 else:
-                    phi = phi + dt * system.rhs(t, phi)
+                    phi = phi + dt * system.divergence(total)
                 t = times[k] if dt == times[k] - t else t + dt
                 n_steps += 1
                 bar.update(dt)
