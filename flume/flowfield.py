@@ -27,8 +27,8 @@ from flume.config import Experiment, VelocitySettings
 from flume.interpolate import GridBinner, RowHistogram
 from flume.opticalflow import (
     FlowParams,
-    detect_features,
     filter_array,
+    frame_features,
     pair_vectors,
     to_grey_u8,
     vector_positions,
@@ -265,14 +265,7 @@ def _frame_features(
     img: np.ndarray, params: FlowParams, mask: np.ndarray | None
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Features of the first frame of a pair and the positions their vectors are reported at."""
-    pts = detect_features(
-        img,
-        max_corners=params.max_corners,
-        quality_level=params.quality_level,
-        min_distance_px=params.min_distance_px,
-        block_size_px=params.block_size_px,
-        mask=mask,
-    )
+    pts = frame_features(img, params, mask)
     return pts, vector_positions(img, pts, params)
 
 

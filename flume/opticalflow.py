@@ -27,6 +27,7 @@ __all__ = [
     "filter_deviation",
     "filter_isolated",
     "filter_vectors",
+    "frame_features",
     "lk_vectors",
     "pair_vectors",
     "to_grey_u8",
@@ -356,6 +357,20 @@ def lk_vectors(
     return np.column_stack([at[keep], d[keep], fb[keep]]).astype(float)
 
 
+def frame_features(
+    frame: np.ndarray, params: FlowParams, mask: np.ndarray | None = None
+) -> np.ndarray:
+    """:func:`detect_features` with the settings of ``params`` (the first frame of a pair)."""
+    return detect_features(
+        frame,
+        max_corners=params.max_corners,
+        quality_level=params.quality_level,
+        min_distance_px=params.min_distance_px,
+        block_size_px=params.block_size_px,
+        mask=mask,
+    )
+
+
 def pair_vectors(
     frame0: np.ndarray,
     frame1: np.ndarray,
@@ -420,14 +435,7 @@ def track_pair(
         raise ValueError(
             f"frame0 has shape {f0.shape} but frame1 {f1.shape}; expected equal shapes"
         )
-    pts = detect_features(
-        f0,
-        max_corners=params.max_corners,
-        quality_level=params.quality_level,
-        min_distance_px=params.min_distance_px,
-        block_size_px=params.block_size_px,
-        mask=mask,
-    )
+    pts = frame_features(f0, params, mask)
     if len(pts) < 3:
         raise ValueError(
             f"frame0: {len(pts)} good features to track found (quality_level="
