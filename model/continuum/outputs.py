@@ -15,10 +15,9 @@ through a temporary file) and only with ``force`` over existing outputs:
 ``figures/``            continuum_map (III.2), continuum_zc (III.3a), continuum_profiles (III.3b),
                         continuum_coefficients (III.5), PNG + PDF
 
-For the multi-phase solver: build a ContinuumResult with ``solver="multiphase"``, your phi
-(times x cells) at the times of :func:`output_times`, the coefficients of :func:`coefficient_table`
-(or your own table with the same columns) and ``solver_info``; then ``summarize`` and
-``write_results`` as for advection-diffusion.
+Both solvers (``run_advection_diffusion``, ``run_multiphase``) build their ContinuumResult the same
+way: phi (times x cells) at the times of :func:`output_times`, the coefficients of
+:func:`coefficient_table` and ``solver_info``; then ``summarize``.
 """
 
 from __future__ import annotations
