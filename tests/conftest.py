@@ -1,5 +1,5 @@
 """Shared fixtures: seeded generators, the real frames, small experiment files made on the fly,
-synthetic recordings rendered once per session, the demo run.
+the demo run (once per session).
 
 Tests that render a recording end to end carry the ``slow`` marker (``pytest -m "not slow"`` for a
 quick pass; ``python -m pytest`` runs everything).
@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -77,27 +76,6 @@ def write_experiment(tmp_path: Path):
         return path
 
     return _write
-
-
-@pytest.fixture(scope="session")
-def synthetic_recording(tmp_path_factory):
-    """Render a synthetic recording once per session: ``synthetic_recording(preset, **params)``
-    returns ``(experiment_toml, scene)``; the same arguments give the same files (PNG frames).
-
-    Tests must not write into the recording folder (copy it first if they do)."""
-    data_synthetic = pytest.importorskip("data_synthetic")
-    cache: dict[tuple, tuple[Path, Any]] = {}
-
-    def render(preset: str = "Sh2W2r2.5", **params):
-        key = (preset, *sorted(params.items()))
-        if key not in cache:
-            scene = data_synthetic.Scene(data_synthetic.preset(preset, **params))
-            out = tmp_path_factory.mktemp(f"rec-{preset}")
-            toml = data_synthetic.write_recording(scene, out, fmt="png", progress=False)
-            cache[key] = (Path(toml), scene)
-        return cache[key]
-
-    return render
 
 
 @pytest.fixture(scope="session")
