@@ -282,7 +282,6 @@ class IntruderTracker:
         res["score"] = res["visible_fraction"]
         self.t += 1
         self.counts["fast"] += 1
-        self.lost_for = 0
         return self._accept(res, shape)
 
     def _follow(self, frame: np.ndarray) -> dict | None:
