@@ -15,6 +15,7 @@ The velocity profile made from it is :mod:`flume.profile`.
 
 from __future__ import annotations
 
+import itertools
 import logging
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -341,7 +342,10 @@ def accumulate_vectors(
     plan = plan_pairs(len(recording), gaps, pairs)
     gaps = sorted({b - a for a, b in plan})
     schedule = schedule_frames(plan)
-    first = to_grey_u8(recording[0], name="frame 0")
+    # every gap's plan starts at frame 0: read it once, from the stream the loop goes on with
+    frames = _read_frames(recording, schedule.needed)
+    i0, frame0 = next(frames)
+    first = to_grey_u8(frame0, name=f"frame {i0}")
     h, w = first.shape
     x0, y0 = getattr(recording, "roi_offset", (0, 0))
     sums = _GapSums(gaps, (x0, y0, x0 + w - 1, y0 + h - 1), step_px, params, (h, w))
@@ -354,8 +358,8 @@ def accumulate_vectors(
     n_img = 0
     bar = tqdm(total=len(plan), desc="velocity", unit="pair") if progress else None
     try:
-        for i, frame in _read_frames(recording, schedule.needed):
-            img = first if i == 0 else to_grey_u8(frame, name=f"frame {i}")
+        for i, frame in itertools.chain([(i0, frame0)], frames):
+            img = first if i == i0 else to_grey_u8(frame, name=f"frame {i}")
             if img.shape != (h, w):
                 raise ValueError(f"frame {i} has shape {img.shape}; expected {(h, w)} like frame 0")
             if acc_img is not None:
