@@ -4,7 +4,7 @@ Renders a few distinct synthetic frames (preset Sh2W2r2.5), writes them cyclical
 files in a temporary folder, then times, in the same process:
 
 - raw read: ``Recording.iter_frames`` over every frame (decoding only);
-- ``flume.lines.detect_lines`` with ``n_frames=1000`` (water line per frame, mean/variance images,
+- ``flume.lines.measure.detect_lines`` with ``n_frames=1000`` (water line per frame, mean/variance images,
   bed line);
 
 and prints both times, frames/s and their ratio. Run: ``python benchmarks/bench_lines.py [N_FRAMES]``.
@@ -36,7 +36,7 @@ def main(n_frames: int = 1000, n_distinct: int = 24) -> None:
     from data_synthetic.writer import experiment_toml
     from flume.config import experiment_from_dict
     from flume.io import ArrayRecording, Recording
-    from flume.lines import detect_lines
+    from flume.lines.measure import detect_lines
 
     p = ds.preset("Sh2W2r2.5", n_frames=n_distinct, seed=0)
     scene = ds.Scene(p)

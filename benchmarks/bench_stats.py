@@ -14,7 +14,7 @@ reaches on rendered synthetic frames) on x and z.
 
 Printed per duration (median over ``--seeds``, worst in brackets): the display step chosen,
 the tan(alpha) error (%), the plateau-end error and the t_end error against the last frame before
-the true line crossing, both in display steps, and the time of :func:`flume.stats.analyse_trajectory`
+the true line crossing, both in display steps, and the time of :func:`flume.statistics.analysis.analyse_trajectory`
 with the scaled defaults against the same call with the thesis' fixed values (0.5 s step, 2 s,
 60 s, lags 0.5-50 s, bed tolerance 0.05 d_s; ratio, same process). The issue's
 criteria: |tan(alpha) error| < 3 %, plateau end and t_end within 2 display steps.
@@ -140,9 +140,10 @@ def score(summary: dict, truth: dict) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from flume import stats
+    from flume.statistics import analysis as stats
 
-    logging.getLogger("flume.stats").setLevel(logging.ERROR)  # the warnings are counted, not shown
+    # the warnings are counted, not shown
+    logging.getLogger("flume.statistics.analysis").setLevel(logging.ERROR)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--durations", type=float, nargs="+", default=[2.0, 4.0, 60.0, 600.0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])

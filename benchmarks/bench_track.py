@@ -7,7 +7,7 @@ synthetic cache folder (``data_synthetic.cache_dir()``) as a folder of uncompres
 TIFF files, like the real recordings, then, in the same process:
 
 1. raw read: ``Recording.iter_frames`` over every frame, nothing else;
-2. tracking: :func:`flume.intruder_tracker.track_intruder` over the same frames (same reader,
+2. tracking: :func:`flume.tracking.intruder.track_intruder` over the same frames (same reader,
    same prefetch);
 
 and prints frames/s of both, their ratio (target >= 0.5, and >= 1,000 frames/s), the process CPU
@@ -73,8 +73,8 @@ def _render_key(p) -> str:
 
 
 def bench(preset_name: str, n_frames: int) -> dict:
-    from flume.intruder_tracker import track_intruder
     from flume.io import Recording
+    from flume.tracking.intruder import track_intruder
 
     folder, truth, d_px = ensure_recording(preset_name, n_frames)
     rec = Recording(folder)

@@ -1,7 +1,7 @@
 """Benchmark: intruder-mode centre accuracy against the synthetic truth, preset by preset.
 
 Renders ``--frames`` frames (default 120) of each preset and seed once into memory (cached as
-``.npz`` in ``data_synthetic.cache_dir()``), runs :func:`flume.intruder_tracker.track_intruder` and prints,
+``.npz`` in ``data_synthetic.cache_dir()``), runs :func:`flume.tracking.intruder.track_intruder` and prints,
 per preset and seed: the fraction of unoccluded frames where the intruder is found, false
 detections (farther than d_l/2 from the truth), median / p99 centre error on unoccluded frames, and
 for partly hidden frames the fraction whose centre is within 1 px or flagged ``reliable = False``,
@@ -58,8 +58,8 @@ def load(name: str, seed: int, n: int):
 
 
 def evaluate(name: str, seed: int, n: int) -> dict:
-    from flume.intruder_tracker import track_intruder
     from flume.io import ArrayRecording
+    from flume.tracking.intruder import track_intruder
 
     frames, truth, p = load(name, seed, n)
     t0 = time.process_time()

@@ -2,8 +2,8 @@
 
 For each seed of the synthetic preset ``bimodal2d`` (a one-bead-wide flume like the real
 BeadTracking frames: 0.2056 mm/px, 130 frames/s, black 6 mm beads among transparent 4 mm ones),
-``--frames`` frames are rendered in memory, :func:`flume.track.detect_all` and
-:func:`flume.linking.link_detections` run with the settings of the ``track`` stage, and the
+``--frames`` frames are rendered in memory, :func:`flume.tracking.every_bead.detect_all` and
+:func:`flume.tracking.linking.link_detections` run with the settings of the ``track`` stage, and the
 result is scored against ``Scene.truth_beads()``:
 
 detection (per frame, optimal one-to-one matching within d/2, Hungarian on a KD-tree sparse cost)
@@ -52,8 +52,8 @@ def render(params) -> tuple[np.ndarray, pd.DataFrame]:
 def track_all(frames: np.ndarray, *, diameter_px, fps, mm_per_px, d_s_mm, max_row, max_speed=None):
     """Detections and links as the ``track`` stage makes them in ``--mode all``."""
     from flume.io import ArrayRecording
-    from flume.linking import link_detections, search_range_for
-    from flume.track import detect_all
+    from flume.tracking.every_bead import detect_all
+    from flume.tracking.linking import link_detections, search_range_for
 
     det = detect_all(
         ArrayRecording(frames), diameter_px=diameter_px, max_row=max_row, progress=False

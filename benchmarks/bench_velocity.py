@@ -22,10 +22,10 @@ import numpy as np
 
 from data_synthetic import Scene, preset
 from flume.calibration import Calibration
-from flume.flowfield import accumulate_vectors, default_gaps
 from flume.io import ArrayRecording
-from flume.opticalflow import FlowParams
-from flume.profile import fit_velocity_profile, gap_profiles, merge_gaps
+from flume.velocity.flowfield import accumulate_vectors, default_gaps
+from flume.velocity.opticalflow import FlowParams
+from flume.velocity.profile import fit_velocity_profile, gap_profiles, merge_gaps
 
 
 def bare_loop(frames, fp: FlowParams) -> None:

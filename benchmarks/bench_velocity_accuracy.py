@@ -3,7 +3,7 @@
     python benchmarks/bench_velocity_accuracy.py [--frames 300] [--seeds 0 1] [--presets ...]
 
 Renders each preset and seed in memory, runs the velocity stage's measurement
-(:func:`flume.profile.measure_profile`) with the true bed row (so the bed-line detection, measured
+(:func:`flume.velocity.profile.measure_profile`) with the true bed row (so the bed-line detection, measured
 in ``bench_lines.py``, does not enter), and prints per depth band the largest relative error of
 the reliable profile rows against two truths:
 
@@ -41,8 +41,8 @@ def one(
     from data_synthetic.writer import experiment_toml
     from flume.config import load_experiment
     from flume.io import ArrayRecording
-    from flume.lines import detect_lines
-    from flume.profile import measure_profile
+    from flume.lines.measure import detect_lines
+    from flume.velocity.profile import measure_profile
 
     p = preset(name, n_frames=n_frames, seed=seed, intruder=False)
     scene = Scene(p)

@@ -80,7 +80,7 @@ class ShearedTexture:
 def one(seed: int, n_frames: int, lambda_ds: float, position: str = "feature") -> dict:
     from flume.config import load_experiment
     from flume.io import ArrayRecording
-    from flume.profile import measure_profile
+    from flume.velocity.profile import measure_profile
 
     with tempfile.TemporaryDirectory() as tmp:
         (Path(tmp) / "frames").mkdir()

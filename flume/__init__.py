@@ -3,9 +3,9 @@
 Three layers (``docs/architecture.md``):
 
 - algorithm modules, plain functions over arrays, DataFrames and settings: :mod:`flume.io`
-  (reading), :mod:`flume.detection`, :mod:`flume.linking`, :mod:`flume.track` (opaque beads,
-  trajectories), water and bed lines, the granular velocity profile (:mod:`flume.profile`),
-  :mod:`flume.hydraulics` (flow numbers), :mod:`flume.stats` (segregation statistics);
+  (reading), :mod:`flume.tracking.detection`, :mod:`flume.tracking.linking`, :mod:`flume.tracking.every_bead` (opaque beads,
+  trajectories), water and bed lines, the granular velocity profile (:mod:`flume.velocity.profile`),
+  :mod:`flume.hydraulics` (flow numbers), :mod:`flume.statistics.analysis` (segregation statistics);
   configuration: :func:`flume.config.load_experiment`;
 - the stages, :mod:`flume.stages` (one module per stage: run directory, sub-command, figures);
 - the interfaces: :mod:`flume.cli`, :mod:`flume.pipeline`, :mod:`flume.campaign`, :mod:`flume.report`.

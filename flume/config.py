@@ -312,8 +312,8 @@ class VelocitySettings:
 
 @dataclass(frozen=True)
 class StatsSettings:
-    """Trajectory statistics (``flume.stats``). A window left out (None) scales with the recording:
-    the rules are in the ``flume.windows`` docstring and the values used go to ``summary.json``."""
+    """Trajectory statistics (``flume.statistics.analysis``). A window left out (None) scales with the recording:
+    the rules are in the ``flume.statistics.windows`` docstring and the values used go to ``summary.json``."""
 
     position_step_s: float | None = _opt(
         None,

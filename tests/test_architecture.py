@@ -152,13 +152,15 @@ def test_imports_are_read_with_their_place_and_comment():
 
 
 def test_the_modules_are_found():
-    assert {"flume.track", "flume.stages.track", "flume.cli", "model.cli"} <= set(MODULES)
+    assert {"flume.tracking.every_bead", "flume.stages.track", "flume.cli", "model.cli"} <= set(
+        MODULES
+    )
     assert any(_within(m, ["flume.campaign"]) and m != "flume.campaign" for m in MODULES)
 
 
 def test_algorithm_modules_import_no_run_directory_interface_figure_or_stage():
     algorithms = [m for m in MODULES if m.startswith("flume.") and not _within(m, NOT_ALGORITHMS)]
-    assert "flume.track" in algorithms and "flume.hydraulics" in algorithms
+    assert "flume.tracking.every_bead" in algorithms and "flume.hydraulics" in algorithms
     bad = [
         f"{_where(imp)}: {imp.module} imports {t}"
         for m in algorithms

@@ -3,7 +3,7 @@
 Every stage is real (lines, track, velocity, numbers, stats, report); the aggregates are checked
 against the ground truth the renderer wrote (``truth/params.json``, ``truth/intruder.csv``).
 Recordings are tiny (560 x 260 px, 150 frames at 260 frames/s); the display step, the MSD ranges
-and the windows scale with them (``flume.stats``).
+and the windows scale with them (``flume.statistics.analysis``).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ STATS_TOML = """
 pairs = 6
 
 [processing.stats]
-# the display step, the windows and the MSD lags scale with the recording (flume.stats); the
+# the display step, the windows and the MSD lags scale with the recording (flume.statistics.analysis); the
 # synthetic intruder stops exactly at the bed line, and the detected bed line sits up to ~0.15 d_s
 # above the drawn one (bed roughness 0.25 d_s): accept the bed line within 0.25 d_s
 bed_reach_tol_ds = 0.25

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flume.interpolate import GridBinner, gaussian_grid, grid_axes
+from flume.velocity.interpolate import GridBinner, gaussian_grid, grid_axes
 
 
 def test_two_points_symmetric():

@@ -8,8 +8,8 @@ import cv2
 import numpy as np
 import pytest
 
-from flume.bedline import FrameMoments, bed_search_top, detect_bed_line
-from flume.waterline import (
+from flume.lines.bedline import FrameMoments, bed_search_top, detect_bed_line
+from flume.lines.waterline import (
     average_water_line,
     bridge_gaps,
     detect_water_line,

@@ -11,7 +11,7 @@ from flume.io import ArrayRecording
 ds = pytest.importorskip("data_synthetic")
 from data_synthetic.writer import experiment_toml  # noqa: E402
 from flume.config import experiment_from_dict  # noqa: E402
-from flume.lines import detect_lines  # noqa: E402
+from flume.lines.measure import detect_lines  # noqa: E402
 
 N_FRAMES = 16
 
@@ -60,10 +60,10 @@ def test_lines_match_truth(name):
 def test_short_recording_uses_every_frame_and_warns(caplog):
     """A recording shorter than ``n_frames`` (default 1000) is averaged over all its frames, and
     lines.json says so; a long enough sample has no warning."""
-    from flume.lines import MIN_FRAMES_LINES, frame_count_warnings
+    from flume.lines.measure import MIN_FRAMES_LINES, frame_count_warnings
 
     _, rec, exp = scene_and_experiment("Sh2W2r2.5", n=12)
-    with caplog.at_level("WARNING", logger="flume.lines"):
+    with caplog.at_level("WARNING", logger="flume.lines.measure"):
         res = detect_lines(rec, exp)
     assert res["frames"] == {
         "start": 0,

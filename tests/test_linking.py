@@ -7,8 +7,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from flume.detection import detect_opaque_beads
-from flume.linking import link_detections, search_range_for, select_intruder
+from flume.tracking.detection import detect_opaque_beads
+from flume.tracking.linking import link_detections, search_range_for, select_intruder
 
 
 def test_search_range():

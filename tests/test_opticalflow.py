@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from flume.opticalflow import (
+from flume.velocity.opticalflow import (
     FlowParams,
     detect_features,
     filter_deviation,

@@ -11,10 +11,10 @@ import pytest
 from flume import rheology
 from flume.calibration import Calibration
 from flume.config import experiment_from_dict
-from flume.flowfield import accumulate_vectors, default_gaps, plan_pairs, schedule_frames
 from flume.io import ArrayRecording
-from flume.opticalflow import FlowParams
-from flume.profile import (
+from flume.velocity.flowfield import accumulate_vectors, default_gaps, plan_pairs, schedule_frames
+from flume.velocity.opticalflow import FlowParams
+from flume.velocity.profile import (
     PROFILE_COLUMNS,
     default_fit_range,
     derived_profiles,
@@ -251,7 +251,7 @@ def test_synthetic_no_isolated_gap_row(synthetic):
 
 def test_row_median_ignores_mismatches():
     """A few 12 px LK mismatches bias a row mean by ~100 %, not the row median."""
-    from flume.interpolate import RowHistogram
+    from flume.velocity.interpolate import RowHistogram
 
     rng = np.random.default_rng(0)
     h = RowHistogram(np.arange(0.0, 6.0, 2.0), limit_px=40.0)

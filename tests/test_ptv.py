@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from flume.ptv import (
+from flume.velocity.ptv import (
     PTV_COLUMNS,
     check_flow_profile,
     compare_profiles,

@@ -11,13 +11,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from flume import msd as M
-from flume import stats as S
-from flume import trajectory as T
-from flume import windows as W
 from flume.config import ConfigError, experiment_from_dict
 from flume.rundir import OutputExistsError, RunDir
 from flume.stages import stats as stats_stage
+from flume.statistics import analysis as S
+from flume.statistics import msd as M
+from flume.statistics import time_series as T
+from flume.statistics import windows as W
 
 FPS = 130.0
 H_B = 30.0  # bed line elevation (mm)

@@ -11,7 +11,7 @@ from flume.io import ArrayRecording
 from flume.pipeline import run_stage
 from flume.rundir import OutputExistsError, RunDir
 from flume.stages.track import run
-from flume.track import TRACK_COLUMNS
+from flume.tracking.every_bead import TRACK_COLUMNS
 
 data_synthetic = pytest.importorskip("data_synthetic")
 
@@ -88,7 +88,7 @@ def test_cli_exit_codes(tmp_path, no_lines):
     assert main(["track", str(exp.path), "--out", str(tmp_path / "r"), "--no-progress"]) == 1
 
 
-# -- intruder-mode tracker (flume.intruder_tracker) -------------------------------------------
+# -- intruder-mode tracker (flume.tracking.intruder) -------------------------------------------
 
 
 def _rendered(name, n, seed, **overrides):
@@ -104,7 +104,7 @@ def _errors(truth, det):
 
 def test_fast_path_matches_window_search():
     from flume.config import TrackSettings
-    from flume.intruder_tracker import track_intruder
+    from flume.tracking.intruder import track_intruder
 
     rec, truth, d = _rendered("Sh2W2r2.5", 40, 5)
     fast = track_intruder(rec, diameter_px=d, progress=False)
@@ -123,7 +123,7 @@ def test_fast_path_matches_window_search():
 
 
 def test_batched_fast_path_matches_frame_by_frame():
-    from flume.intruder_tracker import track_intruder
+    from flume.tracking.intruder import track_intruder
 
     rec, truth, d = _rendered("Sh2W2r2.5", 40, 5)
     one = track_intruder(rec, diameter_px=d, progress=False, batch=1)
@@ -139,7 +139,7 @@ def test_batched_fast_path_matches_frame_by_frame():
 
 
 def test_partly_hidden_intruder_is_within_1px_or_flagged():
-    from flume.intruder_tracker import track_intruder
+    from flume.tracking.intruder import track_intruder
 
     rec, truth, d = _rendered("occluded", 30, 2)
     det = track_intruder(rec, diameter_px=d, progress=False)
@@ -151,7 +151,7 @@ def test_partly_hidden_intruder_is_within_1px_or_flagged():
 def test_mostly_covered_intruder_is_kept_flagged_not_lost():
     # occluded seed 6: from frame 45 on, front beads leave 55-66 % of the intruder visible; the
     # fit keeps the visible arc (or is flagged) instead of a gap
-    from flume.intruder_tracker import track_intruder
+    from flume.tracking.intruder import track_intruder
 
     rec, truth, d = _rendered("occluded", 60, 6)
     det = track_intruder(rec, diameter_px=d, progress=False)
@@ -166,7 +166,7 @@ def test_dense_bed_tracked_at_the_opaque_level():
     """W/d_s = 7.5, the darkest bed of the nuisance sweep (27 % of the backlight, dark rims):
     every frame found, no gap, no false intruder, sub-0.25 px centres, and most frames on the
     fast path (the window search is the exception, the full frame once)."""
-    from flume.intruder_tracker import track_intruder
+    from flume.tracking.intruder import track_intruder
 
     rec, truth, d = _rendered("sweep0", 30, 3)
     det = track_intruder(rec, diameter_px=d, progress=False)
@@ -180,7 +180,7 @@ def test_dense_bed_tracked_at_the_opaque_level():
 def test_failed_window_search_widens_before_the_full_frame():
     """A jump the first window cannot see (the intruder moved 3 D between two frames) is found
     by the widened windows, not by a full-frame search."""
-    from flume.intruder_tracker import track_intruder
+    from flume.tracking.intruder import track_intruder
 
     rec, truth, d = _rendered("Sh2W2r2.5", 12, 0, intruder_u_m_s=0.0, plateau_s=10.0)
     frames = [rec[i].copy() for i in range(12)]
@@ -195,7 +195,7 @@ def test_failed_window_search_widens_before_the_full_frame():
 
 
 def test_no_false_intruder_in_a_dense_bed_without_one():
-    from flume.intruder_tracker import track_intruder
+    from flume.tracking.intruder import track_intruder
 
     rec, _truth, d = _rendered("sweep0", 6, 1, intruder=False)
     assert track_intruder(rec, diameter_px=d, progress=False).empty
@@ -204,7 +204,7 @@ def test_no_false_intruder_in_a_dense_bed_without_one():
 def test_opencv_thread_count_restored():
     import cv2
 
-    from flume.intruder_tracker import track_intruder
+    from flume.tracking.intruder import track_intruder
 
     before = cv2.getNumThreads()
     rec, _truth, d = _rendered("Sh1W1r1", 3, 0)

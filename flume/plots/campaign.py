@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from flume.plots._style import new_figure, save_figure
-from flume.plots.stats import draw_approach, draw_inertial_band, draw_msd, draw_z_t, draw_z_x
+from flume.plots.statistics import draw_approach, draw_inertial_band, draw_msd, draw_z_t, draw_z_x
 from flume.rundir import read_json
 
 __all__ = ["campaign_figures"]

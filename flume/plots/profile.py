@@ -32,13 +32,13 @@ def plot_profile(
     fit : ExponentialFit, optional
         Drawn as a dashed line over its depth range.
     per_gap : DataFrame, optional
-        :func:`flume.profile.gap_profiles` output; each gap drawn as a thin line.
+        :func:`flume.velocity.profile.gap_profiles` output; each gap drawn as a thin line.
     truth : DataFrame, optional
         ``depth_mm, u_m_s`` of the exact profile (synthetic recordings).
     extra : dict of str to DataFrame, optional
         More labelled profiles (``depth_mm, u_m_s``) drawn as lines.
     ptv : DataFrame, optional
-        :func:`flume.ptv.ptv_profile` of the tracked opaque beads, drawn as points with their
+        :func:`flume.velocity.ptv.ptv_profile` of the tracked opaque beads, drawn as points with their
         standard error.
     ax : matplotlib Axes, optional
     save_to : path without suffix, optional

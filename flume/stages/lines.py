@@ -1,7 +1,7 @@
 """The ``lines`` stage: water line and bed line of a recording -> ``lines.json`` and the overlay.
 
-The detection itself is :func:`flume.lines.measure_lines` (the methods: :mod:`flume.waterline`,
-:mod:`flume.bedline`).
+The detection itself is :func:`flume.lines.measure.measure_lines` (the methods: :mod:`flume.lines.waterline`,
+:mod:`flume.lines.bedline`).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Any
 
 from flume.config import Experiment
 from flume.io import open_recording
-from flume.lines import LINES_FILE, measure_lines
+from flume.lines.measure import LINES_FILE, measure_lines
 from flume.plots.lines import plot_lines_overlay
 from flume.rundir import RunDir
 

@@ -1,7 +1,7 @@
-"""The ``stats`` stage: statistics of the intruder trajectory (:func:`flume.stats.analyse_trajectory`)
+"""The ``stats`` stage: statistics of the intruder trajectory (:func:`flume.statistics.analysis.analyse_trajectory`)
 -> ``trajectory.csv``, ``msd.csv``, ``approach.csv``, the figures and ``summary.json``.
 
-A run whose track stage found no intruder ends here with :class:`flume.stats.NoIntruderError`, one
+A run whose track stage found no intruder ends here with :class:`flume.statistics.analysis.NoIntruderError`, one
 sentence saying where the track stage looked (frames, ROI, source); the outputs of the stages that
 need no intruder (lines, velocity, numbers) are not touched.
 """
@@ -16,9 +16,9 @@ import pandas as pd
 
 from flume.config import Experiment
 from flume.io import open_recording
-from flume.plots import stats as plots_stats
+from flume.plots import statistics as plots_stats
 from flume.rundir import RunDir, sanitize_json
-from flume.stats import OUTPUT_FILES, NoIntruderError, analyse_trajectory, roi_x_mm
+from flume.statistics.analysis import OUTPUT_FILES, NoIntruderError, analyse_trajectory, roi_x_mm
 
 NAME = "stats"
 NEEDS: tuple[str, ...] = ("lines", "track", "velocity")
@@ -84,7 +84,7 @@ def run(
     ------
     FileNotFoundError
         If ``intruder.csv`` or ``lines.json`` is missing.
-    flume.stats.NoIntruderError
+    flume.statistics.analysis.NoIntruderError
         If ``intruder.csv`` holds no position (the track stage found no intruder), saying where
         the track stage looked.
     ValueError

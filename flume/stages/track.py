@@ -2,8 +2,8 @@
 ``intruder.csv`` and the overlay and trajectory figures.
 
 Mode ``intruder`` follows the single intruder with the window tracker of
-:mod:`flume.intruder_tracker`; mode ``all`` detects every opaque bead in every frame
-(:func:`flume.track.detect_all`); both are linked with trackpy (:mod:`flume.linking`). The heights
+:mod:`flume.tracking.intruder`; mode ``all`` detects every opaque bead in every frame
+(:func:`flume.tracking.every_bead.detect_all`); both are linked with trackpy (:mod:`flume.tracking.linking`). The heights
 are measured from the bed line of ``lines.json`` (the ``lines`` stage).
 """
 
@@ -18,12 +18,12 @@ import pandas as pd
 
 from flume.calibration import Calibration
 from flume.config import Experiment
-from flume.intruder_tracker import track_intruder
 from flume.io import open_recording
-from flume.linking import link_detections, search_range_for, select_intruder
-from flume.plots.trajectory import plot_overlay, plot_trajectory
+from flume.plots.tracking import plot_overlay, plot_trajectory
 from flume.rundir import RunDir
-from flume.track import detect_all, to_physical
+from flume.tracking.every_bead import detect_all, to_physical
+from flume.tracking.intruder import track_intruder
+from flume.tracking.linking import link_detections, search_range_for, select_intruder
 
 NAME = "track"
 NEEDS: tuple[str, ...] = ("lines",)

@@ -1,8 +1,8 @@
 """The ``velocity`` stage: the granular velocity profile of a recording -> ``velocity_profile.csv``,
 ``ptv_profile.csv`` (with many tracked beads), the fit and inertial band in ``summary.json``, figures.
 
-The measurement is :func:`flume.profile.measure_profile` (the method: :mod:`flume.flowfield`, then
-:mod:`flume.profile`); the bed line comes from ``lines.json`` (the ``lines`` stage).
+The measurement is :func:`flume.velocity.profile.measure_profile` (the method: :mod:`flume.velocity.flowfield`, then
+:mod:`flume.velocity.profile`); the bed line comes from ``lines.json`` (the ``lines`` stage).
 """
 
 from __future__ import annotations
@@ -18,11 +18,12 @@ import pandas as pd
 
 from flume.calibration import Calibration
 from flume.config import Experiment
-from flume.flowfield import flow_params
 from flume.io import open_recording
-from flume.lines import LINES_FILE
+from flume.lines.measure import LINES_FILE
 from flume.plots.profile import plot_profile, plot_roi_profile
-from flume.profile import (
+from flume.rundir import RunDir
+from flume.velocity.flowfield import flow_params
+from flume.velocity.profile import (
     PROFILE_COLUMNS,
     derived_profiles,
     fit_rows,
@@ -30,8 +31,7 @@ from flume.profile import (
     kernel_sigma_px,
     measure_profile,
 )
-from flume.ptv import check_flow_profile
-from flume.rundir import RunDir
+from flume.velocity.ptv import check_flow_profile
 
 NAME = "velocity"
 NEEDS: tuple[str, ...] = ("lines",)

@@ -5,7 +5,7 @@ gdot = du_s/dz [1/s] and their logarithmic depth derivatives (for the analytic J
 
 - :class:`ExponentialProfile`: u_s = u_b exp(-depth / lambda), gdot = u_s / lambda
   (:meth:`ExponentialProfile.from_arrays` fits one through points; the fit of a measured profile
-  table with its quality is :func:`flume.profile.fit_velocity_profile`).
+  table with its quality is :func:`flume.velocity.profile.fit_velocity_profile`).
 - :class:`MeasuredProfile`: the measured u_s(z), interpolated log-linearly (ln u piecewise linear in
   depth, as the profile is exponential at first order). The shear rate at the nodes is
   u d(ln u)/dz by central differences (exact on an exponential profile) and is interpolated

@@ -52,7 +52,7 @@ def _measured_slope(run_dir: Path, track: pd.DataFrame | None) -> float | None:
             return float(v)
     if track is None:
         return None
-    from flume.plateau import fit_rise_slope  # lazy: imports scipy.stats, rarely needed
+    from flume.statistics.plateau import fit_rise_slope  # lazy: imports scipy.stats, rarely needed
 
     above = np.flatnonzero(track["depth_mm"].to_numpy() <= 0)  # rise: until the bed line
     rise = track.iloc[: above[0]] if above.size else track

@@ -19,7 +19,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
 
     from flume.config import Experiment
-    from flume.stats import TrajectoryAnalysis
+    from flume.statistics.analysis import TrajectoryAnalysis
 
 __all__ = [
     "draw_approach",

@@ -8,13 +8,13 @@ depth_mm, ...``; z upward, x downstream). Two time resolutions are used:
 
 :func:`analyse_trajectory` puts together the subjects, each in its module:
 
-* :mod:`flume.trajectory`: the checks of the track, the display-step positions, the position
+* :mod:`flume.statistics.time_series`: the checks of the track, the display-step positions, the position
   noise and the gaps;
-* :mod:`flume.windows`: the display step and the time windows, which scale with the recording
+* :mod:`flume.statistics.windows`: the display step and the time windows, which scale with the recording
   (``position_step_s``, ``initial_window_s``, ``approach_window_s``, ``msd_tau_edges_s``; the
   values used and their ``window_rules`` go to ``summary.json``);
-* :mod:`flume.plateau`: the waiting plateau (hinge fit of z(x)) and tan(alpha);
-* :mod:`flume.msd`: the mean-square displacement and its log-log slopes;
+* :mod:`flume.statistics.plateau`: the waiting plateau (hinge fit of z(x)) and tan(alpha);
+* :mod:`flume.statistics.msd`: the mean-square displacement and its log-log slopes;
 * this module: t_end, the initial state and regime, the rescaled approach, the trust rules and
   the summary.
 
@@ -37,9 +37,9 @@ t_end
     that first frame (one frame interval, more after a gap). See :data:`END_REASONS` for a track
     that does not reach the bed line.
 plateau, tan(alpha)
-    See :mod:`flume.plateau`.
+    See :mod:`flume.statistics.plateau`.
 MSD
-    See :mod:`flume.msd`.
+    See :mod:`flume.statistics.msd`.
 approach
     ``z(t) - z(t_end)`` against ``t - t_end`` over the last ``approach_window_s`` (figure IV.7).
 initial depth and regime
@@ -64,10 +64,10 @@ import numpy as np
 import pandas as pd
 
 from flume.jsonsafe import sanitize_json
-from flume.msd import MSD_MIN_LAGS, msd, msd_slopes
-from flume.plateau import Plateau, RiseFit, fit_rise_slope
-from flume.trajectory import check_trajectory, position_noise_mm, trajectory_gaps
-from flume.windows import (
+from flume.statistics.msd import MSD_MIN_LAGS, msd, msd_slopes
+from flume.statistics.plateau import Plateau, RiseFit, fit_rise_slope
+from flume.statistics.time_series import check_trajectory, position_noise_mm, trajectory_gaps
+from flume.statistics.windows import (
     approach_window,
     choose_display_step,
     initial_window,
@@ -349,7 +349,9 @@ class _EndAndStep:
     step_s: float  # display step (s)
     positions: pd.DataFrame  # display-step positions up to t_end
     plateau: Plateau
-    n_rise: int  # rise positions needed for tan(alpha) (flume.windows.rise_points_needed)
+    n_rise: (
+        int  # rise positions needed for tan(alpha) (flume.statistics.windows.rise_points_needed)
+    )
     bed_reach_tol_mm: float
     rules: dict[str, str]  # window_rules of position_step_s and bed_reach_tol_mm
 
@@ -575,7 +577,7 @@ def _trusted_rise_fit(
             n_rise,
             f"the rise holds {fit.n_points} display positions at {step_s:.4g} s, fewer than the "
             f"{n_rise} that keep tan(alpha) within {100 * rel_tol:g} % "
-            "(see flume.windows.rise_points_needed)",
+            "(see flume.statistics.windows.rise_points_needed)",
         )
         notes.low_confidence["tan_alpha"]["se"] = fit.tan_alpha_se
         return None

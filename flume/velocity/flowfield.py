@@ -7,10 +7,10 @@ The flow is stationary, so the vectors of the whole recording are summed:
    fraction of a pixel per frame, larger gaps measure them) and the frame pairs of each;
 3. :func:`accumulate_vectors`: each needed frame read once (:func:`schedule_frames`); per pair,
    Shi–Tomasi features on its first frame, pyramidal Lucas–Kanade with the forward–backward
-   check and the outlier filters (:mod:`flume.opticalflow`); the vectors summed on a grid and in
-   row histograms per gap (:mod:`flume.interpolate`), the :class:`FlowAccumulation`.
+   check and the outlier filters (:mod:`flume.velocity.opticalflow`); the vectors summed on a grid and in
+   row histograms per gap (:mod:`flume.velocity.interpolate`), the :class:`FlowAccumulation`.
 
-The velocity profile made from it is :mod:`flume.profile`.
+The velocity profile made from it is :mod:`flume.velocity.profile`.
 """
 
 from __future__ import annotations
@@ -25,8 +25,8 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from flume.config import Experiment, VelocitySettings
-from flume.interpolate import GridBinner, RowHistogram
-from flume.opticalflow import (
+from flume.velocity.interpolate import GridBinner, RowHistogram
+from flume.velocity.opticalflow import (
     FlowParams,
     filter_array,
     frame_features,

@@ -2,7 +2,7 @@
 forward–backward check, and the two outlier filters of the thesis (appendix B, steps 1–3).
 
 Every function works on one frame pair in the coordinates of the arrays it is given (x = column,
-y = row, pixels); adding the ROI offset back is the caller's job (:mod:`flume.profile`).
+y = row, pixels); adding the ROI offset back is the caller's job (:mod:`flume.velocity.profile`).
 
 Compared with the reference toolbox (OpyFlow), features are detected on the *first* frame of the
 pair, the LK status is honoured, every vector passes a forward–backward limit and a physical
@@ -54,7 +54,7 @@ class FlowParams:
     """Resolved optical-flow parameters of one run, all in pixels.
 
     Built from :class:`flume.config.VelocitySettings` and the experiment by
-    :func:`flume.flowfield.flow_params`; defaults are those of the thesis (16 px windows, 3 levels).
+    :func:`flume.velocity.flowfield.flow_params`; defaults are those of the thesis (16 px windows, 3 levels).
 
     Parameters
     ----------
@@ -381,7 +381,7 @@ def pair_vectors(
     report_xy: np.ndarray | None = None,
 ) -> np.ndarray:
     """:func:`lk_vectors` with the LK settings of ``params``, the displacement limit scaled by
-    ``gap`` (unfiltered; :func:`track_pair` and the streaming loop of :mod:`flume.flowfield`)."""
+    ``gap`` (unfiltered; :func:`track_pair` and the streaming loop of :mod:`flume.velocity.flowfield`)."""
     vmax = None if params.max_displacement_px is None else params.max_displacement_px * gap
     return lk_vectors(
         frame0,

@@ -2,10 +2,10 @@
 
 Method (thesis IV.5 and appendix B), each step a function:
 
-1. :func:`flume.flowfield.accumulate_vectors`: the optical-flow vectors of the whole recording
+1. :func:`flume.velocity.flowfield.accumulate_vectors`: the optical-flow vectors of the whole recording
    (the flow is stationary) streamed into per-gap grid sums, each frame read once
-   (:mod:`flume.flowfield`, the pairs and gaps; :mod:`flume.opticalflow`, the vectors of a pair);
-2. :func:`gap_profiles`: Gaussian-kernel interpolation (:mod:`flume.interpolate`) and row means, one
+   (:mod:`flume.velocity.flowfield`, the pairs and gaps; :mod:`flume.velocity.opticalflow`, the vectors of a pair);
+2. :func:`gap_profiles`: Gaussian-kernel interpolation (:mod:`flume.velocity.interpolate`) and row means, one
    profile per frame gap;
 3. :func:`merge_gaps` / :func:`velocity_profile`: for each depth the smallest gap whose mean
    displacement is trackable (deep grains move a fraction of a pixel per frame, so the thesis' single
@@ -31,7 +31,7 @@ import pandas as pd
 from flume import rheology
 from flume.calibration import Calibration
 from flume.config import Experiment, VelocitySettings
-from flume.flowfield import FlowAccumulation, accumulate_vectors, default_gaps, flow_params
+from flume.velocity.flowfield import FlowAccumulation, accumulate_vectors, default_gaps, flow_params
 
 __all__ = [
     "BAND_LEVELS",
@@ -97,7 +97,7 @@ def gap_profiles(
 ) -> pd.DataFrame:
     """Row velocity profile of each frame gap.
 
-    ``u_m_s`` is the median of the vectors binned on the row (:class:`flume.interpolate.RowHistogram`)
+    ``u_m_s`` is the median of the vectors binned on the row (:class:`flume.velocity.interpolate.RowHistogram`)
     when the accumulation holds row histograms; ``u_mean_m_s`` is the thesis' estimate: the vectors
     interpolated on the grid with a Gaussian kernel, then the row mean ignoring empty (NaN) cells
     (eq. B.3 without the zero bias). The mean is biased by rare LK mismatches (10-15 px jumps that
@@ -132,7 +132,7 @@ def gap_profiles(
         u_mean_pf = u_pf
         if g in acc.row_hists:
             # the row median of the vectors: robust to the rare LK mismatches that bias the mean
-            # of slow rows measured over few pairs (see flume.interpolate)
+            # of slow rows measured over few pairs (see flume.velocity.interpolate)
             u_pf = acc.row_hists[g].quantile(0.5) / g
         sign = calibration.flow_sign
         rows.append(

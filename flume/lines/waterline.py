@@ -29,8 +29,8 @@ Search band (:func:`estimate_surface_band`)
     their connected components, which is what the watershed would do (:func:`watershed_below`,
     which the bed line uses too).
 
-The bed line is :mod:`flume.bedline`; both lines of a recording, in one pass over its frames,
-:mod:`flume.lines`.
+The bed line is :mod:`flume.lines.bedline`; both lines of a recording, in one pass over its frames,
+:mod:`flume.lines.measure`.
 """
 
 from __future__ import annotations

@@ -2,11 +2,11 @@
 
 :func:`measure_lines` spreads ``n_frames`` frames evenly over the recording
 (:func:`sample_indices`), estimates the water line's search band on a few of them
-(:func:`flume.waterline.estimate_surface_band`), then reads each sampled frame once
-(:func:`scan_frames`): its water line (:func:`flume.waterline.detect_water_line`) and its
-contribution to the mean and variance images (:class:`flume.bedline.FrameMoments`). The per-frame water lines are averaged
-(:func:`flume.waterline.average_water_line`); the bed line comes from the images, below the water
-line (:mod:`flume.bedline`). The methods are described in those two modules.
+(:func:`flume.lines.waterline.estimate_surface_band`), then reads each sampled frame once
+(:func:`scan_frames`): its water line (:func:`flume.lines.waterline.detect_water_line`) and its
+contribution to the mean and variance images (:class:`flume.lines.bedline.FrameMoments`). The per-frame water lines are averaged
+(:func:`flume.lines.waterline.average_water_line`); the bed line comes from the images, below the water
+line (:mod:`flume.lines.bedline`). The methods are described in those two modules.
 
 ``lines.json`` holds both lines (full-frame rows, see ``docs/architecture.md``), the water depth
 ``h_w_mm`` = mean water-line elevation minus mean bed-line elevation, its standard deviation over
@@ -24,10 +24,10 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from flume._opencv import single_threaded
-from flume.bedline import FrameMoments, bed_search_top, measure_bed_line
 from flume.calibration import Calibration
 from flume.config import LinesSettings
-from flume.waterline import (
+from flume.lines.bedline import FrameMoments, bed_search_top, measure_bed_line
+from flume.lines.waterline import (
     SurfaceBand,
     average_water_line,
     detect_water_line,

@@ -2,11 +2,11 @@
 
 - :func:`detect_all`: every opaque bead of the intruder's diameter in every (strided) frame
   (mixtures, several intruders, the 2D real frames); the ``track`` stage links them with trackpy
-  (:mod:`flume.linking`).
+  (:mod:`flume.tracking.linking`).
 - :func:`to_physical`: ``t_s``, ``x_mm``, ``z_mm`` (and ``depth_mm``) in the columns of
   :data:`TRACK_COLUMNS`.
 
-The single intruder is followed by the window tracker of :mod:`flume.intruder_tracker`; the
+The single intruder is followed by the window tracker of :mod:`flume.tracking.intruder`; the
 stage itself (run directory, figures, sub-command) is :mod:`flume.stages.track`.
 """
 
@@ -17,8 +17,13 @@ import logging
 import numpy as np
 import pandas as pd
 
-from flume.detection import DETECTION_COLUMNS, RayGeometry, detect_opaque_beads, estimate_levels
-from flume.intruder_tracker import progress_bar
+from flume.tracking.detection import (
+    DETECTION_COLUMNS,
+    RayGeometry,
+    detect_opaque_beads,
+    estimate_levels,
+)
+from flume.tracking.intruder import progress_bar
 
 __all__ = ["TRACK_COLUMNS", "detect_all", "to_physical"]
 
@@ -54,7 +59,7 @@ def detect_all(
     """Every opaque bead of diameter ``diameter_px`` in every ``every``-th frame.
 
     The grey levels are estimated once, on the first frame, so that the threshold is the same for
-    the whole recording. Returns ``frame`` plus :data:`flume.detection.DETECTION_COLUMNS` in
+    the whole recording. Returns ``frame`` plus :data:`flume.tracking.detection.DETECTION_COLUMNS` in
     full-frame pixels.
     """
     if every < 1:

@@ -3,7 +3,7 @@
 When a recording holds many opaque beads (a mixture, or ``--mode all``), their tracks give a second,
 independent measurement of the granular velocity profile: the streamwise velocity of every step of
 every track, binned on the height of the bead centre. It checks the optical-flow profile
-(:mod:`flume.profile`) on real recordings, where no exact truth exists, and it is what
+(:mod:`flume.velocity.profile`) on real recordings, where no exact truth exists, and it is what
 particle-tracking ground truths measure: the velocity of bead *centres*.
 
 Steps are taken between consecutive detections of a track (over the actual time between them, so the

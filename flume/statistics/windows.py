@@ -17,7 +17,7 @@ Display step (``position_step_s``, :func:`choose_display_step`)
       ``6 / ((n + 1)(n + 2))`` of itself; keeping that below ``tan_alpha_rel_tol`` (1 %)
       takes n >= 23;
     * the slope's standard error from the position noise sigma_z (estimated from the second
-      differences of z at the frame rate, :func:`flume.trajectory.position_noise_mm`) is
+      differences of z at the frame rate, :func:`flume.statistics.time_series.position_noise_mm`) is
       ``sigma_z sqrt(12 / n) / L_x`` for n positions spread over a rise of streamwise length
       L_x, i.e. relative error ``sigma_z sqrt(12 / n) / dz_rise``; keeping it below
       ``tan_alpha_rel_tol`` takes ``n >= 12 (sigma_z / (tol * dz_rise))**2``;
@@ -28,7 +28,7 @@ Display step (``position_step_s``, :func:`choose_display_step`)
     plateau and a rise of ``n_rise`` positions each), then, once a first hinge fit has found the
     rise, ``rise duration / n_rise``. The step is a whole number of tracking intervals, never
     less than one. A recording whose rise is too short even at the frame rate is analysed at
-    the frame rate and its slope is flagged (``low_confidence`` in :mod:`flume.stats`).
+    the frame rate and its slope is flagged (``low_confidence`` in :mod:`flume.statistics.analysis`).
 ``initial_window_s`` (:func:`initial_window`)
     The first ``min(2 s, half the plateau)`` of the track (the thesis' 2 s, but never into the
     rise); without a plateau, ``min(2 s, 10 % of the span)``.
@@ -38,7 +38,7 @@ Display step (``position_step_s``, :func:`choose_display_step`)
     ``min(60 s, span)``.
 ``msd_tau_edges_s`` (:func:`msd_tau_edges`)
     Decades from the display step to the longest lag with enough independent displacements
-    (:func:`flume.msd.auto_msd_tau_edges`).
+    (:func:`flume.statistics.msd.auto_msd_tau_edges`).
 """
 
 from __future__ import annotations
@@ -48,9 +48,9 @@ from typing import TYPE_CHECKING
 
 import pandas as pd
 
-from flume.msd import auto_msd_tau_edges
-from flume.plateau import Plateau, find_plateau
-from flume.trajectory import display_positions
+from flume.statistics.msd import auto_msd_tau_edges
+from flume.statistics.plateau import Plateau, find_plateau
+from flume.statistics.time_series import display_positions
 
 if TYPE_CHECKING:  # pragma: no cover
     from flume.config import StatsSettings

@@ -32,7 +32,7 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
-from flume.waterline import bridge_gaps, watershed_below
+from flume.lines.waterline import bridge_gaps, watershed_below
 
 __all__ = [
     "BedLine",

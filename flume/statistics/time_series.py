@@ -1,9 +1,9 @@
 """The intruder track as a sampled time series: checks, display-step positions, noise, gaps.
 
 The track is the ``intruder.csv`` table of the track stage (``frame, t_s, x_mm, z_mm, ...``; z
-upward, x downstream). The statistics (:mod:`flume.stats`) read it at two time resolutions: the
+upward, x downstream). The statistics (:mod:`flume.statistics.analysis`) read it at two time resolutions: the
 frame rate (t_end) and a display step (:func:`display_positions`, the step chosen by
-:func:`flume.windows.choose_display_step`).
+:func:`flume.statistics.windows.choose_display_step`).
 
 Gaps
     Frames the track misses (hidden or unreliable intruder) stay gaps: display steps without a
