@@ -3,7 +3,7 @@
 Three layers (``docs/architecture.md``):
 
 - algorithm modules, plain functions over arrays, DataFrames and settings: :mod:`flume.io`
-  (reading), :mod:`flume.tracking.detection`, :mod:`flume.tracking.linking`, :mod:`flume.tracking.every_bead` (opaque beads,
+  (reading), :mod:`flume.tracking` (opaque beads,
   trajectories), water and bed lines, the granular velocity profile (:mod:`flume.velocity.profile`),
   :mod:`flume.hydraulics` (flow numbers), :mod:`flume.statistics.analysis` (segregation statistics);
   configuration: :func:`flume.config.load_experiment`;

@@ -7,7 +7,9 @@ import cv2
 import numpy as np
 import pytest
 
-from flume.tracking.detection import RayGeometry, detect_opaque_beads, estimate_levels, refine_bead
+from flume.tracking.candidates import estimate_levels
+from flume.tracking.every_bead import detect_opaque_beads
+from flume.tracking.refine import RayGeometry, refine_bead
 
 
 def render(shape, beads, d, rng, *, bg=215.0, dark=8.0, blur=0.6, noise=2.0, ss=8, rings=()):
@@ -187,7 +189,7 @@ def test_real_frame_every_black_bead_and_nothing_else(real_dir):
 
 
 def test_small_array_helpers_match_numpy(rng):
-    from flume.tracking.detection import _median, _solve3
+    from flume.tracking.refine import _median, _solve3
 
     for n in (5, 6, 41):
         a = rng.normal(size=n)
@@ -201,7 +203,7 @@ def test_small_array_helpers_match_numpy(rng):
 
 
 def test_leave_opaque_skips_at_most_two_grey_patches_inside_the_disc():
-    from flume.tracking.detection import _leave_opaque
+    from flume.tracking.refine import _leave_opaque
 
     # rays of 30 samples at the opaque level (0) with the edge (100) from sample 20 on
     ray = np.zeros(30, np.float32)

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from flume.tracking.detection import detect_opaque_beads
+from flume.tracking.every_bead import detect_opaque_beads
 from flume.tracking.linking import link_detections, search_range_for, select_intruder
 
 

@@ -14,18 +14,21 @@ from __future__ import annotations
 
 import logging
 
+import cv2
 import numpy as np
 import pandas as pd
 
-from flume.tracking.detection import (
+from flume.tracking.candidates import (
     DETECTION_COLUMNS,
-    RayGeometry,
-    detect_opaque_beads,
+    Levels,
+    as_float,
+    disc_peaks,
     estimate_levels,
 )
 from flume.tracking.intruder import progress_bar
+from flume.tracking.refine import RayGeometry, refine_bead
 
-__all__ = ["TRACK_COLUMNS", "detect_all", "to_physical"]
+__all__ = ["TRACK_COLUMNS", "detect_all", "detect_opaque_beads", "to_physical"]
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +48,168 @@ TRACK_COLUMNS = [
 ]
 
 
+def detect_opaque_beads(
+    frame: np.ndarray,
+    *,
+    diameter_px: float,
+    levels: Levels | None = None,
+    exclude: np.ndarray | None = None,
+    max_row: float | None = None,
+    min_peak: float = 0.55,
+    min_separation: float = 0.6,
+    max_transmission: float = 0.2,
+    min_visible_fraction: float = 0.6,
+    size_tolerance: float = 0.2,
+    keep_outside: bool = False,
+    rays: RayGeometry | None = None,
+) -> pd.DataFrame:
+    """Every opaque bead of diameter ``diameter_px`` in a grey frame.
+
+    Parameters
+    ----------
+    frame : (H, W) ndarray
+        Grey frame (uint8, uint16 or float).
+    diameter_px : float
+        Nominal bead diameter D [px] (``d_l_mm / mm_per_px``).
+    levels : Levels, optional
+        Recording grey levels; estimated from this frame when omitted.
+    exclude : (H, W) bool ndarray, optional
+        True where nothing may be detected (e.g. the flume base); a detection whose centre falls in
+        it is dropped.
+    max_row : float, optional
+        Largest admissible centre row [px] (e.g. the flume bottom row minus half a radius: no bead
+        centre lies in the bottom wall).
+    min_peak : float
+        Least distance-transform peak, in units of the nominal radius, for a candidate.
+    min_separation : float
+        Least distance between two candidates, in units of D.
+    max_transmission : float
+        An opaque bead's interior (lower quartile inside 0.6 R) transmits at most this fraction
+        of the backlight (black glass: ~0; overlapping transparent-bead rims: 0.3 and more); a
+        frame whose darkest half-bead patch transmits more has no opaque bead. Also the least
+        transmission of a non-opaque object for ``visible_fraction`` (see :func:`refine_bead`).
+    min_visible_fraction : float
+        Detections seeing less of their disc are kept but marked unreliable; below half of it
+        (or a centre outside the frame, unless ``keep_outside``) they are dropped.
+    size_tolerance : float
+        Beads whose fitted diameter differs from ``diameter_px`` by more than this fraction are
+        other beads (another size class) and are dropped.
+    keep_outside : bool
+        Keep beads whose fitted centre lies outside the frame (cut by the border).
+    rays : RayGeometry, optional
+        Precomputed ray geometry (built from ``diameter_px`` when omitted).
+
+    Returns
+    -------
+    DataFrame
+        One row per bead: ``x_px, y_px`` [px], ``sigma_px`` (centre standard deviation) [px],
+        ``diameter_px`` (fitted) [px], ``visible_fraction`` [1], ``score`` (distance-map peak / R,
+        1 for a free disc) [1], ``reliable`` [bool].
+    """
+    if not np.isfinite(diameter_px) or diameter_px < 4:
+        raise ValueError(f"diameter_px = {diameter_px!r}; expected a finite bead diameter >= 4 px")
+    img = as_float(frame)
+    H, W = img.shape
+    if exclude is not None and exclude.shape != img.shape:
+        raise ValueError(
+            f"exclude mask has shape {exclude.shape}; expected the frame shape {img.shape}"
+        )
+    R0 = 0.5 * diameter_px
+    if levels is None:
+        levels = estimate_levels(img, diameter_px=diameter_px)
+    if levels.transmission > max_transmission:
+        log.debug(
+            "darkest patch transmits %.2f of the backlight: no opaque bead", levels.transmission
+        )
+        return _empty()
+    rays = rays or RayGeometry.for_radius(R0)
+    mask = (img < levels.threshold).astype(np.uint8)
+    dist = cv2.distanceTransform(mask, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    peaks = disc_peaks(dist, min_peak * R0, min_separation * diameter_px)
+    rows = []
+    for r, c in peaks:
+        res = refine_bead(
+            img,
+            float(c),
+            float(r),
+            rays=rays,
+            levels=levels,
+            min_visible_fraction=min_visible_fraction,
+            max_transmission=max_transmission,
+        )
+        # an opaque bead blocks the backlight: its interior must be as dark as the recording's
+        # opaque level allows (dense overlaps of transparent-bead rims are dark, not black)
+        if res is None or res["interior_transmission"] > max_transmission:
+            continue
+        res["score"] = float(dist[r, c]) / R0
+        rows.append(res)
+    df = pd.DataFrame(rows) if rows else _empty()
+    if df.empty:
+        return _empty()
+    # Second pass with the apparent radius of this frame (median of well-seen beads) as a strong
+    # prior, so partly seen beads are fitted with the right size.
+    df = df[(df["diameter_px"] - diameter_px).abs() <= size_tolerance * diameter_px]
+    good = df[(df["arc_fraction"] > 0.5) & df["reliable"]]
+    if len(good) >= 1:
+        r_app = float(good["diameter_px"].median()) / 2
+        out = []
+        for rec in df.to_dict("records"):
+            res = refine_bead(
+                img,
+                rec["x_px"],
+                rec["y_px"],
+                rays=rays,
+                levels=levels,
+                radius_prior_px=r_app,
+                radius_prior_sigma=0.03,
+                min_visible_fraction=min_visible_fraction,
+                max_transmission=max_transmission,
+                iterations=1,
+            )
+            if res is None:
+                continue
+            res["score"] = rec["score"]
+            out.append(res)
+        df = pd.DataFrame(out) if out else _empty()
+    if df.empty:
+        return _empty()
+    df = _deduplicate(df, 0.5 * diameter_px)
+    keep = df["visible_fraction"] >= 0.5 * min_visible_fraction
+    if not keep_outside:
+        keep &= (df["x_px"] >= -0.5) & (df["x_px"] <= W - 0.5) & (df["y_px"] >= -0.5)
+        keep &= df["y_px"] <= H - 0.5
+    if max_row is not None:
+        keep &= df["y_px"] <= max_row
+    if exclude is not None and len(df):
+        ri = np.clip(np.round(df["y_px"].to_numpy()).astype(int), 0, H - 1)
+        ci = np.clip(np.round(df["x_px"].to_numpy()).astype(int), 0, W - 1)
+        keep &= ~exclude[ri, ci]
+    df = df[keep]
+    return df[DETECTION_COLUMNS].reset_index(drop=True)
+
+
+def _deduplicate(df: pd.DataFrame, min_dist: float) -> pd.DataFrame:
+    """Two candidates that converged onto the same bead: keep the better-seen one."""
+    if len(df) < 2:
+        return df
+    df = df.sort_values(["n_edge", "score"], ascending=False).reset_index(drop=True)
+    xy = df[["x_px", "y_px"]].to_numpy()
+    keep = np.ones(len(df), bool)
+    for i in range(len(df)):
+        if not keep[i]:
+            continue
+        d2 = ((xy[i + 1 :] - xy[i]) ** 2).sum(axis=1)
+        keep[i + 1 :][d2 < min_dist**2] = False
+    return df[keep].sort_values(["y_px", "x_px"]).reset_index(drop=True)
+
+
+def _empty() -> pd.DataFrame:
+    return pd.DataFrame(
+        {c: pd.Series(dtype=bool if c == "reliable" else float) for c in DETECTION_COLUMNS}
+        | {"n_edge": pd.Series(dtype=int), "arc_fraction": pd.Series(dtype=float)}
+    )
+
+
 def detect_all(
     recording,
     *,
@@ -59,7 +224,7 @@ def detect_all(
     """Every opaque bead of diameter ``diameter_px`` in every ``every``-th frame.
 
     The grey levels are estimated once, on the first frame, so that the threshold is the same for
-    the whole recording. Returns ``frame`` plus :data:`flume.tracking.detection.DETECTION_COLUMNS` in
+    the whole recording. Returns ``frame`` plus :data:`flume.tracking.candidates.DETECTION_COLUMNS` in
     full-frame pixels.
     """
     if every < 1:

@@ -3,13 +3,13 @@
 One opaque bead of known diameter D (``d_l_mm / mm_per_px``) is followed through a recording:
 
 1. **Acquisition** (:meth:`IntruderTracker.acquire`): the grey levels of the frame
-   (:func:`flume.tracking.detection.estimate_levels`: the darkest patch of half a bead is the opaque
+   (:func:`flume.tracking.candidates.estimate_levels`: the darkest patch of half a bead is the opaque
    level, a high percentile the backlight); a frame whose darkest patch transmits more than
    ``max_transmission`` of the backlight holds no opaque bead. Candidates are the cores of
-   opaque discs of the known size (:func:`flume.tracking.detection.find_disc_cores`: a matched filter of
+   opaque discs of the known size (:func:`flume.tracking.candidates.find_disc_cores`: a matched filter of
    the disc's core on the pixels at the opaque level), not the distance map of everything darker
    than the frame's midpoint, which in a dense bed (30-60 % of the backlight) is the whole bed.
-   Each candidate is refined (:func:`flume.tracking.detection.refine_bead`); the best-seen one is kept.
+   Each candidate is refined (:func:`flume.tracking.refine.refine_bead`); the best-seen one is kept.
 2. **Following**, frame by frame: the circle fit is first started at the constant-velocity
    prediction itself (one sampling pass when it is within ``converge_px``); it is kept when it
    is reliable, of the nominal size, mostly visible and close to the prediction.
@@ -40,15 +40,9 @@ import pandas as pd
 
 from flume._opencv import single_threaded
 from flume.config import TrackSettings
-from flume.tracking.detection import (
-    DETECTION_COLUMNS,
-    Levels,
-    RayGeometry,
-    estimate_levels,
-    find_disc_cores,
-    refine_bead,
-    refine_beads_batch,
-)
+from flume.tracking.candidates import DETECTION_COLUMNS, Levels, estimate_levels, find_disc_cores
+from flume.tracking.refine import RayGeometry, refine_bead
+from flume.tracking.refine_batch import refine_beads_batch
 
 __all__ = ["IntruderTracker", "TrackerLimits", "progress_bar", "track_intruder"]
 
@@ -129,7 +123,7 @@ class TrackerLimits:
 class IntruderTracker:
     """Streaming state of the intruder search: grey levels, last reliable positions, apparent
     radius. :meth:`step` takes one frame and returns the detection (a dict of
-    :data:`flume.tracking.detection.DETECTION_COLUMNS` and fit diagnostics) or None."""
+    :data:`flume.tracking.candidates.DETECTION_COLUMNS` and fit diagnostics) or None."""
 
     def __init__(self, limits: TrackerLimits) -> None:
         self.lim = limits
@@ -193,7 +187,7 @@ class IntruderTracker:
 
     def step_batch(self, frames: list[np.ndarray]) -> list[dict | None]:
         """:meth:`step` on several consecutive (strided) frames, the fast path fitted on all of
-        them in one batch (:func:`flume.tracking.detection.refine_beads_batch`).
+        them in one batch (:func:`flume.tracking.refine_batch.refine_beads_batch`).
 
         While the bead is followed frame by frame, the fits at the predictions of the next
         frames depend on each other only through the prediction, and the bead moves well under
@@ -476,7 +470,7 @@ def track_intruder(
     Returns
     -------
     DataFrame
-        ``frame`` plus :data:`flume.tracking.detection.DETECTION_COLUMNS` in full-frame pixels, one row per
+        ``frame`` plus :data:`flume.tracking.candidates.DETECTION_COLUMNS` in full-frame pixels, one row per
         frame where the intruder was found (no row where it was not: gaps stay gaps). ``attrs``
         holds ``frames_searched``, ``first_frame``, ``last_frame``, ``levels`` (dark, bright),
         ``frame_shape`` and ``searches`` (how many frames took the fast path, a window search
