@@ -19,6 +19,7 @@ from model.continuum.cli import add_cli as add_continuum_cli
 from model.intruder.equations import METHODS, SOLVERS, SolverOptions
 from model.intruder.inputs import PROFILES
 from model.intruder.run import fit_runs, predict_run
+from model.population.cli import add_cli as add_population_cli
 
 __all__ = ["build_parser", "main"]
 
@@ -245,6 +246,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_model_options(f)
     f.set_defaults(func=_fit_command)
     add_continuum_cli(sub)  # continuum, continuum-sweep (model/continuum/cli.py)
+    add_population_cli(sub)  # population (model/population/cli.py)
     return parser
 
 

@@ -31,9 +31,12 @@ from model.continuum.multiphase import multiphase_options
 from model.continuum.outputs import OUTPUT_FILES, write_results
 from model.continuum.setup import ContinuumConfig, Rheology
 from model.continuum.sweep import SWEEPS, run_sweep
+from model.population.cli import add_population_options, add_solver_options, from_run_command
 
 __all__ = ["add_cli", "config_from_args", "read_rheology_csv"]
 
+#: final time t~ of the chapter III runs (III.3)
+_T_END_DEFAULT = 60000.0
 _CONFIG_FIELDS = {f.name: f for f in dataclasses.fields(ContinuumConfig) if f.name != "rheology"}
 _PARAM_FIELDS = {f.name: f for f in dataclasses.fields(ContinuumParameters)}
 
@@ -126,8 +129,9 @@ def _common(p: argparse.ArgumentParser, sweep: bool) -> None:
             "--Ns", type=float, default=None, help=f"small-grain layers [default {d.Ns}]"
         )
         p.add_argument("--r", type=float, default=None, help=f"size ratio d_l/d_s [default {d.r}]")
-    p.add_argument("--t-end", type=float, default=60000.0,
-                   help="final time t~ = t sqrt(g/d_l) [default 60000]")  # fmt: skip
+    p.add_argument("--t-end", type=float, default=None,
+                   help="final time t~ = t sqrt(g/d_l) [default 60000; with --from-run see "
+                   "--t-end-s]")  # fmt: skip
     p.add_argument("--cells", type=int, default=None,
                    help=f"number of cells over h~ [default {d.n_cells}: dz~ = h~/80]")  # fmt: skip
     p.add_argument("--time-scheme", choices=TIME_SCHEMES, default="implicit",
@@ -171,6 +175,8 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _continuum_command(args: argparse.Namespace) -> int:
+    if args.from_run:
+        return from_run_command(args)
     config, params = config_from_args(args)
     # refuse before computing: a long run should not end on an existing folder
     RunDir(args.out).check_writable(OUTPUT_FILES[: 4 if args.no_figures else None], args.force)
@@ -180,7 +186,7 @@ def _continuum_command(args: argparse.Namespace) -> int:
         solver=args.solver,
         closure=args.closure,
         params=params,
-        t_end=args.t_end,
+        t_end=_T_END_DEFAULT if args.t_end is None else args.t_end,
         progress=not args.no_progress,
         **_options(args),
     )
@@ -210,7 +216,7 @@ def _sweep_command(args: argparse.Namespace) -> int:
             solver=args.solver,
             closure=args.closure,
             params=params,
-            t_end=args.t_end,
+            t_end=_T_END_DEFAULT if args.t_end is None else args.t_end,
             out_dir=args.out,
             force=args.force,
             workers=args.workers,
@@ -238,6 +244,13 @@ def add_cli(subparsers: argparse._SubParsersAction) -> None:
         "d_l and sqrt(g d_l).",
     )
     _common(p, sweep=False)
+    p.add_argument("--from-run", nargs="+", metavar="RUN", default=None,
+                   help="the flume's own bed from run directories (averaged over several, with "
+                   "their spread): a dilute population of large grains at their initial depths "
+                   "and the intruder model on the same bed (closures guillard, rousseau); "
+                   "see docs/continuum.md")  # fmt: skip
+    add_population_options(p)
+    add_solver_options(p)
     p.set_defaults(func=_continuum_command)
     s = subparsers.add_parser(
         "continuum-sweep",
