@@ -25,21 +25,21 @@ __all__ = ["plot_flume_bed", "plot_population_map", "plot_population_zt"]
 
 
 def _fit_spans(ax, table: pd.DataFrame) -> None:
-    """Shade the depths where no run measured the profile (filled by the fit)."""
+    """Shade the depths where no run measured the profile (filled by the fit), one band per
+    contiguous run of such depths."""
     d = table["depth_mm"].to_numpy(float)
     fit = (table["source"] == "fit").to_numpy()
-    step = float(np.median(np.diff(d))) if d.size > 1 else 0.0
-    first = True
-    for i in np.flatnonzero(fit):
+    half = 0.5 * float(np.median(np.diff(d))) if d.size > 1 else 0.0
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], fit.astype(int), [0]])))
+    for k, (i, j) in enumerate(zip(edges[::2], edges[1::2])):
         ax.axhspan(
-            d[i] - step / 2,
-            d[i] + step / 2,
+            d[i] - half,
+            d[j - 1] + half,
             color="0.85",
             lw=0,
             zorder=0,
-            label="filled by the fit" if first else None,
+            label="filled by the fit" if k == 0 else None,
         )
-        first = False
 
 
 def plot_flume_bed(bed: FlumeBed, path_without_suffix: str | Path) -> list[Path]:
