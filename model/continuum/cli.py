@@ -241,7 +241,10 @@ def add_cli(subparsers: argparse._SubParsersAction) -> None:
         description="Runs one continuum model in the DEM configuration of thesis III.1 (or your "
         "overrides) and writes center_of_mass.csv, profiles.csv, coefficients.csv, summary.json "
         "and figures/continuum_{map,zc,profiles,coefficients} into --out. Dimensionless with "
-        "d_l and sqrt(g d_l).",
+        "d_l and sqrt(g d_l). With --from-run RUN [RUN ...]: the flume's own bed instead (its "
+        "material, slope, bed height and measured gdot, p, mu, averaged over the runs) and a "
+        "dilute population of large grains at their initial depths, against the intruder model "
+        "(flume_bed.csv, population.csv, intruder.csv, ... in mm and s; docs/continuum.md).",
     )
     _common(p, sweep=False)
     p.add_argument("--from-run", nargs="+", metavar="RUN", default=None,
