@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import EXPERIMENT_TOML  # the suite's experiment file (name replaced per run)
 
 from flume import rheology
 from model.cli import main
@@ -29,29 +30,6 @@ from model.population import (
     run_population,
 )
 from model.population.campaign import finished_runs, mean_curve, read_repetition
-
-EXPERIMENT = """\
-name = "{name}"
-[recording]
-source = "frames/"
-fps = 260.0
-mm_per_px = 0.1
-flow = "left-to-right"
-[flume]
-width_mm = 15.0
-slope = 0.10
-[flow]
-water_discharge_l_s = 0.065
-sediment_discharge_kg_h = 30.0
-[grains]
-d_s_mm = 2.0
-d_l_mm = 5.0
-rho_p = 2500.0
-phi_max = 0.61
-[fluid]
-rho_f = 1000.0
-nu = 1.0e-6
-"""
 
 
 def write_run(
@@ -72,7 +50,8 @@ def write_run(
     run = root / name
     run.mkdir(parents=True)
     (run / "frames").mkdir()
-    (run / "experiment.toml").write_text(EXPERIMENT.format(name=name))
+    toml = EXPERIMENT_TOML.format(source="frames/", extra="", extra_recording="")
+    (run / "experiment.toml").write_text(toml.replace('"Sh2W2r2.5-rep1"', f'"{name}"', 1))
     depth = np.round(np.arange(-2.0, 12.0 + 1e-9, 0.2), 10)
     d_m = np.clip(depth, 0, None) * 1e-3
     u = u_b * np.exp(-d_m / (lam_mm * 1e-3))
@@ -333,3 +312,24 @@ def test_campaign_without_a_finished_repetition_names_the_folder(tmp_path, capsy
     argv = ["population", str(camp), "--closure", "rousseau", "--out", str(tmp_path / "o")]
     assert main(argv) == 2
     assert "no finished repetition" in capsys.readouterr().err
+
+
+def test_a_campaign_of_several_configurations_needs_one_chosen(tmp_path):
+    from model.population.cli import select_configuration  # the selection alone, no solve
+
+    camp = tmp_path / "campaign"
+    write_run(camp / "runs", "Sh2W2r2.5-rep1")
+    write_run(camp / "runs", "Sh1W2r2.5-rep1")
+    runs = finished_runs(camp)
+    with pytest.raises(ValueError, match=r"2 configurations \(Sh1W2r2\.5, Sh2W2r2\.5\)"):
+        select_configuration(runs, None)
+    assert [r.name for r in select_configuration(runs, "Sh1W2r2.5")] == ["Sh1W2r2.5-rep1"]
+    with pytest.raises(ValueError, match="no finished repetition of configuration 'Sh3'"):
+        select_configuration(runs, "Sh3")
+
+
+def test_from_run_refuses_the_dem_configuration_options(tmp_path, capsys):
+    run = write_run(tmp_path / "runs")
+    argv = ["continuum", "--from-run", str(run), "--Ns", "1.0", "--out", str(tmp_path / "o")]
+    assert main(argv) == 2
+    assert "--Ns: not used with --from-run" in capsys.readouterr().err

@@ -31,7 +31,7 @@ from model.continuum.multiphase import multiphase_options
 from model.continuum.outputs import OUTPUT_FILES, write_results
 from model.continuum.setup import ContinuumConfig, Rheology
 from model.continuum.sweep import SWEEPS, run_sweep
-from model.population.cli import add_population_options, add_solver_options, from_run_command
+from model.population.cli import add_population_options, from_run_command
 
 __all__ = ["add_cli", "config_from_args", "read_rheology_csv"]
 
@@ -137,11 +137,14 @@ def _common(p: argparse.ArgumentParser, sweep: bool) -> None:
     p.add_argument("--time-scheme", choices=TIME_SCHEMES, default="implicit",
                    help="advection-diffusion: implicit BDF or explicit forward Euler under the "
                    "CFL and diffusion limits [default: implicit]")  # fmt: skip
-    p.add_argument("--reconstruction", choices=RECONSTRUCTIONS, default="first-order",
+    p.add_argument("--reconstruction", choices=RECONSTRUCTIONS, default=None,
                    help="advection-diffusion: Godunov on the cell averages (first order, the "
-                   "thesis') or MUSCL minmod (second order) [default: first-order]")  # fmt: skip
-    p.add_argument("--rtol", type=float, default=1e-6, help="implicit scheme: rtol [1e-6]")
-    p.add_argument("--atol", type=float, default=1e-10, help="implicit scheme: atol [1e-10]")
+                   "thesis') or MUSCL minmod (second order) [default: first-order; muscl with "
+                   "--from-run]")  # fmt: skip
+    p.add_argument("--rtol", type=float, default=None,
+                   help="implicit scheme: rtol [1e-6; 1e-7 with --from-run]")  # fmt: skip
+    p.add_argument("--atol", type=float, default=None,
+                   help="implicit scheme: atol [1e-10; 1e-12 with --from-run]")  # fmt: skip
     p.add_argument("--F-l", type=float, default=None, dest="F_l",
                    help="constant closure: F_l [default 1]")  # fmt: skip
     p.add_argument("--mu-c", type=float, default=None, dest="mu_c",
@@ -168,9 +171,9 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
         return multiphase_options(args.mp_set)
     return {  # advection-diffusion (argparse allows only SOLVERS)
         "time_scheme": args.time_scheme,
-        "reconstruction": args.reconstruction,
-        "rtol": args.rtol,
-        "atol": args.atol,
+        "reconstruction": args.reconstruction or "first-order",
+        "rtol": 1e-6 if args.rtol is None else args.rtol,
+        "atol": 1e-10 if args.atol is None else args.atol,
     }
 
 
@@ -253,7 +256,6 @@ def add_cli(subparsers: argparse._SubParsersAction) -> None:
                    "and the intruder model on the same bed (closures guillard, rousseau); "
                    "see docs/continuum.md")  # fmt: skip
     add_population_options(p)
-    add_solver_options(p)
     p.set_defaults(func=_continuum_command)
     s = subparsers.add_parser(
         "continuum-sweep",

@@ -97,6 +97,10 @@ class RunBed:
         The stats stage's tolerance for "reached the bed line" [mm] (NaN if unknown).
     n_reliable : int
         Reliable rows of the profile below the bed line.
+    rows : DataFrame
+        Those rows (``depth_mm, u_m_s, shear_rate_1_s, pressure_pa, mu``), by depth.
+    max_gap_mm : float
+        Reliable rows further apart than this leave a gap filled by the fit [mm].
     """
 
     run_dir: Path
@@ -113,6 +117,50 @@ class RunBed:
     start_width_mm: float
     bed_reach_tol_mm: float
     n_reliable: int
+    rows: pd.DataFrame = field(repr=False)
+    max_gap_mm: float = math.inf
+
+    def table_on(self, depth_mm: np.ndarray) -> pd.DataFrame:
+        """The run's bed at the depths ``depth_mm`` [mm] (measured or filled by the fit)."""
+        return _bed_table(self.rows, self.fit, self.experiment, self.max_gap_mm, depth_mm)
+
+
+def _bed_table(
+    rows: pd.DataFrame,
+    fit: ExponentialProfile,
+    exp: Experiment,
+    max_gap_mm: float,
+    depth_mm: np.ndarray,
+) -> pd.DataFrame:
+    """u, gdot, p, mu, I_s at ``depth_mm``: the reliable rows where measured, else the fit."""
+    depth = np.asarray(depth_mm, dtype=float)
+    rd = rows["depth_mm"].to_numpy(float)
+    measured = _measured_mask(depth, rd, max_gap_mm)
+    v, g, f = exp.processing.velocity, exp.grains, exp.fluid
+
+    def interp(col: str) -> np.ndarray:
+        return np.interp(depth, rd, rows[col].to_numpy(float))
+
+    u_fit = fit.u_b_m_s * np.exp(-depth * 1e-3 / fit.lambda_m)
+    log_gdot = np.interp(depth, rd, np.log(rows["shear_rate_1_s"].to_numpy(float)))
+    gdot = np.where(measured, np.exp(log_gdot), u_fit / fit.lambda_m)
+    u = np.where(measured & (interp("u_m_s") > 0), interp("u_m_s"), u_fit)
+    p_hydro = rheology.granular_pressure(depth * 1e-3, g.phi_max, g.rho_p, f.rho_f)
+    p = np.where(measured, interp("pressure_pa"), p_hydro)
+    i_s = rheology.inertial_number(gdot, p, g.d_s_m, g.rho_p)
+    mu = np.where(measured, interp("mu"), rheology.friction_coefficient(i_s, v.mu_s, v.mu_2, v.I_0))
+    mu[depth == 0] = v.mu_2  # I -> infinity at the bed line, where p = 0
+    return pd.DataFrame(
+        {
+            "depth_mm": depth,
+            "u_m_s": u,
+            "shear_rate_1_s": gdot,
+            "pressure_pa": p,
+            "mu": mu,
+            "I_s": i_s,
+            "measured": measured,
+        }
+    )
 
 
 def _experiment_of(run: Path) -> tuple[Experiment, Path]:
@@ -267,41 +315,10 @@ def read_run_bed(
     if not (math.isfinite(step) and step > 0):
         raise ValueError(f"{path}: depth step {step!r} mm; expected rows at distinct depths")
     n = max(math.ceil(H / step), 4)
-    depth = np.linspace(0.0, H, n + 1)
-    rd = rows["depth_mm"].to_numpy(float)
-    measured = _measured_mask(depth, rd, max_gap_rows * spacing)
-    v = exp.processing.velocity
-    g, f = exp.grains, exp.fluid
-    u_fit = fit.u_b_m_s * np.exp(-depth * 1e-3 / fit.lambda_m)
-    gdot = np.where(
-        measured,
-        np.exp(np.interp(depth, rd, np.log(rows["shear_rate_1_s"].to_numpy(float)))),
-        u_fit / fit.lambda_m,
-    )
-    u = np.where(
-        measured & (np.interp(depth, rd, rows["u_m_s"].to_numpy(float)) > 0),
-        np.interp(depth, rd, rows["u_m_s"].to_numpy(float)),
-        u_fit,
-    )
-    p_hydro = rheology.granular_pressure(depth * 1e-3, g.phi_max, g.rho_p, f.rho_f)
-    p = np.where(measured, np.interp(depth, rd, rows["pressure_pa"].to_numpy(float)), p_hydro)
-    i_s = rheology.inertial_number(gdot, p, g.d_s_m, g.rho_p)
-    mu_law = rheology.friction_coefficient(i_s, v.mu_s, v.mu_2, v.I_0)
-    mu = np.where(measured, np.interp(depth, rd, rows["mu"].to_numpy(float)), mu_law)
-    mu[depth == 0] = v.mu_2  # I -> infinity at the bed line, where p = 0
-    table = pd.DataFrame(
-        {
-            "depth_mm": depth,
-            "u_m_s": u,
-            "shear_rate_1_s": gdot,
-            "pressure_pa": p,
-            "mu": mu,
-            "I_s": i_s,
-            "measured": measured,
-        }
-    )
     init, plateau, width = _start_of(run, summary, z_bed_mm)
     tol = summary.get("bed_reach_tol_mm")
+    used = rows[["depth_mm", "u_m_s", "shear_rate_1_s", "pressure_pa", "mu"]]
+    max_gap = max_gap_rows * spacing
     return RunBed(
         run_dir=run,
         experiment=exp,
@@ -311,12 +328,14 @@ def read_run_bed(
         bed_height_mm=H,
         bed_height_source=source,
         fit=fit,
-        table=table,
+        table=_bed_table(used, fit, exp, max_gap, np.linspace(0.0, H, n + 1)),
         initial_depth_mm=init,
         plateau_depth_mm=plateau,
         start_width_mm=width,
         bed_reach_tol_mm=float(tol) if tol is not None else math.nan,
         n_reliable=len(rows),
+        rows=used,
+        max_gap_mm=max_gap,
     )
 
 
@@ -413,6 +432,8 @@ class FlumeBed:
         ``fit`` or ``mixed``), and the dimensionless ``gdot_tilde, p_tilde, tau_tilde``.
     mu_constants : dict
         mu_s, mu_2, I_0 of mu(I) (the experiments' ``[processing.velocity]``).
+    run_tables : tuple of DataFrame
+        Each run's bed on the common depth grid (:meth:`RunBed.table_on`).
     """
 
     runs: tuple[RunBed, ...]
@@ -421,6 +442,7 @@ class FlumeBed:
     bed_height_mm: float
     table: pd.DataFrame
     mu_constants: dict[str, float]
+    run_tables: tuple[pd.DataFrame, ...] = ()
 
     @property
     def d_l_mm(self) -> float:
@@ -581,24 +603,15 @@ def flume_bed(
     """
     if not run_dirs:
         raise ValueError("flume_bed: no run directory given")
-    first = read_run_bed(
-        run_dirs[0], bed_height_mm=bed_height_mm, min_reliable_rows=min_reliable_rows
-    )
-    heights = [first.bed_height_mm]
-    others = []
-    for r in run_dirs[1:]:
-        rb = read_run_bed(r, bed_height_mm=bed_height_mm, min_reliable_rows=min_reliable_rows)
-        heights.append(rb.bed_height_mm)
-        others.append(rb)
-    H = float(min(heights))
-    step = float(np.diff(first.table["depth_mm"])[0])
-    # one grid for every run: the first run's step over the common height
     runs = [
-        read_run_bed(rb.run_dir, step_mm=step, bed_height_mm=H, min_reliable_rows=min_reliable_rows)
-        for rb in [first, *others]
+        read_run_bed(r, bed_height_mm=bed_height_mm, min_reliable_rows=min_reliable_rows)
+        for r in run_dirs
     ]
-    for rb, h in zip(runs, heights):  # keep each run's own account of its height
-        object.__setattr__(rb, "bed_height_source", f"{rb.bed_height_source} ({h:.4g} mm)")
+    H = float(min(rb.bed_height_mm for rb in runs))
+    # one grid for every run: the first run's step over the common (smallest) height
+    step = float(np.diff(runs[0].table["depth_mm"])[0])
+    depth = np.linspace(0.0, H, max(math.ceil(H / step), 4) + 1)
+    tables = tuple(rb.table_on(depth) for rb in runs)
     material = _same_material(runs)
     v = runs[0].experiment.processing.velocity
     mu_constants = {"mu_s": v.mu_s, "mu_2": v.mu_2, "I_0": v.I_0}
@@ -609,12 +622,11 @@ def flume_bed(
                 f"{rb.run_dir}: mu(I) constants of [processing.velocity] differ from those of "
                 f"{runs[0].run_dir}; one flume bed needs one mu(I)"
             )
-    depth = runs[0].table["depth_mm"].to_numpy(float)
     stack = {
-        c: np.vstack([rb.table[c].to_numpy(float) for rb in runs])
+        c: np.vstack([t[c].to_numpy(float) for t in tables])
         for c in ("u_m_s", "shear_rate_1_s", "pressure_pa", "mu", "I_s")
     }
-    measured = np.vstack([rb.table["measured"].to_numpy(bool) for rb in runs])
+    measured = np.vstack([t["measured"].to_numpy(bool) for t in tables])
     ddof = 1 if len(runs) > 1 else 0
     out = pd.DataFrame(
         {"depth_mm": depth, "z_mm": H - depth, "z_tilde": (H - depth) / (material.d_l_m * 1e3)}
@@ -639,4 +651,5 @@ def flume_bed(
         bed_height_mm=H,
         table=out,
         mu_constants=mu_constants,
+        run_tables=tables,
     )

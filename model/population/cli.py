@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from flume.campaign.discovery import parse_name
 from flume.rundir import RunDir, package_versions
 from model.continuum import SOLVERS
 from model.continuum.advection_diffusion import RECONSTRUCTIONS
@@ -59,12 +60,12 @@ __all__ = [
     "FROM_RUN_OUTPUTS",
     "add_cli",
     "add_population_options",
-    "add_solver_options",
     "default_width_mm",
     "from_run_command",
     "population_against_campaign",
     "population_from_runs",
     "population_options",
+    "select_configuration",
 ]
 
 log = logging.getLogger(__name__)
@@ -154,6 +155,38 @@ def _run(bed: FlumeBed, depths: Sequence[float], options: dict[str, Any]):
     return run_population(bed, start, model_params=mp, **kw), pred
 
 
+def _finish(
+    out: RunDir,
+    bed: FlumeBed,
+    res: PopulationResult,
+    pred,
+    tic: float,
+    head: dict[str, Any],
+    figures: bool,
+    zt_name: str,
+    zt: dict[str, Any],
+) -> dict[str, Any]:
+    """Draw the figures and write summary.json (last): ``head`` then the common keys."""
+    if figures:
+        from model.population import plots  # lazy: matplotlib only when figures are drawn
+
+        plots.plot_flume_bed(bed, out.figures_dir / "flume_bed")
+        plots.plot_population_map(res, out.figures_dir / "population_map")
+        plots.plot_population_zt(res, out.figures_dir / zt_name, **zt)
+    summary = {
+        **head,
+        "population": res.summary,
+        "intruder_model": _intruder_summary(pred, res.summary["reach_tol_mm"]),
+        "flume_bed": bed.describe(),
+        "config": res.config.to_dict() | {"rheology": "flume_bed.csv (tables)"},
+        "constants": res.params.to_dict(),
+        "total_wall_s": time.perf_counter() - tic,
+        "versions": package_versions(),
+    }
+    out.write_json("summary.json", summary)
+    return summary
+
+
 def population_from_runs(
     run_dirs: Sequence[str | Path],
     out_dir: str | Path,
@@ -204,31 +237,48 @@ def population_from_runs(
         except (OSError, ValueError) as exc:
             log.warning("%s: measured rise not drawn (%s)", r.run_dir, exc)
     _write_common(out, bed, res, pred)
-    if figures:
-        from model.population import plots  # lazy: matplotlib only when figures are drawn
-
-        plots.plot_flume_bed(bed, out.figures_dir / "flume_bed")
-        plots.plot_population_map(res, out.figures_dir / "population_map")
-        plots.plot_population_zt(
-            res, out.figures_dir / "population_z_t", intruder=pred, repetitions=reps,
-            align="release",
-        )  # fmt: skip
-    summary = {
+    head = {
         "command": "continuum --from-run",
-        "population": res.summary,
-        "intruder_model": _intruder_summary(pred, res.summary["reach_tol_mm"]),
         "measured": [
             {"run": str(r.run_dir), "t_end_s": r.t_end_s, "reached_bed_line": r.reached_bed_line}
             for r in reps
         ],
-        "flume_bed": bed.describe(),
-        "config": res.config.to_dict() | {"rheology": "flume_bed.csv (tables)"},
-        "constants": res.params.to_dict(),
-        "total_wall_s": time.perf_counter() - tic,
-        "versions": package_versions(),
     }
-    out.write_json("summary.json", summary)
-    return summary
+    zt = {"intruder": pred, "repetitions": reps, "align": "release"}
+    return _finish(out, bed, res, pred, tic, head, figures, "population_z_t", zt)
+
+
+def _configuration_of(run: Path) -> str:
+    try:
+        return parse_name(run.name)[0]
+    except ValueError:  # a name without -repN: the run is its own configuration
+        return run.name
+
+
+def select_configuration(runs: list[Path], configuration: str | None) -> list[Path]:
+    """The runs of one configuration (by their names, ``Sh2W2r2.5-rep3``).
+
+    Raises
+    ------
+    ValueError
+        Several configurations and none chosen, or the chosen one absent, listing them.
+    """
+    by = {}
+    for r in runs:
+        by.setdefault(_configuration_of(r), []).append(r)
+    if configuration is None:
+        if len(by) > 1:
+            raise ValueError(
+                f"{runs[0].parent}: the finished repetitions belong to {len(by)} configurations "
+                f"({', '.join(sorted(by))}); choose one with --configuration"
+            )
+        return runs
+    if configuration not in by:
+        raise ValueError(
+            f"{runs[0].parent}: no finished repetition of configuration {configuration!r}; "
+            f"found {', '.join(sorted(by))}"
+        )
+    return by[configuration]
 
 
 def population_against_campaign(
@@ -236,6 +286,7 @@ def population_against_campaign(
     out_dir: str | Path,
     *,
     align: str = "plateau-end",
+    configuration: str | None = None,
     force: bool = False,
     figures: bool = True,
     bed_height_mm: float | None = None,
@@ -250,6 +301,9 @@ def population_against_campaign(
     out_dir : path
     align : {"plateau-end", "release"}
         Origin of every time axis (see :mod:`model.population.campaign`).
+    configuration : str, optional
+        The configuration to use (``Sh2W2r2.5`` of ``Sh2W2r2.5-rep3``); needed when the campaign
+        holds several.
     force, figures, bed_height_mm, **options
         As :func:`population_from_runs`.
 
@@ -264,7 +318,7 @@ def population_against_campaign(
     out = RunDir(out_dir)
     out.check_writable(CAMPAIGN_OUTPUTS if figures else CAMPAIGN_OUTPUTS[:8], force=force)
     tic = time.perf_counter()
-    runs = finished_runs(campaign_dir)
+    runs = select_configuration(finished_runs(campaign_dir), configuration)
     reps: list[Repetition] = []
     skipped: list[dict[str, str]] = []
     for r in runs:
@@ -309,20 +363,12 @@ def population_against_campaign(
         }
     )
     out.write_csv("curves.csv", curves)
-    if figures:
-        from model.population import plots  # lazy: matplotlib only when figures are drawn
-
-        plots.plot_flume_bed(bed, out.figures_dir / "flume_bed")
-        plots.plot_population_map(res, out.figures_dir / "population_map")
-        plots.plot_population_zt(
-            res, out.figures_dir / "population_vs_campaign", intruder=pred, repetitions=reps,
-            repetition_mean=curve_reps, align=align,
-        )  # fmt: skip
     ends = np.array([r.t_end_s for r in reps if r.reached_bed_line])
     tol = res.summary["reach_tol_mm"]
-    summary = {
+    head = {
         "command": "population",
         "campaign": str(Path(campaign_dir).resolve()),
+        "configuration": configuration or _configuration_of(runs[0]),
         "align": align,
         "repetitions": {
             "used": [r.name for r in reps],
@@ -339,16 +385,14 @@ def population_against_campaign(
                 curve_reps["t_s"], curve_reps["elevation_mean_mm"].fillna(-np.inf), tol
             ),
         },
-        "population": res.summary,
-        "intruder_model": _intruder_summary(pred, tol),
-        "flume_bed": bed.describe(),
-        "config": res.config.to_dict() | {"rheology": "flume_bed.csv (tables)"},
-        "constants": res.params.to_dict(),
-        "total_wall_s": time.perf_counter() - tic,
-        "versions": package_versions(),
     }
-    out.write_json("summary.json", summary)
-    return summary
+    zt = {
+        "intruder": pred,
+        "repetitions": reps,
+        "repetition_mean": curve_reps,
+        "align": align,
+    }
+    return _finish(out, bed, res, pred, tic, head, figures, "population_vs_campaign", zt)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -405,11 +449,10 @@ def population_options(args: argparse.Namespace) -> dict[str, Any]:
     }
     if args.solver == "multiphase":
         opts["multiphase"] = multiphase_options(args.mp_set)
-    else:
-        opts.update(
-            reconstruction=args.population_reconstruction, rtol=args.population_rtol,
-            atol=args.population_atol,
-        )  # fmt: skip
+    else:  # the population's defaults: MUSCL and tighter tolerances (phi^l is small)
+        opts["reconstruction"] = args.reconstruction or "muscl"
+        opts["rtol"] = 1e-7 if args.rtol is None else args.rtol
+        opts["atol"] = 1e-12 if args.atol is None else args.atol
     return opts
 
 
@@ -438,8 +481,29 @@ def _print(summary: dict[str, Any], out: str | Path) -> None:
     print(f"wrote {Path(out).expanduser().resolve()}")
 
 
+#: options of ``continuum`` that describe the DEM configuration, not the flume bed
+_DEM_ONLY = {
+    "Ns": "--Ns",
+    "r": "--r",
+    "rheology": "--rheology",
+    "set": "--set",
+    "F_l": "--F-l",
+    "mu_c": "--mu-c",
+    "Sr0": "--Sr0",
+    "D0": "--D0",
+}
+
+
 def from_run_command(args: argparse.Namespace) -> int:
     """``python -m model continuum --from-run RUN ...``."""
+    given = [flag for name, flag in _DEM_ONLY.items() if getattr(args, name, None)]
+    if given:
+        raise ValueError(
+            f"{', '.join(given)}: not used with --from-run (the runs give the material, the bed "
+            "and its rheology; --constants chooses the closure constants)"
+        )
+    if args.time_scheme != "implicit":
+        raise ValueError("--from-run integrates the population with the implicit scheme only")
     opts = population_options(args)
     if args.t_end is not None:
         if args.t_end_s is not None:
@@ -456,19 +520,11 @@ def from_run_command(args: argparse.Namespace) -> int:
 
 def _population_command(args: argparse.Namespace) -> int:
     opts = population_options(args)
-    summary = population_against_campaign(args.campaign, args.out, align=args.align, **opts)
+    summary = population_against_campaign(
+        args.campaign, args.out, align=args.align, configuration=args.configuration, **opts
+    )
     _print(summary, args.out)
     return 0
-
-
-def add_solver_options(p: argparse.ArgumentParser) -> None:
-    """The advection-diffusion settings of the population (MUSCL and tighter tolerances)."""
-    g = p.add_argument_group("advection-diffusion settings of the population")
-    g.add_argument("--population-reconstruction", choices=RECONSTRUCTIONS, default="muscl",
-                   help="face states [default: muscl: the numerical diffusion stays well below "
-                   "II.72's D]")  # fmt: skip
-    g.add_argument("--population-rtol", type=float, default=1e-7, help="BDF rtol [1e-7]")
-    g.add_argument("--population-atol", type=float, default=1e-12, help="BDF atol [1e-12]")
 
 
 def add_cli(subparsers: argparse._SubParsersAction) -> None:
@@ -492,6 +548,9 @@ def add_cli(subparsers: argparse._SubParsersAction) -> None:
                    help="continuum solver [default: advection-diffusion]")  # fmt: skip
     p.add_argument("--align", choices=ALIGNMENTS, default="plateau-end",
                    help="time origin of every curve [default: plateau-end]")  # fmt: skip
+    p.add_argument("--configuration", default=None,
+                   help="the configuration to compare (e.g. Sh2W2r2.5), when the campaign holds "
+                   "several [default: the only one]")  # fmt: skip
     p.add_argument("--cells", type=int, default=None,
                    help="cells over the bed height [default: dz <= lambda/10 and <= width/2]")  # fmt: skip
     p.add_argument("--mp-set", action="append", default=[], metavar="NAME=VALUE",
@@ -500,6 +559,10 @@ def add_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-figures", action="store_true", help="CSVs and summary.json only")
+    p.add_argument("--reconstruction", choices=RECONSTRUCTIONS, default=None,
+                   help="advection-diffusion face states [default: muscl: the numerical "
+                   "diffusion stays well below II.72's D]")  # fmt: skip
+    p.add_argument("--rtol", type=float, default=None, help="BDF rtol [default 1e-7]")
+    p.add_argument("--atol", type=float, default=None, help="BDF atol [default 1e-12]")
     add_population_options(p)
-    add_solver_options(p)
     p.set_defaults(func=_population_command)

@@ -60,8 +60,7 @@ def plot_flume_bed(bed: FlumeBed, path_without_suffix: str | Path) -> list[Path]
             d[ok], np.clip(m - s, 1e-12, None)[ok], (m + s)[ok], color="C0", alpha=0.3, lw=0
         )
         ax.plot(m[ok], d[ok], color="C0", label=f"mean of {len(bed.runs)} run(s)")
-        for rb in bed.runs if len(bed.runs) > 1 else ():
-            rt = rb.table
+        for rt in bed.run_tables if len(bed.run_tables) > 1 else ():
             ax.plot(rt[col][ok], rt["depth_mm"][ok], color="0.5", lw=0.6)
         if log:
             ax.set_xscale("log")
