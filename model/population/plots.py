@@ -24,21 +24,23 @@ from model.population.population import PopulationResult
 __all__ = ["plot_flume_bed", "plot_population_map", "plot_population_zt"]
 
 
-def _fit_spans(ax, table: pd.DataFrame) -> None:
-    """Shade the depths where no run measured the profile (filled by the fit), one band per
-    contiguous run of such depths."""
+def _fit_spans(ax, table: pd.DataFrame, kind: str = "fit", color: str = "0.85") -> None:
+    """Shade the depths of one ``source`` (``fit``: no run measured them; ``mixed``: some did),
+    one band per contiguous run of such depths."""
     d = table["depth_mm"].to_numpy(float)
-    fit = (table["source"] == "fit").to_numpy()
+    fit = (table["source"] == kind).to_numpy()
     half = 0.5 * float(np.median(np.diff(d))) if d.size > 1 else 0.0
     edges = np.flatnonzero(np.diff(np.concatenate([[0], fit.astype(int), [0]])))
     for k, (i, j) in enumerate(zip(edges[::2], edges[1::2])):
         ax.axhspan(
             d[i] - half,
             d[j - 1] + half,
-            color="0.85",
+            color=color,
             lw=0,
             zorder=0,
-            label="filled by the fit" if k == 0 else None,
+            label=("filled by the fit" if kind == "fit" else "filled in some runs")
+            if k == 0
+            else None,
         )
 
 
@@ -54,6 +56,7 @@ def plot_flume_bed(bed: FlumeBed, path_without_suffix: str | Path) -> list[Path]
     )
     for ax, (col, std, label, log) in zip(axes, specs):
         _fit_spans(ax, t)
+        _fit_spans(ax, t, "mixed", "0.93")
         m, s = t[col].to_numpy(float), t[std].to_numpy(float)
         ok = d > 0 if log else np.ones(d.size, bool)
         ax.fill_betweenx(
