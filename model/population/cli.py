@@ -149,9 +149,13 @@ def _run(bed: FlumeBed, depths: Sequence[float], options: dict[str, Any]):
     pred = intruder_curve(
         bed, start.mean_depth_mm, closure=kw.get("closure", "rousseau"), params=mp
     )
-    if kw.get("t_end_s") is None and pred.reached_bed_line:
-        # long enough to see the model's intruder arrive, and the repetitions' whole span
-        kw["t_end_s"] = max(1.5 * pred.duration_s, options.get("t_min_s", 0.0))
+    if kw.get("t_end_s") is None:
+        # long enough to see the model's intruder arrive, and the repetitions' whole span (else
+        # run_population's own default: three dilute travel times)
+        spans = [options.get("t_min_s", 0.0)]
+        if pred.reached_bed_line:
+            spans.append(1.5 * pred.duration_s)
+        kw["t_end_s"] = max(spans) if max(spans) > 0 else None
     return run_population(bed, start, model_params=mp, **kw), pred
 
 
