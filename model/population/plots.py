@@ -125,7 +125,9 @@ def plot_population_zt(
         ax.plot(rm["t_s"], rm["elevation_mean_mm"], color="C3", label="repetitions' mean +- std")
     if intruder is not None:
         tr = intruder.trajectory
-        ax.plot(tr["t_s"], -tr["depth_mm"], color="k", ls="--", label="intruder model")
+        ax.plot(
+            tr["t_s"], -tr["depth_mm"], color="k", ls="--", label="intruder model (its constants)"
+        )
     ax.axhline(0.0, color="0.3", lw=0.8)
     tol = res.summary.get("reach_tol_mm")
     if tol:
