@@ -27,6 +27,7 @@ from flume._opencv import single_threaded
 from flume.calibration import Calibration
 from flume.config import LinesSettings
 from flume.lines.bedline import FrameMoments, bed_search_top, measure_bed_line
+from flume.lines.lines_json import LINES_FILE
 from flume.lines.waterline import (
     SurfaceBand,
     average_water_line,
@@ -51,7 +52,6 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 #: the lines stage's output file
-LINES_FILE = "lines.json"
 
 #: fewest frames the lines are averaged over without a warning. The bed grey level is set by the
 #: time fraction of bead cover (``bed_occupancy``, 0.5); measured on N independent frames it has a

@@ -128,7 +128,6 @@ def run_figures(
     figures_dir: Path,
     intruder: pd.DataFrame,
     an: TrajectoryAnalysis,
-    lines: dict[str, Any],
     summary: dict[str, Any],
     exp: Experiment,
     *,
@@ -143,7 +142,7 @@ def run_figures(
         The PNG and PDF files written.
     """
     s = an.summary
-    h_b = float(lines["h_b_mm"])
+    h_b = an.h_b_mm
     d_s = exp.grains.d_s_mm
     band = summary.get("inertial_band")
     written: list[Path] = []

@@ -13,7 +13,8 @@ from typing import Any
 
 from flume.config import Experiment
 from flume.io import open_recording
-from flume.lines.measure import LINES_FILE, measure_lines
+from flume.lines.lines_json import LINES_FILE
+from flume.lines.measure import measure_lines
 from flume.plots.lines import plot_lines_overlay
 from flume.rundir import RunDir
 

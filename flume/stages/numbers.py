@@ -6,11 +6,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from typing import Any
 
 from flume.config import Experiment
 from flume.hydraulics import flow_numbers
+from flume.lines.lines_json import LINES_FILE, read_lines
 from flume.material import Material
 from flume.rundir import RunDir
 
@@ -43,18 +43,6 @@ def options_from_args(args: argparse.Namespace) -> dict[str, Any]:
         "water_depth_mm": args.water_depth_mm,
         "water_depth_std_mm": args.water_depth_std_mm,
     }
-
-
-def _depth_from_lines(run_dir: RunDir) -> tuple[float, float | None, str]:
-    """Water depth [mm], its std [mm] and where they came from, from lines.json."""
-    path = run_dir.require("lines.json", "lines")
-    data = run_dir.read_json("lines.json")
-    h = data.get("h_w_mm")
-    if h is None or not math.isfinite(float(h)):
-        raise ValueError(f"{path}: key 'h_w_mm' is missing or not finite ({h!r}); rerun lines")
-    std = data.get("h_w_std_mm")
-    std = None if std is None or not math.isfinite(float(std)) else float(std)
-    return float(h), std, str(path)
 
 
 def run(
@@ -95,7 +83,8 @@ def run(
     """
     run_dir.check_writable(OUTPUTS, force=force)
     if water_depth_mm is None:
-        h_mm, std_mm, source = _depth_from_lines(run_dir)
+        lines = read_lines(run_dir.require(LINES_FILE, "lines"))
+        h_mm, std_mm, source = lines.h_w_mm, lines.h_w_std_mm, lines.source
     else:
         h_mm, std_mm, source = float(water_depth_mm), water_depth_std_mm, "option water_depth_mm"
     nums = flow_numbers(

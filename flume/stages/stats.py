@@ -16,6 +16,7 @@ import pandas as pd
 
 from flume.config import Experiment
 from flume.io import open_recording
+from flume.lines.lines_json import LINES_FILE, read_lines
 from flume.plots import statistics as plots_stats
 from flume.rundir import RunDir, sanitize_json
 from flume.statistics.analysis import OUTPUT_FILES, NoIntruderError, analyse_trajectory, roi_x_mm
@@ -95,10 +96,7 @@ def run(
     root = run_dir.path
     intruder_path = run_dir.require("intruder.csv", "track")
     run_dir.check_writable(OUTPUT_FILES, force=force)
-    run_dir.require("lines.json", "lines")
-    lines = run_dir.read_json("lines.json")
-    if not isinstance(lines, dict):
-        raise ValueError(f"{root / 'lines.json'}: expected a JSON object with h_b_mm (mm)")
+    lines = read_lines(run_dir.require(LINES_FILE, "lines"))
     summary = run_dir.read_json("summary.json", default={})
     if not isinstance(summary, dict):
         raise ValueError(
@@ -136,9 +134,7 @@ def run(
     run_dir.write_csv("approach.csv", an.approach)
     numbers = run_dir.read_json("numbers.json", default={})
     if figures:
-        plots_stats.run_figures(
-            run_dir.figures_dir, intruder, an, lines, summary, exp, numbers=numbers
-        )
+        plots_stats.run_figures(run_dir.figures_dir, intruder, an, summary, exp, numbers=numbers)
     run_dir.update_summary(an.summary)
     resolved = {
         k: an.summary[k]

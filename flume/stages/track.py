@@ -19,6 +19,7 @@ import pandas as pd
 from flume.calibration import Calibration
 from flume.config import Experiment
 from flume.io import open_recording
+from flume.lines.lines_json import LINES_FILE, read_lines
 from flume.plots.tracking import plot_overlay, plot_trajectory
 from flume.rundir import RunDir
 from flume.tracking.every_bead import detect_all, to_physical
@@ -57,19 +58,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def options_from_args(args: argparse.Namespace) -> dict[str, Any]:
     return {"mode": args.mode, "every": args.every}
-
-
-def _bed_row(run_dir: RunDir) -> float:
-    """Mean bed-line row [px, full frame] from ``lines.json`` (the ``lines`` stage)."""
-    path = run_dir.require("lines.json", "lines")
-    lines = run_dir.read_json("lines.json")
-    try:
-        return float(lines["bed_line"]["row_mean"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ValueError(
-            f"{path}: no bed_line.row_mean; expected the output of the lines stage "
-            "(rerun 'python -m flume lines --force')"
-        ) from exc
 
 
 def _edge_of(x: float, y: float, shape, roi_offset, margin: float) -> str | None:
@@ -125,7 +113,8 @@ def run(
     if mode not in ("intruder", "all"):
         raise ValueError(f"mode = {mode!r}; expected 'intruder' or 'all'")
     run_dir.check_writable(OUTPUTS, force)
-    bed_row = _bed_row(run_dir)  # before the long part: a missing input fails fast
+    # before the long part: a missing input fails fast
+    bed_row = read_lines(run_dir.require(LINES_FILE, "lines")).bed_row_px
     search_px = search_range_for(
         fps=exp.recording.fps,
         mm_per_px=exp.recording.mm_per_px,

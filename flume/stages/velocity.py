@@ -19,7 +19,7 @@ import pandas as pd
 from flume.calibration import Calibration
 from flume.config import Experiment
 from flume.io import open_recording
-from flume.lines.measure import LINES_FILE
+from flume.lines.lines_json import LINES_FILE, read_lines
 from flume.plots.profile import plot_profile, plot_roi_profile
 from flume.rundir import RunDir
 from flume.velocity.flowfield import flow_params
@@ -69,21 +69,6 @@ def _parse_gaps(text: str) -> list[int]:
     return gaps
 
 
-def _bed_and_water_rows(run_dir: RunDir) -> tuple[float, float | None]:
-    """Mean bed-line and water-line rows (full frame) from lines.json (the ``lines`` stage)."""
-    run_dir.require(LINES_FILE, "lines")
-    data = run_dir.read_json(LINES_FILE)
-    try:
-        bed = float(data["bed_line"]["row_mean"])
-    except (KeyError, TypeError) as exc:
-        raise ValueError(
-            f"{run_dir / LINES_FILE}: no bed_line.row_mean; expected the output of the lines stage"
-        ) from exc
-    water = data.get("water_line") or {}
-    w = water.get("row_mean")
-    return bed, None if w is None else float(w)
-
-
 def run(
     exp: Experiment,
     run_dir: RunDir,
@@ -125,7 +110,8 @@ def run(
         s = replace(s, gaps=[int(g) for g in gaps])
     water_row = None
     if bed_row_px is None:
-        bed_row_px, water_row = _bed_and_water_rows(run_dir)
+        lines = read_lines(run_dir.require(LINES_FILE, "lines"))
+        bed_row_px, water_row = lines.bed_row_px, lines.water_row_px
     with open_recording(exp) as rec:
         m = measure_profile(exp, rec, bed_row_px=bed_row_px, settings=s, progress=progress)
     acc, cal, prof, fit = m.accumulation, m.calibration, m.profile, m.fit

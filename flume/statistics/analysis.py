@@ -64,6 +64,7 @@ import numpy as np
 import pandas as pd
 
 from flume.jsonsafe import sanitize_json
+from flume.lines.lines_json import Lines
 from flume.statistics.msd import MSD_MIN_LAGS, msd, msd_slopes
 from flume.statistics.plateau import Plateau, RiseFit, fit_rise_slope
 from flume.statistics.time_series import check_trajectory, position_noise_mm, trajectory_gaps
@@ -146,6 +147,7 @@ class TrajectoryAnalysis:
     msd: pd.DataFrame  # tau_s, msd_mm2, n_independent
     approach: pd.DataFrame  # t_minus_t_end_s, dz_mm
     warnings: list[str] = field(default_factory=list)
+    h_b_mm: float = math.nan  # the bed-line elevation the depths are measured from [mm]
 
 
 # --------------------------------------------------------------------------------------------------
@@ -323,6 +325,7 @@ class _Notes:
     """The warnings and the distrusted estimates of one analysis, in the order they arise."""
 
     warnings: list[str] = field(default_factory=list)
+    h_b_mm: float = math.nan  # the bed-line elevation the depths are measured from [mm]
     low_confidence: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def warn(self, text: str) -> None:
@@ -356,14 +359,9 @@ class _EndAndStep:
     rules: dict[str, str]  # window_rules of position_step_s and bed_reach_tol_mm
 
 
-def _bed_line_mm(lines: dict[str, Any]) -> float:
+def _bed_line_mm(lines: Lines | dict[str, Any]) -> float:
     """h_b (mm) from ``lines.json``, or a ValueError naming the key."""
-    if "h_b_mm" not in lines or lines["h_b_mm"] is None:
-        raise ValueError(f"lines.json has no 'h_b_mm' (keys: {sorted(lines)}); run the lines stage")
-    h_b = float(lines["h_b_mm"])
-    if not math.isfinite(h_b):
-        raise ValueError(f"lines.json: h_b_mm = {lines['h_b_mm']!r}; expected a bed-line elevation")
-    return h_b
+    return (lines if isinstance(lines, Lines) else Lines.from_dict(lines)).h_b_mm
 
 
 def _checked_track(
@@ -679,7 +677,7 @@ def _rise_summary(fit: RiseFit | None, reported_fit: RiseFit | None) -> dict[str
 
 def analyse_trajectory(
     intruder_df: pd.DataFrame,
-    lines: dict[str, Any],
+    lines: Lines | dict[str, Any],
     profile_summary: dict[str, Any] | None,
     exp: Experiment,
     *,
@@ -694,8 +692,9 @@ def analyse_trajectory(
     ----------
     intruder_df : DataFrame
         ``intruder.csv`` (frame, t_s, x_mm, z_mm, depth_mm, visible_fraction, ...).
-    lines : dict
-        ``lines.json`` content (``h_b_mm`` needed).
+    lines : Lines or dict
+        ``lines.json`` (:func:`flume.lines.lines_json.read_lines`, or its content; ``h_b_mm``
+        needed).
     profile_summary : dict, optional
         ``summary.json`` of the velocity stage (``inertial_band``, ``velocity_fit``).
     exp : Experiment
@@ -793,7 +792,9 @@ def analyse_trajectory(
     }
     for w in notes.warnings:
         logger.warning("%s: %s", exp.name, w)
-    return TrajectoryAnalysis(sanitize_json(summary), positions, msd_df, approach, notes.warnings)
+    return TrajectoryAnalysis(
+        sanitize_json(summary), positions, msd_df, approach, notes.warnings, h_b_mm=h_b
+    )
 
 
 def _median_step(traj: pd.DataFrame) -> int:
@@ -808,7 +809,7 @@ def _fmt(v: Any) -> str:
 
 def trajectory_summary(
     intruder_df: pd.DataFrame,
-    lines: dict[str, Any],
+    lines: Lines | dict[str, Any],
     profile_summary: dict[str, Any] | None,
     exp: Experiment,
 ) -> dict[str, Any]:
