@@ -1,0 +1,308 @@
+"""The tracks of a recording, in one call: :func:`measure_tracks`, for the intruder and for every
+opaque bead.
+
+Mode ``intruder`` follows the single intruder with the window tracker of
+:mod:`flume.tracking.intruder`; mode ``all`` detects every opaque bead in every frame
+(:func:`flume.tracking.every_bead.detect_all`); both are linked with trackpy
+(:mod:`flume.tracking.linking`) and given physical coordinates from the bed line. What the ``track``
+stage writes and draws is carried by the :class:`TrackResult`.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from flume.calibration import Calibration
+from flume.config import Experiment
+from flume.io import FrameSequence
+from flume.tracking.every_bead import detect_all, to_physical
+from flume.tracking.intruder import track_intruder
+from flume.tracking.linking import link_detections, search_range_for, select_intruder
+
+__all__ = ["MODES", "TrackResult", "measure_tracks"]
+
+log = logging.getLogger(__name__)
+
+#: the tracking modes: one intruder (window tracker) or every opaque bead
+MODES = ("intruder", "all")
+
+
+@dataclass
+class TrackResult:
+    """What :func:`measure_tracks` returns.
+
+    Attributes
+    ----------
+    tracks : DataFrame
+        Every linked bead in the columns of ``tracks.csv`` (physical coordinates included).
+    intruder : DataFrame
+        The intruder alone, the columns of ``intruder.csv`` (``tracks`` plus ``depth_mm``).
+    summary : dict
+        The counts and status of the run (see :func:`measure_tracks`).
+    sample_frames : dict
+        A few frames (first, middle, last detected) for the overlay figures, by frame number.
+    options : dict
+        What the tracking used (mode, stride, search range, trackpy prediction, status,
+        window searches), for ``settings.json``.
+    messages : list of str
+        Why the result is partial (already logged), empty when it is not.
+    """
+
+    tracks: pd.DataFrame
+    intruder: pd.DataFrame
+    summary: dict[str, Any]
+    sample_frames: dict[int, np.ndarray]
+    options: dict[str, Any]
+    messages: list[str] = field(default_factory=list)
+
+    @property
+    def status(self) -> str:
+        """``"ok"``, or ``"partial"`` when no intruder was found or it was lost before the end."""
+        return self.summary["status"]
+
+
+def measure_tracks(
+    recording: FrameSequence,
+    exp: Experiment,
+    *,
+    bed_row_px: float | None,
+    mode: str | None = None,
+    every: int | None = None,
+    progress: bool = False,
+) -> TrackResult:
+    """Detect and link the opaque bead(s) of an open recording, in physical coordinates.
+
+    Parameters
+    ----------
+    recording : FrameSequence
+        The frames (:func:`flume.io.open_recording`, or :class:`flume.io.ArrayRecording`).
+    exp : Experiment
+        Scale, frame rate, bead sizes, ``[processing.track]``.
+    bed_row_px : float or None
+        Mean bed-line row [px, full frame] (``lines.json``), the origin of the depths.
+    mode : {"intruder", "all"}, optional
+        Default: ``exp.processing.track.mode``.
+    every : int, optional
+        Frame stride [frames]; default ``exp.processing.track.every``.
+    progress : bool
+        Show progress bars.
+
+    Returns
+    -------
+    TrackResult
+        ``summary``: ``status`` ("ok" or "partial"), ``message``, ``frames_searched``,
+        ``frames_detected``, ``detected_fraction``, ``n_tracks``, ``intruder_frames``,
+        ``intruder_unreliable``, ``sigma_px_median`` [px], ``diameter_px_nominal`` [px],
+        ``searches``, ``mode``, ``every``, ``search_range_px`` [px], ``lost_at_frame``,
+        ``lost_near_edge``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown mode.
+    """
+    settings = exp.processing.track
+    mode, every = resolve_mode(exp, mode, every)
+    search_px = search_range_for(
+        fps=exp.recording.fps,
+        mm_per_px=exp.recording.mm_per_px,
+        every=every,
+        d_s_mm=exp.grains.d_s_mm,
+        max_speed_m_s=settings.max_speed_m_s,
+    )
+    det, seen = _detect(recording, exp, mode, every, search_px, progress)
+    # search range for trackpy: one displacement bound per stride; in intruder mode the window
+    # search already associates detections, and trackpy only splits the track at long gaps.
+    predict = mode == "all" and search_px > 0.5 * exp.d_l_px
+    tracks = link_detections(
+        det, search_range_px=search_px, memory=settings.memory, predict=predict
+    )
+    intruder = select_intruder(tracks, exp.d_l_px, max_jump_px=search_px)
+    tracks_out, intruder_out = _physical(exp, tracks, intruder, seen["full_width"], bed_row_px)
+    status, messages, lost_at, edge = _status(exp, intruder_out, every, seen)
+    for m in messages:
+        log.warning(m)
+    summary = _summary(exp, det, tracks, intruder_out, seen, status=status, messages=messages)
+    summary.update(
+        mode=mode,
+        every=every,
+        search_range_px=search_px,
+        lost_at_frame=lost_at,
+        lost_near_edge=edge,
+    )
+    options = {
+        "mode": mode,
+        "every": every,
+        "search_range_px": search_px,
+        "predict": predict,
+        "status": status,
+        "searches": det.attrs.get("searches"),
+    }
+    return TrackResult(tracks_out, intruder_out, summary, seen["sample_frames"], options, messages)
+
+
+def resolve_mode(exp: Experiment, mode: str | None, every: int | None) -> tuple[str, int]:
+    """The mode and stride to use: the given ones, else ``[processing.track]``'s."""
+    settings = exp.processing.track
+    mode = mode or settings.mode
+    if mode not in MODES:
+        raise ValueError(f"mode = {mode!r}; expected 'intruder' or 'all'")
+    return mode, int(every or settings.every)
+
+
+def _edge_of(x: float, y: float, shape, roi_offset, margin: float) -> str | None:
+    """Which ROI edge (as the flow sees it) a position is within ``margin`` px of."""
+    H, W = shape
+    x -= roi_offset[0]
+    y -= roi_offset[1]
+    if x < margin:
+        return "left"
+    if x > W - 1 - margin:
+        return "right"
+    if y < margin:
+        return "top"
+    if y > H - 1 - margin:
+        return "bottom"
+    return None
+
+
+def _detect(
+    rec: FrameSequence, exp: Experiment, mode: str, every: int, search_px: float, progress: bool
+) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """Stream the recording once: the detections, and what the rest of the measurement needs of
+    the recording (frames searched, ROI shape and offset, full width, overlay frames)."""
+    settings = exp.processing.track
+    rec_set = exp.recording
+    if mode == "intruder":
+        # window growth per missed stride: the intruder moves at most one bed-bead diameter
+        # per frame (the frame-rate design rule), so this bound covers any real motion
+        det = track_intruder(
+            rec,
+            diameter_px=exp.d_l_px,
+            settings=settings,
+            every=every,
+            step_px=search_px,
+            fps=rec_set.fps,
+            max_row=rec_set.bottom_row,
+            progress=progress,
+        )
+    else:
+        det = detect_all(
+            rec,
+            diameter_px=exp.d_l_px,
+            every=every,
+            max_row=rec_set.bottom_row,
+            min_visible_fraction=settings.min_visible_fraction,
+            progress=progress,
+        )
+    seen = {
+        "frames_searched": int(det.attrs.get("frames_searched", 0)),
+        "last_frame": det.attrs.get("last_frame"),
+        "shape": rec.shape,
+        "full_width": rec.frame_shape[1],
+        "roi_offset": rec.roi_offset,
+        "sample_frames": _sample_frames(det, rec),
+    }
+    return det, seen
+
+
+def _physical(
+    exp: Experiment,
+    tracks: pd.DataFrame,
+    intruder: pd.DataFrame,
+    full_width: int,
+    bed_row: float | None,
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """``tracks`` and ``intruder`` in the output columns, with the physical coordinates."""
+    try:
+        cal = Calibration.from_experiment(exp, frame_width_px=full_width, bed_row_px=bed_row)
+    except ValueError as exc:
+        log.warning("%s; z_mm is left NaN", exc)
+        cal = None
+    tracks_out = to_physical(tracks, cal).drop(columns="depth_mm")
+    intruder_out = to_physical(intruder, cal)
+    tracks_out = tracks_out.drop(columns=[c for c in ("score",) if c in tracks_out])
+    intruder_out = intruder_out.drop(columns=[c for c in ("score",) if c in intruder_out])
+    return tracks_out, intruder_out
+
+
+def _status(
+    exp: Experiment, intruder_out: pd.DataFrame, every: int, seen: dict
+) -> tuple[str, list[str], int | None, str | None]:
+    """A partial result is written but clearly marked: no intruder at all, or lost before the
+    end (near which ROI edge, if any). Returns ``(status, messages, lost_at, edge)``."""
+    D = exp.d_l_px
+    if intruder_out.empty:
+        return (
+            "partial",
+            [
+                f"no opaque bead of diameter {D:.1f} px (d_l = {exp.grains.d_l_mm} mm) was found "
+                f"in the {seen['frames_searched']} frames searched of {exp.source_path}"
+            ],
+            None,
+            None,
+        )
+    last = intruder_out.iloc[-1]
+    last_searched = seen["last_frame"]
+    memory = exp.processing.track.memory
+    if last_searched is None or int(last["frame"]) >= int(last_searched) - every * memory:
+        return "ok", [], None, None
+    lost_at = int(last["frame"])
+    edge = _edge_of(last["x_px"], last["y_px"], seen["shape"], seen["roi_offset"], 0.75 * D)
+    where = (
+        f"near the {edge} edge of the ROI (it left the field of view)"
+        if edge
+        else "inside the ROI (hidden or not recognised)"
+    )
+    msg = (
+        f"intruder lost after frame {lost_at} (t = {lost_at / exp.recording.fps:.2f} s), "
+        f"{where}; the trajectory stops there, nothing after it is invented"
+    )
+    return "partial", [msg], lost_at, edge
+
+
+def _summary(
+    exp: Experiment,
+    det: pd.DataFrame,
+    tracks: pd.DataFrame,
+    intruder_out: pd.DataFrame,
+    seen: dict,
+    *,
+    status: str,
+    messages: list[str],
+) -> dict[str, Any]:
+    """The counts of the stage's returned summary (see :func:`run`)."""
+    n = len(intruder_out)
+    n_det = int(det["frame"].nunique()) if len(det) else 0
+    searched = seen["frames_searched"]
+    return {
+        "status": status,
+        "message": "; ".join(messages) if messages else "intruder tracked",
+        "frames_searched": searched,
+        "frames_detected": n_det,
+        "detected_fraction": n_det / searched if searched else 0.0,
+        "n_tracks": int(tracks["particle"].nunique()) if len(tracks) else 0,
+        "intruder_frames": n,
+        "intruder_unreliable": int((~intruder_out["reliable"]).sum()) if n else 0,
+        "sigma_px_median": float(intruder_out["sigma_px"].median()) if n else None,
+        "diameter_px_nominal": exp.d_l_px,
+        "searches": det.attrs.get("searches"),
+    }
+
+
+def _sample_frames(det: pd.DataFrame, rec, n: int = 3) -> dict[int, np.ndarray]:
+    """A few frames (first, middle, last detected) kept for the overlay figures."""
+    frames = np.sort(det["frame"].unique()) if len(det) else np.array([0])
+    pick = sorted({int(frames[0]), int(frames[len(frames) // 2]), int(frames[-1])})[:n]
+    out = {}
+    for f in pick:
+        try:
+            out[f] = rec[f]
+        except (IndexError, OSError) as exc:  # an overlay is not worth failing the stage
+            log.warning("overlay frame %d unreadable: %s", f, exc)
+    return out
