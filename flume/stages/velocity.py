@@ -14,24 +14,16 @@ from dataclasses import asdict, replace
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
-from flume.calibration import Calibration
 from flume.config import Experiment
 from flume.io import open_recording
 from flume.lines.lines_json import LINES_FILE, read_lines
 from flume.plots.profile import plot_profile, plot_roi_profile
 from flume.rundir import RunDir
-from flume.velocity.flowfield import flow_params
 from flume.velocity.profile import (
     PROFILE_COLUMNS,
-    derived_profiles,
-    fit_rows,
-    inertial_band,
-    kernel_sigma_px,
     measure_profile,
 )
-from flume.velocity.ptv import check_flow_profile
 
 NAME = "velocity"
 NEEDS: tuple[str, ...] = ("lines",)
@@ -52,9 +44,6 @@ DESCRIPTION = (
 )
 
 log = logging.getLogger(__name__)
-
-#: fewest tracks in tracks.csv for the PTV check of the profile (the intruder alone is not a profile)
-MIN_PTV_TRACKS = 10
 
 
 def _parse_gaps(text: str) -> list[int]:
@@ -112,36 +101,29 @@ def run(
     if bed_row_px is None:
         lines = read_lines(run_dir.require(LINES_FILE, "lines"))
         bed_row_px, water_row = lines.bed_row_px, lines.water_row_px
+    tracks = run_dir.read_csv("tracks.csv") if run_dir.exists("tracks.csv") else None
     with open_recording(exp) as rec:
-        m = measure_profile(exp, rec, bed_row_px=bed_row_px, settings=s, progress=progress)
-    acc, cal, prof, fit = m.accumulation, m.calibration, m.profile, m.fit
-    params, sigma, dmin = flow_params(exp, s), kernel_sigma_px(exp, s), s.min_displacement_px
-    per_gap = prof.attrs.get("per_gap")
-    der = derived_profiles(prof, exp, settings=s)
-    der["in_fit"] = fit_rows(der, fit, min_vectors_row=s.min_vectors_row)
-    band = inertial_band(der)
+        m = measure_profile(
+            exp, rec, bed_row_px=bed_row_px, settings=s, tracks=tracks, progress=progress
+        )
+    acc, fit, der = m.accumulation, m.fit, m.derived
     run_dir.write_csv("velocity_profile.csv", der[PROFILE_COLUMNS])
     summary = {
         "velocity_fit": fit.to_dict(),
-        "inertial_band": band,
+        "inertial_band": m.inertial_band,
         "velocity_n_pairs": {str(g): int(n) for g, n in acc.n_pairs.items()},
     }
-    ptv = _ptv_check(exp, run_dir, cal, der)
-    if ptv is not None:
-        run_dir.write_csv("ptv_profile.csv", ptv[0])
-        summary["ptv_check"] = ptv[1]
+    if m.ptv is not None:
+        run_dir.write_csv("ptv_profile.csv", m.ptv)
+        summary["ptv_check"] = m.ptv_check
     run_dir.update_summary(summary)
     plot_profile(
-        der,
-        fit=fit,
-        per_gap=per_gap,
-        ptv=None if ptv is None else ptv[0],
-        save_to=run_dir.figures_dir / "velocity_profile",
+        der, fit=fit, per_gap=m.per_gap, ptv=m.ptv, save_to=run_dir.figures_dir / "velocity_profile"
     )
     plot_roi_profile(
         acc.mean_image,
         der,
-        cal,
+        m.calibration,
         roi_offset=acc.roi_offset,
         bed_row_px=bed_row_px,
         water_row_px=water_row,
@@ -154,10 +136,10 @@ def run(
         "fit_min_depth_ds": s.fit_min_depth_ds,
         "gaps": acc.gaps,
         "n_pairs": acc.n_pairs,
-        "kernel_sigma_px": sigma,
-        "min_displacement_px": dmin,
+        "kernel_sigma_px": m.kernel_sigma_px,
+        "min_displacement_px": s.min_displacement_px,
         "fb_median_px": acc.fb_median_px,
-        "flow_params": asdict(params),
+        "flow_params": asdict(m.flow_params),
         "bed_row_px": bed_row_px,
     }
     run_dir.record_stage("velocity", options, exp)
@@ -171,39 +153,10 @@ def run(
     )
     return {
         **summary,
-        "n_rows": int(np.isfinite(prof["u_m_s"]).sum()),
+        "n_rows": int(np.isfinite(m.profile["u_m_s"]).sum()),
         "gaps": acc.gaps,
         "n_pairs": acc.n_pairs,
     }
-
-
-def _ptv_check(
-    exp: Experiment, run_dir, cal: Calibration, profile: pd.DataFrame
-) -> tuple[pd.DataFrame, dict] | None:
-    """PTV profile of the opaque beads in ``tracks.csv`` and its agreement with the flow profile.
-
-    Only when the track stage followed many beads (``--mode all``, mixtures): at least
-    :data:`MIN_PTV_TRACKS` tracks. Heights are recomputed from ``y_px`` with this stage's
-    calibration, so both profiles share one z origin. Bins are half an opaque-bead diameter high.
-    """
-    if not run_dir.exists("tracks.csv"):
-        return None
-    tracks = run_dir.read_csv("tracks.csv")
-    if "particle" not in tracks or tracks["particle"].nunique() < MIN_PTV_TRACKS:
-        return None
-    tracks = tracks.assign(z_mm=cal.z_mm(tracks["y_px"].to_numpy(float)))
-    try:
-        return check_flow_profile(
-            tracks,
-            profile,
-            h_b_mm=cal.h_b_mm,
-            bin_mm=0.5 * exp.grains.d_l_mm,
-            # below 5 px per second the few steps of a bin are dominated by the centre noise
-            min_u_m_s=5.0 * exp.recording.mm_per_px / 1000.0,
-        )
-    except ValueError as exc:
-        log.warning("%s: no PTV check of the profile: %s", exp.name, exc)
-        return None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -15,7 +15,8 @@ Method (thesis IV.5 and appendix B), each step a function:
 5. :func:`derived_profiles`: shear rate, granular pressure, inertial numbers, mu(I), viscosity;
    :func:`inertial_band`: the depths where I_s = 0.01 and 0.001.
 
-:func:`measure_profile` chains 1-4 on an open recording, as the ``velocity`` stage does.
+:func:`measure_profile` chains 1-5 on an open recording (and the PTV check of
+:mod:`flume.velocity.ptv` when tracks are given): the ``velocity`` stage calls it.
 """
 
 from __future__ import annotations
@@ -31,10 +32,14 @@ import pandas as pd
 from flume import rheology
 from flume.calibration import Calibration
 from flume.config import Experiment, VelocitySettings
+from flume.io import FrameSequence
 from flume.velocity.flowfield import FlowAccumulation, accumulate_vectors, default_gaps, flow_params
+from flume.velocity.opticalflow import FlowParams
+from flume.velocity.ptv import check_flow_profile
 
 __all__ = [
     "BAND_LEVELS",
+    "MIN_PTV_TRACKS",
     "PROFILE_COLUMNS",
     "ExponentialFit",
     "ProfileMeasurement",
@@ -72,6 +77,9 @@ PROFILE_COLUMNS = [
 
 #: inertial numbers bounding the quasi-static to liquid transition band (thesis figure IV.5)
 BAND_LEVELS = (0.01, 0.001)
+
+#: fewest tracks for the PTV check of the profile (the intruder alone is not a profile)
+MIN_PTV_TRACKS = 10
 
 
 # --------------------------------------------------------------------------------------------------
@@ -587,24 +595,62 @@ def inertial_band(derived: pd.DataFrame, levels: Sequence[float] = BAND_LEVELS) 
 
 @dataclass(frozen=True)
 class ProfileMeasurement:
-    """What :func:`measure_profile` returns: the accumulation, the calibration used, the merged
-    profile (:func:`velocity_profile`) and its exponential fit."""
+    """What :func:`measure_profile` returns: every quantity of the profile, computed once.
+
+    Attributes
+    ----------
+    accumulation : FlowAccumulation
+        The optical-flow vectors of the recording, per gap (mean image, pairs, gaps).
+    calibration : Calibration
+        The image-to-physical conversion used (z origin, bed line).
+    profile : DataFrame
+        The merged profile (:func:`velocity_profile`; ``attrs["per_gap"]``: the gap profiles).
+    fit : ExponentialFit
+        The exponential fit near the bed surface.
+    derived : DataFrame
+        ``profile`` with the derived columns (:func:`derived_profiles`) and ``in_fit``: the
+        table of ``velocity_profile.csv`` (:data:`PROFILE_COLUMNS`).
+    inertial_band : dict
+        The depths where I_s crosses :data:`BAND_LEVELS` (:func:`inertial_band`).
+    flow_params : FlowParams
+        The optical-flow parameters in pixels (:func:`flume.velocity.flowfield.flow_params`).
+    kernel_sigma_px : float
+        The interpolation kernel width [px] (:func:`kernel_sigma_px`).
+    ptv : DataFrame or None
+        The PTV profile of the tracked opaque beads (:func:`flume.velocity.ptv.ptv_profile`), when
+        enough tracks were given.
+    ptv_check : dict or None
+        Its agreement with the flow profile (:func:`flume.velocity.ptv.check_flow_profile`).
+    """
 
     accumulation: FlowAccumulation
     calibration: Calibration
     profile: pd.DataFrame
     fit: ExponentialFit
+    derived: pd.DataFrame
+    inertial_band: dict
+    flow_params: FlowParams
+    kernel_sigma_px: float
+    ptv: pd.DataFrame | None = None
+    ptv_check: dict | None = None
+
+    @property
+    def per_gap(self) -> pd.DataFrame | None:
+        """The per-gap profiles (:func:`gap_profiles`), for the figures."""
+        return self.profile.attrs.get("per_gap")
 
 
 def measure_profile(
     exp: Experiment,
-    recording,
+    recording: FrameSequence,
     *,
     bed_row_px: float,
     settings: VelocitySettings | None = None,
+    tracks: pd.DataFrame | None = None,
     progress: bool = False,
 ) -> ProfileMeasurement:
-    """The velocity stage's measurement on an open recording, without writing anything.
+    """The granular velocity profile of an open recording and every quantity derived from it,
+    without writing anything.
 
     Parameters
     ----------
@@ -615,6 +661,9 @@ def measure_profile(
         Mean bed-line row [px, full frame].
     settings : VelocitySettings, optional
         Default ``exp.processing.velocity``.
+    tracks : DataFrame, optional
+        ``tracks.csv`` of the track stage; with at least :data:`MIN_PTV_TRACKS` tracks the PTV
+        profile of the opaque beads is measured and compared with the flow profile.
     progress : bool
         Show a progress bar.
 
@@ -624,9 +673,11 @@ def measure_profile(
     """
     s = settings or exp.processing.velocity
     gap_list = s.gaps or default_gaps(len(recording), s.max_gap, min_pairs=s.min_pairs_gap)
+    params = flow_params(exp, s)
+    sigma = kernel_sigma_px(exp, s)
     acc = accumulate_vectors(
         recording,
-        flow_params(exp, s),
+        params,
         gaps=gap_list,
         pairs=s.pairs,
         step_px=s.grid_step_px,
@@ -636,7 +687,7 @@ def measure_profile(
     prof = velocity_profile(
         acc,
         cal,
-        sigma_px=kernel_sigma_px(exp, s),
+        sigma_px=sigma,
         min_displacement_px=s.min_displacement_px,
         max_shear_px=s.max_shear_px,
         support_px=s.win_size_px + exp.d_s_px,
@@ -646,4 +697,44 @@ def measure_profile(
     )
     fit_range = default_fit_range(prof, exp.grains.d_s_mm, s.fit_min_depth_ds)
     fit = fit_velocity_profile(prof, depth_range_mm=fit_range, min_vectors_row=s.min_vectors_row)
-    return ProfileMeasurement(acc, cal, prof, fit)
+    der = derived_profiles(prof, exp, settings=s)
+    der["in_fit"] = fit_rows(der, fit, min_vectors_row=s.min_vectors_row)
+    ptv = _ptv_check(exp, tracks, cal, der)
+    return ProfileMeasurement(
+        acc,
+        cal,
+        prof,
+        fit,
+        der,
+        inertial_band(der),
+        params,
+        sigma,
+        None if ptv is None else ptv[0],
+        None if ptv is None else ptv[1],
+    )
+
+
+def _ptv_check(
+    exp: Experiment, tracks: pd.DataFrame | None, cal: Calibration, profile: pd.DataFrame
+) -> tuple[pd.DataFrame, dict] | None:
+    """PTV profile of the opaque beads in ``tracks`` and its agreement with the flow profile.
+
+    Only when the track stage followed many beads (``--mode all``, mixtures): at least
+    :data:`MIN_PTV_TRACKS` tracks. Heights are recomputed from ``y_px`` with this profile's
+    calibration, so both profiles share one z origin. Bins are half an opaque-bead diameter high.
+    """
+    if tracks is None or "particle" not in tracks or tracks["particle"].nunique() < MIN_PTV_TRACKS:
+        return None
+    tracks = tracks.assign(z_mm=cal.z_mm(tracks["y_px"].to_numpy(float)))
+    try:
+        return check_flow_profile(
+            tracks,
+            profile,
+            h_b_mm=cal.h_b_mm,
+            bin_mm=0.5 * exp.grains.d_l_mm,
+            # below 5 px per second the few steps of a bin are dominated by the centre noise
+            min_u_m_s=5.0 * exp.recording.mm_per_px / 1000.0,
+        )
+    except ValueError as exc:
+        log.warning("%s: no PTV check of the profile: %s", exp.name, exc)
+        return None
