@@ -17,7 +17,7 @@ import warnings
 from collections.abc import Sequence
 from types import ModuleType
 
-from flume import __version__, campaign, pipeline
+from flume import __version__, pipeline
 from flume.config import describe, load_experiment
 from flume.rundir import RunDir
 from flume.stages import STAGES
@@ -113,6 +113,8 @@ def _parse_window(text: str) -> tuple[str, tuple[float, float]]:
 
 
 def _campaign_command(args: argparse.Namespace) -> int:
+    from flume import campaign  # lazy: the campaign (figures, Dask) loads only when it runs
+
     windows = dict(campaign.DEFAULT_DEPTH_WINDOWS_DS)
     windows.update(dict(args.depth_window or []))
     res = campaign.process_campaign(

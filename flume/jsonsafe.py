@@ -11,8 +11,6 @@ import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 __all__ = ["sanitize_json"]
 
 
@@ -29,6 +27,10 @@ def sanitize_json(value: Any) -> Any:
     """
     if value is None or isinstance(value, str | bool):
         return value
+    # imported here, not at the top: the command line starts without NumPy (it is loaded by then
+    # whenever a NumPy value can exist)
+    import numpy as np
+
     if isinstance(value, np.bool_):
         return bool(value)
     if isinstance(value, int | np.integer):

@@ -20,9 +20,6 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-import pandas as pd
-
-from flume import report
 from flume.config import Experiment, load_experiment
 from flume.rundir import OutputExistsError, RunDir
 from flume.stages import STAGES, needs_of
@@ -183,6 +180,8 @@ def process(
     }
     run.update_summary(entries)
     # The report comes last so that it shows the final state of the run.
+    from flume import report  # lazy: the report reads tables (pandas); the CLI starts without it
+
     try:
         report.write_run_report(run)
     except (ValueError, OSError, RuntimeError) as exc:
@@ -240,6 +239,8 @@ def demo(
     if truth_params.exists():
         result["truth"] = json.loads(truth_params.read_text(encoding="utf-8"))
     truth = out / "recording" / "truth" / "intruder.csv"
+    import pandas as pd  # only the demo compares tables; the CLI starts without pandas
+
     if truth.exists() and (out / "run" / "intruder.csv").exists():
         measured = pd.read_csv(out / "run" / "intruder.csv")
         true = pd.read_csv(truth)

@@ -19,11 +19,12 @@ from collections.abc import Iterable
 from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from flume.jsonsafe import sanitize_json
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = [
     "OutputExistsError",
@@ -197,6 +198,8 @@ class RunDir:
         path = self.path / name
         if not path.exists():
             raise FileNotFoundError(f"{path} does not exist; run the stage that writes it first")
+        import pandas as pd  # pandas (0.5 s to import) only when a table is read: keeps the CLI fast
+
         return pd.read_csv(path)
 
     def update_summary(self, entries: dict[str, Any]) -> dict[str, Any]:

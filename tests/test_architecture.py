@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import ast
 import io
+import subprocess
+import sys
 import tokenize
 from dataclasses import dataclass
 from pathlib import Path
@@ -269,3 +271,21 @@ def test_no_silent_in_function_import_of_a_sibling_module(package):
         "in-function imports of sibling modules need a comment on their line saying why "
         "(e.g. '# lazy: ...'), or move to the top of the module:\n" + "\n".join(bad)
     )
+
+
+#: what the command line must start without (each takes 0.1-1 s to import)
+HEAVY_LIBRARIES = ("matplotlib", "trackpy", "skimage", "scipy", "cv2")
+
+
+@pytest.mark.parametrize("module", ["flume", "flume.cli", "flume.stages", "flume.pipeline"])
+def test_the_command_line_imports_no_heavy_library(module):
+    """``import flume.cli`` (what ``flume --help`` runs) and ``import flume`` load none of the heavy
+    libraries: the stage table lives in light modules, the algorithms load when a stage runs. A
+    fresh interpreter, so that no other test has imported them already."""
+    code = (
+        f"import sys, {module}\nprint(','.join(m for m in {HEAVY_LIBRARIES!r} if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == "", f"import {module} loads {out.stdout.strip()}"

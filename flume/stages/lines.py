@@ -9,14 +9,13 @@ from __future__ import annotations
 import argparse
 import logging
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from flume.config import Experiment
-from flume.io import open_recording
 from flume.lines.lines_json import LINES_FILE
-from flume.lines.measure import measure_lines
-from flume.plots.lines import plot_lines_overlay
-from flume.rundir import RunDir
+
+if TYPE_CHECKING:
+    from flume.config import Experiment
+    from flume.rundir import RunDir
 
 NAME = "lines"
 NEEDS: tuple[str, ...] = ()
@@ -79,6 +78,14 @@ def run(
     dict
         The content of ``lines.json``.
     """
+    from flume.io import (
+        open_recording,  # lazy: OpenCV and tifffile load when the stage reads frames
+    )
+    from flume.lines.measure import (
+        measure_lines,  # lazy: the stage table stays light; the algorithm loads when the stage runs
+    )
+    from flume.plots.lines import plot_lines_overlay  # lazy: matplotlib loads when the stage draws
+
     run_dir.check_writable([LINES_FILE], force=force)
     s = exp.processing.lines
     opts = {

@@ -6,13 +6,15 @@ from __future__ import annotations
 
 import argparse
 import json
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from flume.config import Experiment
 from flume.hydraulics import flow_numbers
 from flume.lines.lines_json import LINES_FILE, read_lines
 from flume.material import Material
-from flume.rundir import RunDir
+
+if TYPE_CHECKING:
+    from flume.config import Experiment
+    from flume.rundir import RunDir
 
 NAME = "numbers"
 NEEDS: tuple[str, ...] = ("lines",)

@@ -10,20 +10,20 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import pandas as pd
-
-from flume.config import Experiment
-from flume.io import open_recording
+from flume.jsonsafe import sanitize_json
 from flume.lines.lines_json import LINES_FILE, read_lines
-from flume.plots import statistics as plots_stats
-from flume.rundir import RunDir, sanitize_json
-from flume.statistics.analysis import OUTPUT_FILES, NoIntruderError, analyse_trajectory, roi_x_mm
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from flume.config import Experiment
+    from flume.rundir import RunDir
 
 NAME = "stats"
 NEEDS: tuple[str, ...] = ("lines", "track", "velocity")
-OUTPUTS: tuple[str, ...] = OUTPUT_FILES
+OUTPUTS: tuple[str, ...] = ("trajectory.csv", "msd.csv", "approach.csv")
 HELP = "trajectory statistics: t_end, plateau, tan(alpha), MSD, rescaled approach"
 DESCRIPTION = (
     "Read RUN/intruder.csv, lines.json and summary.json; write trajectory.csv (display-step "
@@ -43,12 +43,18 @@ def options_from_args(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _read_optional_csv(path) -> pd.DataFrame | None:
+    import pandas as pd  # the stage table stays light: pandas loads when the stage runs
+
     return pd.read_csv(path) if path.is_file() else None
 
 
 def _recording_extent(exp: Experiment) -> tuple[int | None, int | None]:
     """(number of frames, frame width in px) of the recording, None where it cannot be opened."""
     try:
+        from flume.io import (
+            open_recording,  # lazy: OpenCV and tifffile load when the stage reads frames
+        )
+
         with open_recording(exp) as rec:
             return len(rec), int(rec.frame_shape[1])
     except (OSError, ValueError):  # the statistics do not need the frames, only their count
@@ -93,9 +99,18 @@ def run(
     flume.rundir.OutputExistsError
         If the outputs exist and ``force`` is False.
     """
+    import pandas as pd  # the stage table stays light: pandas loads when the stage runs
+
+    from flume.plots import statistics as plots_stats  # lazy: matplotlib loads when the stage draws
+    from flume.statistics.analysis import (  # lazy: the stage table stays light; the algorithm loads when the stage runs
+        NoIntruderError,
+        analyse_trajectory,
+        roi_x_mm,
+    )
+
     root = run_dir.path
     intruder_path = run_dir.require("intruder.csv", "track")
-    run_dir.check_writable(OUTPUT_FILES, force=force)
+    run_dir.check_writable(OUTPUTS, force=force)
     lines = read_lines(run_dir.require(LINES_FILE, "lines"))
     summary = run_dir.read_json("summary.json", default={})
     if not isinstance(summary, dict):

@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import argparse
 import logging
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from flume.config import Experiment
-from flume.io import open_recording
 from flume.lines.lines_json import LINES_FILE, read_lines
-from flume.plots.tracking import plot_overlay, plot_trajectory
-from flume.rundir import RunDir
-from flume.tracking.measure import measure_tracks, resolve_mode
+
+if TYPE_CHECKING:
+    from flume.config import Experiment
+    from flume.rundir import RunDir
 
 NAME = "track"
 NEEDS: tuple[str, ...] = ("lines",)
@@ -87,6 +86,14 @@ def run(
     dict
         The summary of :func:`flume.tracking.measure.measure_tracks`.
     """
+    from flume.io import (
+        open_recording,  # lazy: OpenCV and tifffile load when the stage reads frames
+    )
+    from flume.tracking.measure import (  # lazy: the stage table stays light; the algorithm loads when the stage runs
+        measure_tracks,
+        resolve_mode,
+    )
+
     resolve_mode(exp, mode, every)  # a wrong mode fails before anything is read
     run_dir.check_writable(OUTPUTS, force)
     bed_row = _bed_row(run_dir)  # before the long part: a missing input fails fast
@@ -102,6 +109,11 @@ def run(
 
 
 def _figures(run_dir, tracks, intruder, sample_frames, exp, status) -> None:
+    from flume.plots.tracking import (  # lazy: matplotlib loads when the stage draws
+        plot_overlay,
+        plot_trajectory,
+    )
+
     fig_dir = run_dir.figures_dir
     for f, img in sample_frames.items():
         plot_overlay(

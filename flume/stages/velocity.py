@@ -11,19 +11,13 @@ import argparse
 import logging
 from collections.abc import Sequence
 from dataclasses import asdict, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from flume.config import Experiment
-from flume.io import open_recording
 from flume.lines.lines_json import LINES_FILE, read_lines
-from flume.plots.profile import plot_profile, plot_roi_profile
-from flume.rundir import RunDir
-from flume.velocity.profile import (
-    PROFILE_COLUMNS,
-    measure_profile,
-)
+
+if TYPE_CHECKING:
+    from flume.config import Experiment
+    from flume.rundir import RunDir
 
 NAME = "velocity"
 NEEDS: tuple[str, ...] = ("lines",)
@@ -91,6 +85,18 @@ def run(
     dict
         ``velocity_fit``, ``inertial_band``, ``n_rows``, ``gaps``, ``n_pairs``.
     """
+    from flume.io import (
+        open_recording,  # lazy: OpenCV and tifffile load when the stage reads frames
+    )
+    from flume.plots.profile import (  # lazy: matplotlib loads when the stage draws
+        plot_profile,
+        plot_roi_profile,
+    )
+    from flume.velocity.profile import (  # lazy: the stage table stays light; the algorithm loads when the stage runs
+        PROFILE_COLUMNS,
+        measure_profile,
+    )
+
     run_dir.check_writable(WRITES, force=force)
     s = exp.processing.velocity
     if pairs is not None:
@@ -153,7 +159,7 @@ def run(
     )
     return {
         **summary,
-        "n_rows": int(np.isfinite(m.profile["u_m_s"]).sum()),
+        "n_rows": m.n_rows,
         "gaps": acc.gaps,
         "n_pairs": acc.n_pairs,
     }

@@ -81,7 +81,6 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "END_REASONS",
-    "OUTPUT_FILES",
     "NoIntruderError",
     "TEnd",
     "TrajectoryAnalysis",
@@ -96,8 +95,6 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-#: files the stats stage writes into the run directory
-OUTPUT_FILES = ("trajectory.csv", "msd.csv", "approach.csv")
 #: fewest display positions on the plateau for its end to be resolved (a level and a break)
 PLATEAU_MIN_POINTS = 3
 

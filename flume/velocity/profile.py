@@ -635,6 +635,11 @@ class ProfileMeasurement:
     ptv_check: dict | None = None
 
     @property
+    def n_rows(self) -> int:
+        """The profile rows with a finite velocity."""
+        return int(np.isfinite(self.profile["u_m_s"]).sum())
+
+    @property
     def per_gap(self) -> pd.DataFrame | None:
         """The per-gap profiles (:func:`gap_profiles`), for the figures."""
         return self.profile.attrs.get("per_gap")
