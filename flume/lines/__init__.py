@@ -5,3 +5,21 @@
 - :mod:`flume.lines.measure`: both lines in one pass over the frames (``measure_lines``, the
   content of ``lines.json``).
 """
+
+from flume._lazy import attach
+
+# the public face, imported on first access (see flume._lazy)
+__getattr__, __dir__, __all__ = attach(
+    __name__,
+    {
+        "LINES_FILE": "lines_json",
+        "Lines": "lines_json",
+        "LinesMeasurement": "measure",
+        "detect_bed_line": "bedline",
+        "detect_lines": "measure",
+        "detect_water_line": "waterline",
+        "measure_bed_line": "bedline",
+        "measure_lines": "measure",
+        "read_lines": "lines_json",
+    },
+)

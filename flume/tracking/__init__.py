@@ -9,3 +9,31 @@ tracker, every-bead detection.
 - :mod:`flume.tracking.every_bead`: every opaque bead of a frame and of every frame, physical
   columns of the tracks.
 """
+
+from flume._lazy import attach
+
+# the public face, imported on first access (see flume._lazy)
+__getattr__, __dir__, __all__ = attach(
+    __name__,
+    {
+        "DETECTION_COLUMNS": "candidates",
+        "IntruderTracker": "intruder",
+        "Levels": "candidates",
+        "MODES": "measure",
+        "RayGeometry": "refine",
+        "TRACK_COLUMNS": "every_bead",
+        "TrackResult": "measure",
+        "detect_all": "every_bead",
+        "detect_opaque_beads": "every_bead",
+        "estimate_levels": "candidates",
+        "find_disc_cores": "candidates",
+        "link_detections": "linking",
+        "measure_tracks": "measure",
+        "refine_bead": "refine",
+        "refine_beads_batch": "refine_batch",
+        "search_range_for": "linking",
+        "select_intruder": "linking",
+        "to_physical": "every_bead",
+        "track_intruder": "intruder",
+    },
+)
