@@ -1,4 +1,4 @@
-"""Speed and grid convergence of the advection-diffusion model II.71 (issue 14).
+"""Speed and grid convergence of the advection-diffusion model II.71.
 
 Targets: one run to t~ = 60000 at 80 cells in < 2 s; the N_s and the r sweeps together in < 30 s
 on 2 cores (files and combined figures included). Prints, for every closure, the wall time of the

@@ -23,7 +23,7 @@ from scipy.integrate import solve_ivp
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
 
 from flume.material import Material
-from model import BedFields, MeasuredProfile, Start, predict
+from model import IntruderFields, MeasuredProfile, Start, predict
 
 MATERIAL = Material(d_s_m=2e-3, d_l_m=5e-3, rho_p=2500.0, rho_f=1000.0, phi_max=0.61)
 
@@ -50,7 +50,7 @@ def main() -> None:
     prof = MeasuredProfile.from_arrays(depth, u)
 
     base_ode = median_time(lambda: solve_ivp(lambda t, y: -y, (0, 10), [1.0]), args.repeat)
-    fields = BedFields(prof, MATERIAL)
+    fields = IntruderFields(prof, MATERIAL)
     zs = -np.linspace(0.01, 1.2, 1000)
     base_fields = median_time(lambda: fields(zs), args.repeat)
     print(f"baseline solve_ivp(RK45, y'=-y): {base_ode * 1e3:.3f} ms")

@@ -1,4 +1,4 @@
-"""The three-phase PISO model against the advection-diffusion model (issue 15), and its speed.
+"""The three-phase PISO model against the advection-diffusion model, and its speed.
 
 For each force closure (constant, rousseau, guillard) at N_s = 1.5, r = 1.5, 80 cells, t~ = 60000:
 one multi-phase run (with a tqdm bar) and one advection-diffusion run in the same process, then

@@ -88,7 +88,7 @@ def followed_to(prof, truth, min_depth_mm: float, tol: float = 0.2):
 
 
 def long_run(n_frames: int, out: str, jitter_px: float = 0.0) -> None:
-    from flume.plots._style import new_figure, save_figure
+    from flume.plots.style import new_figure, save_figure
 
     p = preset("Sh2W2r2.5", n_frames=n_frames, seed=0, intruder=False)
     p = dataclasses.replace(p, u_b_m_s=0.02)  # slow bed: deep layers need long gaps

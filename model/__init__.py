@@ -20,10 +20,10 @@ The intruder model's public API is re-exported here:
 from flume.material import Material
 from model.closures import CLOSURES, ModelParameters
 from model.intruder import (
-    BedFields,
     ConstantFields,
     ExponentialProfile,
     FitResult,
+    IntruderFields,
     MeasuredProfile,
     Prediction,
     SolverOptions,
@@ -40,10 +40,10 @@ from model.intruder import (
 
 __all__ = [
     "CLOSURES",
-    "BedFields",
     "ConstantFields",
     "ExponentialProfile",
     "FitResult",
+    "IntruderFields",
     "Material",
     "MeasuredProfile",
     "ModelParameters",

@@ -201,7 +201,7 @@ def lift_function_scalar(
 
 
 # ==================================================================================================
-# Continuum closures (thesis II.3, III.4; issue 14). Owned by the continuum models
+# Continuum closures (thesis II.3, III.4). Owned by the continuum models
 # (model/continuum/). They reuse the intruder's lift function and drag coefficient above
 # (lift_function, drag_coefficient): the same particle-scale forces, volume-averaged (II.40).
 # ==================================================================================================

@@ -1,9 +1,8 @@
-"""Advection-diffusion model II.71 (issue 14): closed forms, conservation, thesis comparisons."""
+"""Advection-diffusion model II.71: closed forms, conservation, thesis comparisons."""
 
 from __future__ import annotations
 
 import json
-import sys
 
 import numpy as np
 import pandas as pd
@@ -217,13 +216,6 @@ def test_cli_errors(tmp_path, capsys):
     assert "size ratio" in capsys.readouterr().err
     assert model_main([*base, "--set", "nope=1"]) == 2
     assert "unknown parameter" in capsys.readouterr().err
-
-
-def test_multiphase_dispatch_error_while_missing(monkeypatch):
-    # None in sys.modules makes the import fail as if model/continuum/multiphase.py did not exist
-    monkeypatch.setitem(sys.modules, "model.continuum.multiphase", None)
-    with pytest.raises(RuntimeError, match="multi-phase solver is not available"):
-        run_continuum(solver="multiphase", closure="constant", t_end=100.0)
 
 
 def test_library_errors():

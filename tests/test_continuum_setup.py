@@ -1,4 +1,4 @@
-"""Continuum setup (configuration, rheology, layer, bed fields) and closures (issue 14)."""
+"""Continuum setup (configuration, rheology, layer, bed fields) and closures."""
 
 from __future__ import annotations
 

@@ -11,9 +11,9 @@ from flume import rheology
 from flume.config import load_experiment
 from flume.material import Material
 from model import (
-    BedFields,
     ConstantFields,
     ExponentialProfile,
+    IntruderFields,
     MeasuredProfile,
     ModelParameters,
     SolverOptions,
@@ -172,7 +172,9 @@ def test_scalar_fast_path_matches_array_path(closure, mode):
         0.05 * np.exp(-np.linspace(0, 5e-3, 11) / 1.4e-3) * (1 + 0.02 * np.sin(np.arange(11))),
     )
     for profile in (PROFILE, prof):
-        f = BedFields(profile, MATERIAL, closure=closure, params=ModelParameters(C_0_mode=mode))
+        f = IntruderFields(
+            profile, MATERIAL, closure=closure, params=ModelParameters(C_0_mode=mode)
+        )
         z = -depth / 5e-3
         arr = f(z)
         for i, zi in enumerate(z):
@@ -182,7 +184,7 @@ def test_scalar_fast_path_matches_array_path(closure, mode):
 
 
 def test_jacobian_matches_finite_differences():
-    f = BedFields(PROFILE, MATERIAL, closure="guillard")
+    f = IntruderFields(PROFILE, MATERIAL, closure="guillard")
     z, h = -0.7, 1e-6
     up, dn = f.scalar(z + h), f.scalar(z - h)
     c = f.scalar(z)
@@ -283,7 +285,7 @@ def test_bad_parameters_are_errors():
     with pytest.raises(ValueError, match=r"d_l_m = nan"):
         dataclasses.replace(MATERIAL, d_l_m=float("nan"))
     with pytest.raises(TypeError, match="Material"):
-        BedFields(PROFILE, {"d_s_m": 2e-3})
+        IntruderFields(PROFILE, {"d_s_m": 2e-3})
     with pytest.raises(ValueError, match="x0_m"):
         Start(6e-3, x0_m=float("inf"))
 
@@ -324,7 +326,7 @@ def test_intruder_stokes_number_is_the_shared_closure(closure):
     """St^p of the intruder (II.23, from the granular viscosity) is the shared St of
     model.closures (III.15) evaluated with the intruder's inertial number."""
     depth = np.linspace(0.1e-3, 6e-3, 25)
-    diag = BedFields(PROFILE, MATERIAL, closure=closure).diagnostics(depth)
+    diag = IntruderFields(PROFILE, MATERIAL, closure=closure).diagnostics(depth)
     p_nd = diag["pressure_pa"] / (MATERIAL.rho_p * rheology.G * MATERIAL.d_l_m)
     c = drag_coefficient(closure, ModelParameters())
     shared = stokes_number(diag["I_l"], diag["mu"], p_nd, c)

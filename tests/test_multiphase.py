@@ -1,4 +1,4 @@
-"""The three-phase PISO model (issue 15): rest state, relaxation, conservation, consistency with
+"""The three-phase PISO model: rest state, relaxation, conservation, consistency with
 advection-diffusion, bad input and interrupted runs. Short runs on coarse grids; the long
 comparisons are in benchmarks/bench_multiphase.py."""
 

@@ -279,7 +279,7 @@ def test_run_merges_summary_and_writes_outputs(tmp_path):
 
 
 # --------------------------------------------------------------------------------------------------
-# Windows that scale with the recording (issue 13)
+# Windows that scale with the recording
 # --------------------------------------------------------------------------------------------------
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -381,7 +381,7 @@ def test_auto_msd_edges():
 
 
 # --------------------------------------------------------------------------------------------------
-# Degrading clearly (issue 13)
+# Degrading clearly
 # --------------------------------------------------------------------------------------------------
 
 

@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from flume.plots._style import new_figure, save_figure
 from flume.plots.statistics import draw_approach, draw_inertial_band, draw_msd, draw_z_t, draw_z_x
+from flume.plots.style import new_figure, save_figure
 from flume.rundir import read_json
 
 __all__ = ["campaign_figures"]

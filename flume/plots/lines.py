@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from flume.plots._style import new_figure, save_figure
+from flume.plots.style import new_figure, save_figure
 
 __all__ = ["plot_lines_overlay"]
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from flume.plots._style import new_figure, save_figure
+from flume.plots.style import new_figure, save_figure
 
 __all__ = ["plot_profile", "plot_roi_profile"]
 

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import Circle
 
-from flume.plots._style import new_figure, save_figure
+from flume.plots.style import new_figure, save_figure
 
 __all__ = ["plot_overlay", "plot_trajectory"]
 

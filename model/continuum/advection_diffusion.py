@@ -1,4 +1,4 @@
-"""The advection-diffusion model of size segregation, thesis eq. II.71 (issue 14).
+"""The advection-diffusion model of size segregation, thesis eq. II.71.
 
     d phi/dt~ + d(S_r phi (1 - phi))/dz~ = d(D d phi/dz~)/dz~,   0 < z~ < h~,
 
@@ -56,9 +56,9 @@ from model.closures import (
 )
 from model.continuum.outputs import ContinuumResult, coefficient_table, output_times, summarize
 from model.continuum.setup import (
-    BedFields,
     ContinuumConfig,
     Grid,
+    GridFields,
     bed_fields,
     initial_layer,
     make_grid,
@@ -84,7 +84,7 @@ Coefficients = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
 def closure_coefficients(
-    closure: str, config: ContinuumConfig, params: ContinuumParameters, fields: BedFields
+    closure: str, config: ContinuumConfig, params: ContinuumParameters, fields: GridFields
 ) -> Coefficients:
     """The closure's S_r, D and dD/dphi at the interior faces, as a function of face phi."""
     check_continuum_closure(closure)

@@ -25,11 +25,11 @@ import pandas as pd
 
 from flume.rundir import RunDir
 from model.closures import CONTINUUM_CLOSURES, ContinuumParameters
-from model.continuum import SOLVERS, run_continuum
 from model.continuum.advection_diffusion import RECONSTRUCTIONS, TIME_SCHEMES
 from model.continuum.multiphase import multiphase_options
 from model.continuum.outputs import OUTPUT_FILES, write_results
 from model.continuum.setup import ContinuumConfig, Rheology
+from model.continuum.solvers import SOLVERS, run_continuum
 from model.continuum.sweep import SWEEPS, run_sweep
 
 __all__ = ["add_cli", "config_from_args", "read_rheology_csv"]
@@ -116,7 +116,7 @@ def config_from_args(args: argparse.Namespace) -> tuple[ContinuumConfig, Continu
 def _common(p: argparse.ArgumentParser, sweep: bool) -> None:
     d = ContinuumConfig()
     p.add_argument("--solver", choices=SOLVERS, default="advection-diffusion",
-                   help="advection-diffusion (II.71) or multiphase (II.58-II.63, issue 15) "
+                   help="advection-diffusion (II.71) or multiphase (II.58-II.63) "
                    "[default: advection-diffusion]")  # fmt: skip
     p.add_argument("--closure", choices=CONTINUUM_CLOSURES, default="rousseau",
                    help="guillard (F_l(mu), c = 3), constant (F_l = 1, c = 3), rousseau (c(phi), "

@@ -1,4 +1,4 @@
-"""The 1D three-phase model of size segregation solved with PISO (thesis II.2, appendix A; issue 15).
+"""The 1D three-phase model of size segregation solved with PISO (thesis II.2, appendix A).
 
 Fluid, small grains and large grains in 1D vertical uniform flow, dimensionless with d_l and
 sqrt(g d_l) (II.67: rho_p = 1, g = 1, R = rho_f/rho_p). The same configuration, rheology, grid,

@@ -1,4 +1,4 @@
-"""Numerics of the 1D three-phase model (issue 15): settings, the Johnson-Jackson pressure, the bed
+"""Numerics of the 1D three-phase model: settings, the Johnson-Jackson pressure, the bed
 at mechanical equilibrium and one PISO time step.
 
 See :mod:`model.continuum.multiphase` for the equations, the algorithm and every departure from

@@ -31,6 +31,7 @@ import pandas as pd
 
 from flume.rundir import RunDir, package_versions
 from model.closures import ContinuumParameters, segregation_coefficients
+from model.continuum.descent import fit_log_descent
 from model.continuum.setup import ContinuumConfig, FieldsAt
 
 __all__ = [
@@ -143,18 +144,6 @@ def output_times(
     return times, idx.astype(int)
 
 
-def fit_log_descent(
-    t: np.ndarray, z_c: np.ndarray, t_min: float = 1000.0
-) -> tuple[float | None, float | None, list[float] | None]:
-    """Least-squares z_c = -a1 ln t~ + b (III.2) over t~ >= t_min: (a1, b, [t_min, t_max])."""
-    t, z_c = np.asarray(t, dtype=float), np.asarray(z_c, dtype=float)
-    sel = (t >= t_min) & np.isfinite(z_c)
-    if np.count_nonzero(sel) < 3:
-        return None, None, None
-    slope, b = np.polyfit(np.log(t[sel]), z_c[sel], 1)
-    return float(-slope), float(b), [float(t[sel].min()), float(t[sel].max())]
-
-
 def coefficient_table(
     closure: str,
     phi: np.ndarray,
@@ -180,7 +169,7 @@ def coefficient_table(
 def summarize(
     result: ContinuumResult, *, n_steps: int, wall_s: float, fit_t_min: float = 1000.0
 ) -> dict[str, Any]:
-    """The summary.json keys of issue 14 (and a few more), from a result."""
+    """The summary.json keys, from a result."""
     mass = result.mass_tilde
     a1, b, fit_range = fit_log_descent(result.times_tilde, result.z_c_tilde, fit_t_min)
     phi_f = result.phi_final

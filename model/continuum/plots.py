@@ -1,20 +1,24 @@
 """Figures of the continuum models (thesis III.2, III.3a, III.3b, III.5, III.7, III.8).
 
 Each function takes :class:`model.continuum.outputs.ContinuumResult` objects and writes PNG + PDF
-atomically through :func:`flume.plots._style.save_figure`.
+atomically through :func:`flume.plots.style.save_figure`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from flume.plots._style import new_figure, save_figure
+from flume.plots.style import new_figure, save_figure
 from model.closures import ContinuumParameters, segregation_coefficients
-from model.continuum.outputs import ContinuumResult, fit_log_descent
+from model.continuum.descent import fit_log_descent
 from model.continuum.setup import bed_fields, make_grid
+
+if TYPE_CHECKING:  # the outputs draw these figures: a type only, no import cycle
+    from model.continuum.outputs import ContinuumResult
 
 __all__ = [
     "plot_all",

@@ -24,7 +24,7 @@ The interface
   :meth:`Rheology.from_si` converts measured SI profiles.
 - :class:`Grid`: ``n`` cells on [0, h~]: ``centres`` (n), ``faces`` (n + 1), ``dz``.
 - :func:`initial_layer`: the Gaussian layer centred at z~0 = 8.5, peak 1, integral N_s/r.
-- :func:`bed_fields` -> :class:`BedFields` with ``.centres`` and ``.faces`` (the n - 1 INTERIOR
+- :func:`bed_fields` -> :class:`GridFields` with ``.centres`` and ``.faces`` (the n - 1 INTERIOR
   faces; the boundary faces carry no flux, and p~ = 0 at the top face), each a :class:`FieldsAt`
   with ``z, p_tilde, dp_dz, gdot_tilde, tau_tilde, mu, I`` and ``mu_bed_min``.
   :func:`fields_at` evaluates the same at any points (with the same validation).
@@ -50,10 +50,10 @@ from scipy.special import erf
 from model.closures import DocumentedFields
 
 __all__ = [
-    "BedFields",
     "ContinuumConfig",
     "FieldsAt",
     "Grid",
+    "GridFields",
     "Rheology",
     "bed_fields",
     "fields_at",
@@ -450,8 +450,10 @@ class FieldsAt:
 
 
 @dataclass(frozen=True)
-class BedFields:
-    """Bed fields at the cell centres and at the n - 1 interior faces."""
+class GridFields:
+    """The bed fields of the continuum models on their grid: at the cell centres and at the n - 1
+    interior faces (the intruder model's fields along a path are
+    :class:`model.intruder.equations.IntruderFields`)."""
 
     centres: FieldsAt
     faces: FieldsAt
@@ -491,11 +493,11 @@ def fields_at(config: ContinuumConfig, z: np.ndarray, mu_bed_min: float | None =
     return FieldsAt(z, p, dp, gd, tau, mu, inertial, m)
 
 
-def bed_fields(config: ContinuumConfig, grid: Grid) -> BedFields:
+def bed_fields(config: ContinuumConfig, grid: Grid) -> GridFields:
     """p~, dp~/dz~, gdot~, tau~, mu and I at the cell centres and interior faces of ``grid``."""
     zc, zf = grid.centres, grid.interior_faces
     # mu's bed minimum includes the bottom face z~ = 0 so that it does not depend on the grid
     mu_all = np.concatenate([_raw_fields(config, np.array([0.0]))[4], _raw_fields(config, zf)[4]])
     c = fields_at(config, zc)
     m = float(min(mu_all.min(), c.mu.min()))
-    return BedFields(centres=dataclasses.replace(c, mu_bed_min=m), faces=fields_at(config, zf, m))
+    return GridFields(centres=dataclasses.replace(c, mu_bed_min=m), faces=fields_at(config, zf, m))

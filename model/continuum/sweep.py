@@ -27,9 +27,9 @@ from tqdm.auto import tqdm
 
 from flume.rundir import RunDir
 from model.closures import ContinuumParameters
-from model.continuum import run_continuum
 from model.continuum.outputs import OUTPUT_FILES, ContinuumResult, write_results
 from model.continuum.setup import ContinuumConfig
+from model.continuum.solvers import run_continuum
 
 __all__ = ["SWEEPS", "SWEEP_BASE", "run_sweep", "sweep_configs"]
 

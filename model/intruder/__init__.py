@@ -2,7 +2,7 @@
 run directory, fit of the streamwise drift beta, figures against the experiments.
 
 - :mod:`model.intruder.equations`: the dimensionless equations, the fields they see
-  (:class:`BedFields`) and the solver (:func:`integrate`, :func:`predict`);
+  (:class:`IntruderFields`) and the solver (:func:`integrate`, :func:`predict`);
 - :mod:`model.intruder.inputs`: bed velocity profiles and run-directory readers;
 - :mod:`model.intruder.fit`: least-squares fit of beta (and S_r0) on measured trajectories;
 - :mod:`model.intruder.plots`: z(x) and z(t) figures;
@@ -13,8 +13,8 @@ The closures (F_l, c, St) it uses live in :mod:`model.closures`, shared with the
 """
 
 from model.intruder.equations import (
-    BedFields,
     ConstantFields,
+    IntruderFields,
     Prediction,
     SolverOptions,
     Start,
@@ -26,10 +26,10 @@ from model.intruder.inputs import ExponentialProfile, MeasuredProfile, load_run
 from model.intruder.run import fit_runs, predict_run
 
 __all__ = [
-    "BedFields",
     "ConstantFields",
     "ExponentialProfile",
     "FitResult",
+    "IntruderFields",
     "MeasuredProfile",
     "Prediction",
     "SolverOptions",

@@ -57,9 +57,9 @@ from model.closures import (
 from model.intruder.inputs import ExponentialProfile, MeasuredProfile
 
 __all__ = [
-    "BedFields",
     "ConstantFields",
     "Fields",
+    "IntruderFields",
     "Prediction",
     "SolverOptions",
     "Start",
@@ -132,9 +132,10 @@ class ConstantFields:
 
 
 @dataclass(frozen=True)
-class BedFields:
-    """Fields of the equations from a bed profile, the material (:class:`flume.material.Material`)
-    and a closure (SI inputs).
+class IntruderFields:
+    """The fields the intruder sees along its path (the intruder model's), from a bed velocity
+    profile, the material (:class:`flume.material.Material`) and a closure (SI inputs); the
+    continuum models' fields on their grid are :class:`model.continuum.setup.GridFields`.
 
     Call it with dimensionless z (from the bed line, negative in the bed) for :class:`Fields`;
     :meth:`diagnostics` gives the physical quantities (St, F_l, mu, I_s, ...) at given depths.
@@ -149,7 +150,7 @@ class BedFields:
         check_closure(self.closure)
         if not isinstance(self.material, Material):
             raise TypeError(
-                f"BedFields: material = {self.material!r}; expected a flume.material.Material"
+                f"IntruderFields: material = {self.material!r}; expected a flume.material.Material"
             )
 
     @property
@@ -480,7 +481,7 @@ def integrate(
     Parameters
     ----------
     fields : callable
-        z -> :class:`Fields` (vectorised), e.g. :class:`BedFields` or :class:`ConstantFields`.
+        z -> :class:`Fields` (vectorised), e.g. :class:`IntruderFields` or :class:`ConstantFields`.
     z0 : float
         Start elevation relative to the bed line, in d_l (negative: in the bed).
     beta : float
@@ -744,7 +745,7 @@ def predict(
     0.3
     """
     params = params or ModelParameters()
-    fields = BedFields(profile, material, closure, params)
+    fields = IntruderFields(profile, material, closure, params)
     d_l_m = material.d_l_m
     depth0_m, x0_m, z_bed_m = start.depth0_m, start.x0_m, start.z_bed_m
     initial_velocity = start.initial_velocity_m_s

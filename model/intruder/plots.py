@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from flume.plots._style import new_figure, save_figure
+from flume.plots.style import new_figure, save_figure
 from model.intruder.equations import Prediction
 
 __all__ = ["plot_trajectory_zt", "plot_trajectory_zx"]
