@@ -2,7 +2,8 @@
 run directory, fit of the streamwise drift beta, figures against the experiments.
 
 - :mod:`model.intruder.equations`: the dimensionless equations, the fields they see
-  (:class:`IntruderFields`) and the solver (:func:`integrate`, :func:`predict`);
+  (:class:`IntruderFields`) and the solver (:func:`integrate`);
+- :mod:`model.intruder.prediction`: :class:`Start`, :class:`Prediction` and :func:`predict`;
 - :mod:`model.intruder.inputs`: bed velocity profiles and run-directory readers;
 - :mod:`model.intruder.fit`: least-squares fit of beta (and S_r0) on measured trajectories;
 - :mod:`model.intruder.plots`: z(x) and z(t) figures;
@@ -12,17 +13,10 @@ run directory, fit of the streamwise drift beta, figures against the experiments
 The closures (F_l, c, St) it uses live in :mod:`model.closures`, shared with the continuum models.
 """
 
-from model.intruder.equations import (
-    ConstantFields,
-    IntruderFields,
-    Prediction,
-    SolverOptions,
-    Start,
-    integrate,
-    predict,
-)
+from model.intruder.equations import ConstantFields, IntruderFields, SolverOptions, integrate
 from model.intruder.fit import FitResult, TrajectoryData, fit_trajectories, trajectory_data_from_run
 from model.intruder.inputs import ExponentialProfile, MeasuredProfile, load_run
+from model.intruder.prediction import Prediction, Start, predict
 from model.intruder.run import fit_runs, predict_run
 
 __all__ = [

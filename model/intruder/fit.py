@@ -37,8 +37,9 @@ from tqdm import tqdm
 
 from flume.material import Material
 from model.closures import ModelParameters
-from model.intruder.equations import Prediction, SolverOptions, Start, predict
+from model.intruder.equations import SolverOptions
 from model.intruder.inputs import ExponentialProfile, MeasuredProfile, RunInputs, initial_position
+from model.intruder.prediction import Prediction, Start, predict
 
 __all__ = [
     "FitResult",

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from flume.plots.style import new_figure, save_figure
-from model.intruder.equations import Prediction
+from model.intruder.prediction import Prediction
 
 __all__ = ["plot_trajectory_zt", "plot_trajectory_zx"]
 

@@ -18,7 +18,7 @@ import pandas as pd
 
 from flume.rundir import RunDir, read_json
 from model.closures import ModelParameters, check_closure
-from model.intruder.equations import Prediction, SolverOptions, Start, predict
+from model.intruder.equations import SolverOptions
 from model.intruder.fit import (
     FitResult,
     fit_trajectories,
@@ -27,6 +27,7 @@ from model.intruder.fit import (
 )
 from model.intruder.inputs import initial_position, load_run
 from model.intruder.plots import plot_trajectory_zt, plot_trajectory_zx
+from model.intruder.prediction import Prediction, Start, predict
 
 __all__ = ["FIT_OUTPUTS", "PREDICTION_OUTPUTS", "fit_runs", "predict_run"]
 
