@@ -1,9 +1,9 @@
 """Lazy public faces of the subject packages (the pattern of scikit-image's ``lazy_loader``).
 
 ``flume.tracking.measure_tracks`` and the other names of a subpackage's ``__all__`` are imported
-from their module on first access (PEP 562 module ``__getattr__``), so that importing a light
-module of a subpackage (``flume.lines.lines_json``, read by every stage) does not load the
-algorithms, OpenCV or SciPy of its siblings.
+from their module on first access (PEP 562 module ``__getattr__``): importing one module of a
+subpackage does not load its siblings (and their OpenCV or SciPy), and ``import flume.tracking``
+costs nothing until one of its names is used.
 """
 
 from __future__ import annotations

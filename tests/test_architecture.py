@@ -2,9 +2,14 @@
 
 - Layers: algorithm modules never import the run directory, argparse, the interfaces, the figures
   or the stages; a stage module imports neither the interfaces nor another stage.
-- No import cycle among the modules of ``flume``, ``model`` and ``data_synthetic`` (module-level
-  imports; a lazy import inside a function is how a real cycle would be broken, and says so).
+- Subjects: ``flume.tracking``, ``flume.lines``, ``flume.velocity`` and ``flume.statistics`` never
+  import each other; only the shared core at the top of ``flume/`` ties them.
+- No import cycle among the modules of ``flume``, ``model`` and ``data_synthetic``, imports inside
+  functions included (a lazy import hides a cycle from the interpreter, not from the design).
 - No import of a sibling module inside a function unless a comment on its line says why.
+- No module of ``flume`` or ``model`` over 800 lines; no two modules of ``flume`` share a name
+  unless they are the algorithm, the figures and the stage of one subject.
+- ``import flume`` and ``import flume.cli`` load none of the heavy libraries.
 """
 
 from __future__ import annotations
@@ -199,11 +204,12 @@ def test_figures_import_no_interface_or_stage():
     assert not bad, "figures import neither the interfaces nor the stages:\n" + "\n".join(bad)
 
 
-def _graph() -> dict[str, set[str]]:
+def _graph(*, in_functions: bool = True) -> dict[str, set[str]]:
+    """Module -> the modules it imports (under ``if TYPE_CHECKING:`` left out: never executed)."""
     graph: dict[str, set[str]] = {m: set() for m in MODULES}
     for m, imps in IMPORTS.items():
         for imp in imps:
-            if not imp.top_level or imp.type_checking:
+            if imp.type_checking or not (imp.top_level or in_functions):
                 continue
             for t in _targets(imp):
                 if t in MODULES and t != m:
@@ -252,8 +258,8 @@ def test_cycle_detection_finds_a_cycle():
 
 
 def test_no_import_cycle():
-    cycles = _cycles(_graph())
-    assert not cycles, "import cycles (module-level imports):\n" + "\n".join(
+    cycles = _cycles(_graph(in_functions=True))
+    assert not cycles, "import cycles (imports inside functions included):\n" + "\n".join(
         " <-> ".join(c) for c in cycles
     )
 
@@ -289,3 +295,50 @@ def test_the_command_line_imports_no_heavy_library(module):
         [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
     )
     assert out.stdout.strip() == "", f"import {module} loads {out.stdout.strip()}"
+
+
+#: the subject packages of flume, each importing only the shared core (and itself)
+SUBJECTS = ("flume.tracking", "flume.lines", "flume.velocity", "flume.statistics")
+
+
+def test_the_subjects_import_only_the_shared_core():
+    mods = {m: s for m in MODULES for s in SUBJECTS if _within(m, [s])}
+    assert {"flume.tracking.refine", "flume.lines.bedline", "flume.velocity.profile"} <= set(mods)
+    bad = [
+        f"{_where(imp)}: {imp.module} imports {t}"
+        for m, subject in mods.items()
+        for imp in IMPORTS[m]
+        for t in _targets(imp)
+        if _within(t, [s for s in SUBJECTS if s != subject])
+    ]
+    assert not bad, "a subject imports another subject:\n" + "\n".join(bad)
+
+
+MAX_LINES = 800
+
+
+def test_no_module_over_800_lines():
+    lines = {
+        str(path.relative_to(ROOT)): len(path.read_text(encoding="utf-8").splitlines())
+        for name, path in MODULES.items()
+        if _within(name, ["flume", "model"])
+    }
+    long = {path: n for path, n in lines.items() if n > MAX_LINES}
+    assert not long, f"modules over {MAX_LINES} lines: {long}"
+
+
+def test_module_names_say_what_they_hold():
+    """Two modules of flume share a name only as the algorithm, the figures and the stage of one
+    subject (``flume.lines``, ``flume.plots.lines``, ``flume.stages.lines``)."""
+    by_name: dict[str, list[str]] = {}
+    for m in MODULES:
+        if m.startswith("flume.") and not m.endswith(("__main__", "__init__")):
+            by_name.setdefault(m.rpartition(".")[2], []).append(m)
+    roles = ("flume.plots.", "flume.stages.")
+    bad = {
+        name: mods
+        for name, mods in by_name.items()
+        if len([m for m in mods if not m.startswith(roles)]) > 1
+        or len([m for m in mods if m.startswith("flume.plots.")]) > 1
+    }
+    assert not bad, f"modules sharing a name: {bad}"

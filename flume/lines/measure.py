@@ -27,13 +27,13 @@ from flume._opencv import single_threaded
 from flume.calibration import Calibration
 from flume.config import LinesSettings
 from flume.lines.bedline import FrameMoments, bed_search_top, measure_bed_line
-from flume.lines.lines_json import LINES_FILE
 from flume.lines.waterline import (
     SurfaceBand,
     average_water_line,
     detect_water_line,
     estimate_surface_band,
 )
+from flume.lines_json import LINES_FILE
 
 __all__ = [
     "LINES_FILE",

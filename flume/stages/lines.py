@@ -11,7 +11,7 @@ import logging
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
-from flume.lines.lines_json import LINES_FILE
+from flume.lines_json import LINES_FILE
 
 if TYPE_CHECKING:
     from flume.config import Experiment

@@ -9,7 +9,7 @@ import json
 from typing import TYPE_CHECKING, Any
 
 from flume.hydraulics import flow_numbers
-from flume.lines.lines_json import LINES_FILE, read_lines
+from flume.lines_json import LINES_FILE, read_lines
 from flume.material import Material
 
 if TYPE_CHECKING:

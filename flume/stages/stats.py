@@ -13,7 +13,7 @@ import dataclasses
 from typing import TYPE_CHECKING, Any
 
 from flume.jsonsafe import sanitize_json
-from flume.lines.lines_json import LINES_FILE, read_lines
+from flume.lines_json import LINES_FILE, read_lines
 
 if TYPE_CHECKING:
     import pandas as pd

@@ -1,7 +1,7 @@
 """The ``track`` stage: detect and link the opaque bead(s) of a recording -> ``tracks.csv``,
 ``intruder.csv`` and the overlay and trajectory figures.
 
-The measurement is :func:`flume.tracking.measure.measure_tracks` (mode ``intruder``: the window
+The measurement is :func:`flume.tracking.tracks.measure_tracks` (mode ``intruder``: the window
 tracker; mode ``all``: every opaque bead); the heights are measured from the bed line of
 ``lines.json`` (the ``lines`` stage).
 """
@@ -12,7 +12,7 @@ import argparse
 import logging
 from typing import TYPE_CHECKING, Any
 
-from flume.lines.lines_json import LINES_FILE, read_lines
+from flume.lines_json import LINES_FILE, read_lines
 
 if TYPE_CHECKING:
     from flume.config import Experiment
@@ -84,12 +84,12 @@ def run(
     Returns
     -------
     dict
-        The summary of :func:`flume.tracking.measure.measure_tracks`.
+        The summary of :func:`flume.tracking.tracks.measure_tracks`.
     """
     from flume.io import (
         open_recording,  # lazy: OpenCV and tifffile load when the stage reads frames
     )
-    from flume.tracking.measure import (  # lazy: the stage table stays light; the algorithm loads when the stage runs
+    from flume.tracking.tracks import (  # lazy: the stage table stays light; the algorithm loads when the stage runs
         measure_tracks,
         resolve_mode,
     )

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from dataclasses import asdict, replace
 from typing import TYPE_CHECKING, Any
 
-from flume.lines.lines_json import LINES_FILE, read_lines
+from flume.lines_json import LINES_FILE, read_lines
 
 if TYPE_CHECKING:
     from flume.config import Experiment

@@ -64,7 +64,7 @@ import numpy as np
 import pandas as pd
 
 from flume.jsonsafe import sanitize_json
-from flume.lines.lines_json import Lines
+from flume.lines_json import Lines
 from flume.statistics.ascent_end import END_REASONS, TEnd, rescaled_approach, t_end
 from flume.statistics.msd import MSD_MIN_LAGS, msd, msd_slopes
 from flume.statistics.plateau import Plateau, RiseFit, fit_rise_slope
@@ -568,7 +568,7 @@ def analyse_trajectory(
     intruder_df : DataFrame
         ``intruder.csv`` (frame, t_s, x_mm, z_mm, depth_mm, visible_fraction, ...).
     lines : Lines or dict
-        ``lines.json`` (:func:`flume.lines.lines_json.read_lines`, or its content; ``h_b_mm``
+        ``lines.json`` (:func:`flume.lines_json.read_lines`, or its content; ``h_b_mm``
         needed).
     profile_summary : dict, optional
         ``summary.json`` of the velocity stage (``inertial_band``, ``velocity_fit``).

@@ -7,7 +7,9 @@ tracker, every-bead detection.
 - :mod:`flume.tracking.linking`: trackpy linking, search range, intruder selection;
 - :mod:`flume.tracking.intruder`: the windowed tracker of one intruder through a recording;
 - :mod:`flume.tracking.every_bead`: every opaque bead of a frame and of every frame, physical
-  columns of the tracks.
+  columns of the tracks;
+- :mod:`flume.tracking.tracks`: :func:`measure_tracks`, the tracks of a recording in one call
+  (intruder or every bead), what the ``track`` stage calls.
 """
 
 from flume._lazy import attach
@@ -19,16 +21,16 @@ __getattr__, __dir__, __all__ = attach(
         "DETECTION_COLUMNS": "candidates",
         "IntruderTracker": "intruder",
         "Levels": "candidates",
-        "MODES": "measure",
+        "MODES": "tracks",
         "RayGeometry": "refine",
         "TRACK_COLUMNS": "every_bead",
-        "TrackResult": "measure",
+        "TrackResult": "tracks",
         "detect_all": "every_bead",
         "detect_opaque_beads": "every_bead",
         "estimate_levels": "candidates",
         "find_disc_cores": "candidates",
         "link_detections": "linking",
-        "measure_tracks": "measure",
+        "measure_tracks": "tracks",
         "refine_bead": "refine",
         "refine_beads_batch": "refine_batch",
         "search_range_for": "linking",
