@@ -169,11 +169,8 @@ def shields_sigma(
     water_depth_std_m: float,
     width_m: float,
     slope: float,
-    d_s_m: float,
+    material: Material,
     *,
-    rho_p: float = 2500.0,
-    rho_f: float = 1000.0,
-    nu: float = 1e-6,
     g: float = 9.81,
 ) -> float:
     """Standard deviation of the Shields number from that of the water depth (table IV.3).
@@ -183,8 +180,8 @@ def shields_sigma(
 
     Parameters
     ----------
-    discharge_m3_s, water_depth_m, width_m, slope, d_s_m, rho_p, rho_f, nu, g
-        As in :func:`flow_numbers` (d_s_m, rho_p, rho_f, nu: the fields of its ``material``).
+    discharge_m3_s, water_depth_m, width_m, slope, material, g
+        As in :func:`flow_numbers` (of ``material``: d_s, rho_p, rho_f and nu enter).
     water_depth_std_m : float
         Standard deviation of the water depth [m], >= 0.
 
@@ -197,7 +194,8 @@ def shields_sigma(
         raise ValueError(
             f"shields_sigma: water_depth_std_m = {water_depth_std_m!r}; expected a finite number >= 0"
         )
-    args = (discharge_m3_s, width_m, slope, d_s_m, rho_p, rho_f, nu, g)
+    m = material
+    args = (discharge_m3_s, width_m, slope, m.d_s_m, m.rho_p, m.rho_f, m.nu, g)
     dh = 1e-4 * water_depth_m
 
     def sh(h: float) -> float:
@@ -310,10 +308,7 @@ def flow_numbers(
             water_depth_std_m,
             width_m,
             slope,
-            d_s_m,
-            rho_p=rho_p,
-            rho_f=rho_f,
-            nu=nu,
+            material,
             g=g,
         )
     inputs = {

@@ -92,7 +92,7 @@ def test_ferguson_church_settling_velocity():
     [(0.075, 11.0, 5.0, 1.3, 0.02), (0.023, 4.8, 2.0, 0.5, 0.02), (0.065, 8.9, 2.0, 0.3, 0.01)],
 )
 def test_table_iv3_shields_sigma(Q, h, d_s, sigma_h, sigma_sh):
-    s = shields_sigma(Q * 1e-3, h * 1e-3, sigma_h * 1e-3, W, S, d_s * 1e-3)
+    s = shields_sigma(Q * 1e-3, h * 1e-3, sigma_h * 1e-3, W, S, _glass(d_s * 1e-3))
     assert round(s, 2) == sigma_sh
     n = _numbers(Q, h, d_s, water_depth_std_m=sigma_h * 1e-3)
     assert n.Shields_std == pytest.approx(s)
@@ -100,7 +100,7 @@ def test_table_iv3_shields_sigma(Q, h, d_s, sigma_h, sigma_sh):
 
 def test_table_iv3_row_sh1w1r32_is_not_linear_propagation():
     """Table IV.3 prints sigma(h) = 0.2 mm and sigma(Sh) = 0.03 for Sh1W1r3.2: 0.2 mm gives 0.003."""
-    s = shields_sigma(0.054e-3, 9.5e-3, 0.2e-3, W, S, 4e-3)
+    s = shields_sigma(0.054e-3, 9.5e-3, 0.2e-3, W, S, _glass(4e-3))
     assert round(s, 3) == 0.003
 
 

@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 import pandas as pd
 
+from flume.config import TrackSettings
 from flume.tracking.candidates import (
     DETECTION_COLUMNS,
     Levels,
@@ -27,6 +28,9 @@ from flume.tracking.candidates import (
 )
 from flume.tracking.intruder import progress_bar
 from flume.tracking.refine import RayGeometry, refine_bead
+
+#: the defaults of the keyword arguments below, stated once in :class:`flume.config.TrackSettings`
+_TRACK = TrackSettings()
 
 __all__ = ["TRACK_COLUMNS", "detect_all", "detect_opaque_beads", "to_physical"]
 
@@ -57,9 +61,9 @@ def detect_opaque_beads(
     max_row: float | None = None,
     min_peak: float = 0.55,
     min_separation: float = 0.6,
-    max_transmission: float = 0.2,
-    min_visible_fraction: float = 0.6,
-    size_tolerance: float = 0.2,
+    max_transmission: float = _TRACK.max_transmission,
+    min_visible_fraction: float = _TRACK.min_visible_fraction,
+    size_tolerance: float = _TRACK.size_tolerance,
     keep_outside: bool = False,
     rays: RayGeometry | None = None,
 ) -> pd.DataFrame:
@@ -214,11 +218,11 @@ def detect_all(
     recording,
     *,
     diameter_px: float,
-    every: int = 1,
+    every: int = _TRACK.every,
     start: int = 0,
     stop: int | None = None,
     max_row: float | None = None,
-    min_visible_fraction: float = 0.6,
+    min_visible_fraction: float = _TRACK.min_visible_fraction,
     progress: bool = True,
 ) -> pd.DataFrame:
     """Every opaque bead of diameter ``diameter_px`` in every ``every``-th frame.

@@ -44,6 +44,9 @@ from flume.tracking.candidates import DETECTION_COLUMNS, Levels, estimate_levels
 from flume.tracking.refine import RayGeometry, refine_bead
 from flume.tracking.refine_batch import refine_beads_batch
 
+#: the defaults of the keyword arguments below, stated once in :class:`flume.config.TrackSettings`
+_TRACK = TrackSettings()
+
 __all__ = ["IntruderTracker", "TrackerLimits", "progress_bar", "track_intruder"]
 
 log = logging.getLogger(__name__)
@@ -80,14 +83,14 @@ class TrackerLimits:
     diameter_px: float
     window_half_px: float
     step_px: float
-    widen_steps: int = 3
-    memory: int = 5
+    widen_steps: int = _TRACK.widen_steps
+    memory: int = _TRACK.memory
     reacquire_every: int = 1
-    converge_px: float = 0.25
+    converge_px: float = _TRACK.converge_px
     fast_max_shift_px: float = 0.0
-    min_visible_fraction: float = 0.6
-    max_transmission: float = 0.2
-    size_tolerance: float = 0.2
+    min_visible_fraction: float = _TRACK.min_visible_fraction
+    max_transmission: float = _TRACK.max_transmission
+    size_tolerance: float = _TRACK.size_tolerance
     max_row: float | None = None
 
     @classmethod
@@ -98,7 +101,7 @@ class TrackerLimits:
         diameter_px: float,
         step_px: float,
         fps: float | None = None,
-        every: int = 1,
+        every: int = _TRACK.every,
         max_row: float | None = None,
     ) -> TrackerLimits:
         """Limits for a recording: ``fps`` [frames/s] turns ``reacquire_s`` into strides
@@ -427,7 +430,7 @@ def track_intruder(
     *,
     diameter_px: float,
     settings: TrackSettings | None = None,
-    every: int = 1,
+    every: int = _TRACK.every,
     start: int = 0,
     stop: int | None = None,
     step_px: float | None = None,

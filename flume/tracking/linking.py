@@ -15,6 +15,11 @@ import math
 import numpy as np
 import pandas as pd
 
+from flume.config import TrackSettings
+
+#: the defaults of the keyword arguments below, stated once in :class:`flume.config.TrackSettings`
+_TRACK = TrackSettings()
+
 __all__ = ["link_detections", "search_range_for", "select_intruder"]
 
 log = logging.getLogger(__name__)
@@ -132,7 +137,7 @@ def select_intruder(
     tracks: pd.DataFrame,
     diameter_px: float,
     *,
-    size_tolerance: float = 0.2,
+    size_tolerance: float = _TRACK.size_tolerance,
     max_jump_px: float | None = None,
 ) -> pd.DataFrame:
     """The intruder among linked tracks: the longest track of the right size, with the segments

@@ -43,7 +43,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from flume.config import TrackSettings
 from flume.tracking.candidates import Levels
+
+#: the defaults of the keyword arguments below, stated once in :class:`flume.config.TrackSettings`
+_TRACK = TrackSettings()
 
 __all__ = ["RayGeometry", "refine_bead"]
 
@@ -106,8 +110,8 @@ def refine_bead(
     levels: Levels,
     radius_prior_px: float | None = None,
     radius_prior_sigma: float = 0.1,
-    min_visible_fraction: float = 0.6,
-    max_transmission: float = 0.2,
+    min_visible_fraction: float = _TRACK.min_visible_fraction,
+    max_transmission: float = _TRACK.max_transmission,
     iterations: int = 2,
     converge_px: float = 0.0,
 ) -> dict | None:

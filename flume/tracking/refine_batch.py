@@ -14,6 +14,7 @@ import math
 import cv2
 import numpy as np
 
+from flume.config import TrackSettings
 from flume.tracking.candidates import Levels
 from flume.tracking.refine import (
     _CONSENSUS_TOL_PX,
@@ -22,6 +23,9 @@ from flume.tracking.refine import (
     _leave_opaque,
     _RayTables,
 )
+
+#: the defaults of the keyword arguments below, stated once in :class:`flume.config.TrackSettings`
+_TRACK = TrackSettings()
 
 __all__ = ["refine_beads_batch"]
 
@@ -35,8 +39,8 @@ def refine_beads_batch(
     levels: Levels,
     radius_prior_px: float,
     radius_prior_sigma: float,
-    min_visible_fraction: float = 0.6,
-    max_transmission: float = 0.2,
+    min_visible_fraction: float = _TRACK.min_visible_fraction,
+    max_transmission: float = _TRACK.max_transmission,
     converge_px: float = 0.0,
 ) -> list[dict | None]:
     """:func:`refine_bead` (two passes, ``converge_px`` as there) on one bead in each of B

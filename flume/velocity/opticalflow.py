@@ -19,6 +19,11 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
+from flume.config import VelocitySettings
+
+#: the defaults of the keyword arguments below, stated once in :class:`flume.config.VelocitySettings`
+_VELOCITY = VelocitySettings()
+
 __all__ = [
     "VECTOR_COLUMNS",
     "FlowParams",
@@ -90,18 +95,18 @@ class FlowParams:
         0.82 against 0.87, in both halves of the recording), so it is not the default.
     """
 
-    max_corners: int = 20000
-    quality_level: float = 0.01
-    min_distance_px: float = 4.0
+    max_corners: int = _VELOCITY.max_corners
+    quality_level: float = _VELOCITY.quality_level
+    min_distance_px: float = _VELOCITY.min_distance_px
     block_size_px: int = 7
-    win_size_px: int = 16
-    pyramid_levels: int = 3
-    fb_max_px: float = 0.3
+    win_size_px: int = _VELOCITY.win_size_px
+    pyramid_levels: int = _VELOCITY.pyramid_levels
+    fb_max_px: float = _VELOCITY.fb_max_px
     max_displacement_px: float | None = None
     isolated_radius_px: float = 20.0
-    isolated_min_neighbours: int = 3
-    deviation_tolerance: float = 3.0
-    vector_position: str = "feature"
+    isolated_min_neighbours: int = _VELOCITY.isolated_min_neighbours
+    deviation_tolerance: float = _VELOCITY.deviation_tolerance
+    vector_position: str = _VELOCITY.vector_position
 
 
 def to_grey_u8(frame: np.ndarray, *, name: str = "frame") -> np.ndarray:
@@ -129,9 +134,9 @@ def to_grey_u8(frame: np.ndarray, *, name: str = "frame") -> np.ndarray:
 def detect_features(
     frame: np.ndarray,
     *,
-    max_corners: int = 20000,
-    quality_level: float = 0.01,
-    min_distance_px: float = 4.0,
+    max_corners: int = _VELOCITY.max_corners,
+    quality_level: float = _VELOCITY.quality_level,
+    min_distance_px: float = _VELOCITY.min_distance_px,
     block_size_px: int = 7,
     mask: np.ndarray | None = None,
 ) -> np.ndarray:
@@ -250,9 +255,9 @@ def track_features(
     frame1: np.ndarray,
     points0: np.ndarray,
     *,
-    win_size_px: int = 16,
-    pyramid_levels: int = 3,
-    fb_max_px: float = 0.3,
+    win_size_px: int = _VELOCITY.win_size_px,
+    pyramid_levels: int = _VELOCITY.pyramid_levels,
+    fb_max_px: float = _VELOCITY.fb_max_px,
     max_displacement_px: float | None = None,
     report_xy: np.ndarray | None = None,
 ) -> pd.DataFrame:
@@ -307,9 +312,9 @@ def lk_vectors(
     frame1: np.ndarray,
     points0: np.ndarray,
     *,
-    win_size_px: int = 16,
-    pyramid_levels: int = 3,
-    fb_max_px: float = 0.3,
+    win_size_px: int = _VELOCITY.win_size_px,
+    pyramid_levels: int = _VELOCITY.pyramid_levels,
+    fb_max_px: float = _VELOCITY.fb_max_px,
     max_displacement_px: float | None = None,
     report_xy: np.ndarray | None = None,
 ) -> np.ndarray:

@@ -37,6 +37,9 @@ from flume.velocity.flowfield import FlowAccumulation, accumulate_vectors, defau
 from flume.velocity.opticalflow import FlowParams
 from flume.velocity.ptv import check_flow_profile
 
+#: the defaults of the keyword arguments below, stated once in :class:`flume.config.VelocitySettings`
+_VELOCITY = VelocitySettings()
+
 __all__ = [
     "BAND_LEVELS",
     "MIN_PTV_TRACKS",
@@ -179,11 +182,11 @@ class _quiet_nanmean:
 def merge_gaps(
     per_gap: pd.DataFrame,
     *,
-    min_displacement_px: float = 0.1,
-    max_shear_px: float = 0.5,
+    min_displacement_px: float = _VELOCITY.min_displacement_px,
+    max_shear_px: float = _VELOCITY.max_shear_px,
     support_px: float = 36.0,
-    min_vectors_row: int = 20,
-    min_pairs: int = 8,
+    min_vectors_row: int = _VELOCITY.min_vectors_row,
+    min_pairs: int = _VELOCITY.min_pairs_gap,
     smooth_rows: int = 1,
 ) -> pd.DataFrame:
     """One profile from per-gap profiles: per row, the smallest trackable gap.
@@ -289,11 +292,11 @@ def velocity_profile(
     calibration: Calibration,
     *,
     sigma_px: float,
-    min_displacement_px: float = 0.1,
-    max_shear_px: float = 0.5,
+    min_displacement_px: float = _VELOCITY.min_displacement_px,
+    max_shear_px: float = _VELOCITY.max_shear_px,
     support_px: float = 36.0,
-    min_vectors_row: int = 20,
-    min_pairs: int = 8,
+    min_vectors_row: int = _VELOCITY.min_vectors_row,
+    min_pairs: int = _VELOCITY.min_pairs_gap,
     smooth_rows: int = 1,
 ) -> pd.DataFrame:
     """The merged streamwise velocity profile u^s(z), one row per grid row.
