@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
+from data_synthetic.trajectory_cases import synthetic_case
 from flume.config import ConfigError, experiment_from_dict
 from flume.rundir import OutputExistsError, RunDir
 from flume.stages import stats as stats_stage
@@ -282,14 +281,11 @@ def test_run_merges_summary_and_writes_outputs(tmp_path):
 # Windows that scale with the recording
 # --------------------------------------------------------------------------------------------------
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import bench_stats  # noqa: E402  (the synthetic cases of the benchmark, short ones here)
-
 
 @pytest.mark.parametrize("duration_s", [2.0, 4.0])
 def test_short_recordings_with_default_settings(duration_s):
     """The issue's 2-4 s recordings: right numbers with the defaults, and the step reported."""
-    obs, lines, exp, truth = bench_stats.synthetic_case(duration_s, seed=1)
+    obs, lines, exp, truth = synthetic_case(duration_s, seed=1)
     s = S.analyse_trajectory(obs, lines, {"inertial_band": {}}, exp).summary
     step = s["position_step_s"]
     assert 1 / truth["fps"] <= step < 0.5
@@ -308,7 +304,7 @@ def test_short_recordings_with_default_settings(duration_s):
 
 def test_long_recording_keeps_the_thesis_step():
     """60 s, rise of 27 s: 0.5 s leaves 54 positions on the rise, more than the 23 needed."""
-    obs, lines, exp, truth = bench_stats.synthetic_case(60.0)
+    obs, lines, exp, truth = synthetic_case(60.0)
     s = S.analyse_trajectory(obs, lines, {}, exp).summary
     assert s["position_step_s"] == pytest.approx(0.5, abs=0.5 / 260)
     assert s["initial_window_s"] == pytest.approx(2.0)
@@ -322,7 +318,7 @@ def test_long_recording_keeps_the_thesis_step():
 
 
 def test_a_set_step_is_used_as_it_is():
-    obs, lines, exp, _ = bench_stats.synthetic_case(2.0)
+    obs, lines, exp, _ = synthetic_case(2.0)
     exp = dataclasses.replace(
         exp,
         processing=dataclasses.replace(
@@ -356,7 +352,7 @@ def test_rise_points_needed_bounds_the_foot_bias(tol):
 
 def test_too_few_positions_are_not_reported_as_sound():
     """A rise of a few frames: tan(alpha) goes to low_confidence with a warning, not to the summary."""
-    obs, lines, exp, _ = bench_stats.synthetic_case(2.0)
+    obs, lines, exp, _ = synthetic_case(2.0)
     sparse = obs[obs["frame"] % 40 == 0]  # 6.5 frames/s: the rise holds ~6 positions
     an = S.analyse_trajectory(sparse, lines, {}, exp)
     s = an.summary
@@ -392,7 +388,7 @@ def test_no_intruder_is_a_clear_error():
 
 
 def test_end_reasons_and_partial_results():
-    obs, lines, exp, truth = bench_stats.synthetic_case(4.0)
+    obs, lines, exp, truth = synthetic_case(4.0)
     # rose, then the recording ends below the bed line: plateau and slope kept
     s = S.analyse_trajectory(obs[obs["t_s"] < 3.0], lines, {}, exp).summary
     assert s["end_reason"] == "end_of_recording" and not s["reached_bed_line"]
@@ -423,7 +419,7 @@ def test_end_reasons_and_partial_results():
 
 
 def test_long_gaps_are_named_where_they_matter():
-    obs, lines, exp, _ = bench_stats.synthetic_case(4.0)
+    obs, lines, exp, _ = synthetic_case(4.0)
     # a gap over the start of the rise: the plateau end is not reported, the slope is
     g = obs[(obs["t_s"] < 1.3) | (obs["t_s"] > 1.6)]
     s = S.analyse_trajectory(g, lines, {}, exp).summary

@@ -14,6 +14,7 @@ import pandas as pd
 from flume.campaign.discovery import CampaignEntry, parse_configuration
 from flume.config import load_experiment
 from flume.rundir import read_json
+from flume.statistics.analysis import SUMMARY_KEYS
 
 __all__ = [
     "DEFAULT_DEPTH_WINDOWS_DS",
@@ -72,19 +73,7 @@ def campaign_table(entries: list[CampaignEntry], runs_dir: Path) -> pd.DataFrame
             "h_w_mm": lines.get("h_w_mm"),
             "h_b_mm": lines.get("h_b_mm"),
         }
-        for k in (
-            "initial_depth_mm",
-            "initial_depth_ds",
-            "initial_regime",
-            "t_end_s",
-            "reached_bed_line",
-            "end_reason",
-            "plateau_end_s",
-            "tan_alpha",
-            "tan_alpha_se",
-            "tan_alpha_r2",
-            "segregation_time_s",
-        ):
+        for k in SUMMARY_KEYS:
             row[k] = s.get(k)
         for m in s.get("msd") or []:
             row[f"msd_slope_{m['tau_min_s']:g}_{m['tau_max_s']:g}s"] = m.get("slope")

@@ -103,6 +103,7 @@ def run(
 
     from flume.plots import statistics as plots_stats  # lazy: matplotlib loads when the stage draws
     from flume.statistics.analysis import (  # lazy: the stage table stays light; the algorithm loads when the stage runs
+        SUMMARY_KEYS,
         NoIntruderError,
         analyse_trajectory,
         roi_x_mm,
@@ -164,19 +165,7 @@ def run(
     run_dir.record_stage(
         "stats", {**dataclasses.asdict(exp.processing.stats), "resolved": resolved}, exp
     )
-    out = {
-        k: an.summary[k]
-        for k in (
-            "t_end_s",
-            "reached_bed_line",
-            "end_reason",
-            "plateau_end_s",
-            "tan_alpha",
-            "tan_alpha_se",
-            "initial_depth_ds",
-            "position_step_s",
-        )
-    }
+    out = {k: an.summary.get(k) for k in (*SUMMARY_KEYS, "position_step_s")}
     out["warnings"] = list(an.warnings)
     return out
 

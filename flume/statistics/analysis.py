@@ -82,6 +82,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "END_REASONS",
+    "SUMMARY_KEYS",
     "NoIntruderError",
     "TEnd",
     "TrajectoryAnalysis",
@@ -95,6 +96,22 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
+
+#: the headline statistics of one trajectory in ``summary.json``: what the ``stats`` stage
+#: reports and the campaign table (:func:`flume.campaign.aggregate.campaign_table`) collects
+SUMMARY_KEYS = (
+    "initial_depth_mm",
+    "initial_depth_ds",
+    "initial_regime",
+    "t_end_s",
+    "reached_bed_line",
+    "end_reason",
+    "plateau_end_s",
+    "tan_alpha",
+    "tan_alpha_se",
+    "tan_alpha_r2",
+    "segregation_time_s",
+)
 
 #: fewest display positions on the plateau for its end to be resolved (a level and a break)
 PLATEAU_MIN_POINTS = 3
