@@ -6,7 +6,7 @@ Every ``*.csv`` and ``*.json`` file under BEFORE is compared with the file of th
 under AFTER (files present on one side only are differences too). Numbers must agree to round-off
 (``|a - b| <= atol + rtol |b|``, NaN equal to NaN, JSON null equal to NaN); everything else exactly.
 Left out, since they differ between any two runs: time stamps (``finished_at``, ...), timings
-(``stage_seconds``, ``*_seconds``, ``*wall_time_s``, campaign ``seconds``), package versions
+(``stage_seconds``, ``*_seconds``, ``*wall_time_s``, ``wall_s``, campaign ``seconds``), package versions
 (``versions``), and the two folders' own absolute paths (each replaced by ``<ROOT>`` in strings).
 
 Prints every difference (per CSV column: the number of differing rows, the largest differences and
@@ -29,7 +29,7 @@ import pandas as pd
 #: JSON keys whose values are time stamps, timings or versions
 IGNORED_KEYS = re.compile(
     r"^(finished_at|started_at|created|generated_at|timestamp|date|versions|stage_seconds|"
-    r"seconds|elapsed_s|.*_seconds|.*wall_time_s)$"
+    r"seconds|elapsed_s|wall_s|.*_seconds|.*wall_time_s)$"
 )
 
 
