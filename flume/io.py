@@ -92,7 +92,7 @@ class _FileList(Sequence):
 
 class FrameSequence:
     """Random and streamed access shared by every frame source: subclasses define ``__len__``,
-    ``read(index)``, ``roi`` and ``roi_offset``."""
+    ``_read_frame(index)`` (an index already checked), ``source``, ``roi`` and ``roi_offset``."""
 
     kind = "frames"
     roi: tuple[int, int, int, int]
@@ -101,7 +101,23 @@ class FrameSequence:
     def __len__(self) -> int:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def read(self, index: int) -> np.ndarray:  # pragma: no cover - abstract
+    def read(self, index: int) -> np.ndarray:
+        """Frame ``index`` (negative counts from the end), cropped to the ROI.
+
+        Raises
+        ------
+        IndexError
+            For an index outside the recording, naming the source and the range.
+        """
+        index = int(index)
+        n = len(self)
+        if index < 0:
+            index += n
+        if not 0 <= index < n:
+            raise IndexError(f"{self.source}: frame {index} out of range (0..{n - 1})")
+        return self._read_frame(index)
+
+    def _read_frame(self, index: int) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
 
     def __getitem__(self, index: int) -> np.ndarray:
@@ -236,12 +252,7 @@ class ArrayRecording(FrameSequence):
     def __len__(self) -> int:
         return self._n
 
-    def read(self, index: int) -> np.ndarray:
-        index = int(index)
-        if index < 0:
-            index += self._n
-        if not 0 <= index < self._n:
-            raise IndexError(f"{self.source}: frame {index} out of range (0..{self._n - 1})")
+    def _read_frame(self, index: int) -> np.ndarray:
         return self._get(index)
 
     def __repr__(self) -> str:
@@ -362,13 +373,8 @@ class Recording(FrameSequence):
     def __len__(self) -> int:
         return self._n
 
-    def read(self, index: int) -> np.ndarray:
-        """Frame ``index`` (negative counts from the end), grey ``uint8``, cropped to the ROI."""
-        index = int(index)
-        if index < 0:
-            index += self._n
-        if not 0 <= index < self._n:
-            raise IndexError(f"{self.source}: frame {index} out of range (0..{self._n - 1})")
+    def _read_frame(self, index: int) -> np.ndarray:
+        """Frame ``index`` (checked by :meth:`FrameSequence.read`), grey ``uint8``, cropped."""
         return self._convert(self._read_raw(index), index)
 
     def _frame_name(self, index: int) -> str:

@@ -18,14 +18,14 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from flume._opencv import single_threaded
 from flume.calibration import Calibration
-from flume.config import LinesSettings
+from flume.config import Experiment, LinesSettings
 from flume.lines.bedline import FrameMoments, bed_search_top, measure_bed_line
 from flume.lines.waterline import (
     SurfaceBand,
@@ -34,6 +34,9 @@ from flume.lines.waterline import (
     estimate_surface_band,
 )
 from flume.lines_json import LINES_FILE
+
+if TYPE_CHECKING:
+    from flume.io import FrameSequence
 
 __all__ = [
     "LINES_FILE",
@@ -131,7 +134,7 @@ class LineScan:
 
 
 def scan_frames(
-    recording,
+    recording: FrameSequence,
     indices: range,
     band: SurfaceBand,
     *,
@@ -237,7 +240,11 @@ class LinesMeasurement:
 
 
 def measure_lines(
-    recording, exp, settings: LinesSettings | None = None, *, progress: bool = False
+    recording: FrameSequence,
+    exp: Experiment,
+    settings: LinesSettings | None = None,
+    *,
+    progress: bool = False,
 ) -> LinesMeasurement:
     """Mean water line and bed line of a recording, with the mean and standard-deviation images.
 
@@ -368,7 +375,7 @@ def measure_lines(
 
 
 def detect_lines(
-    recording,
+    recording: FrameSequence,
     exp,
     *,
     n_frames: int | None = None,

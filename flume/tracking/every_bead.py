@@ -13,6 +13,7 @@ stage itself (run directory, figures, sub-command) is :mod:`flume.stages.track`.
 from __future__ import annotations
 
 import logging
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -28,6 +29,9 @@ from flume.tracking.candidates import (
 )
 from flume.tracking.intruder import progress_bar
 from flume.tracking.refine import RayGeometry, refine_bead
+
+if TYPE_CHECKING:
+    from flume.io import FrameSequence
 
 #: the defaults of the keyword arguments below, stated once in :class:`flume.config.TrackSettings`
 _TRACK = TrackSettings()
@@ -215,7 +219,7 @@ def _empty() -> pd.DataFrame:
 
 
 def detect_all(
-    recording,
+    recording: FrameSequence,
     *,
     diameter_px: float,
     every: int = _TRACK.every,

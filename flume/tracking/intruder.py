@@ -34,6 +34,7 @@ import logging
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -43,6 +44,9 @@ from flume.config import TrackSettings
 from flume.tracking.candidates import DETECTION_COLUMNS, Levels, estimate_levels, find_disc_cores
 from flume.tracking.refine import RayGeometry, refine_bead
 from flume.tracking.refine_batch import refine_beads_batch
+
+if TYPE_CHECKING:
+    from flume.io import FrameSequence
 
 #: the defaults of the keyword arguments below, stated once in :class:`flume.config.TrackSettings`
 _TRACK = TrackSettings()
@@ -426,7 +430,7 @@ class IntruderTracker:
 
 
 def track_intruder(
-    recording,
+    recording: FrameSequence,
     *,
     diameter_px: float,
     settings: TrackSettings | None = None,

@@ -19,6 +19,7 @@ import itertools
 import logging
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -34,6 +35,9 @@ from flume.velocity.opticalflow import (
     to_grey_u8,
     vector_positions,
 )
+
+if TYPE_CHECKING:
+    from flume.io import FrameSequence
 
 __all__ = [
     "FlowAccumulation",
@@ -290,7 +294,7 @@ def _vectors_table(kept: list[np.ndarray]) -> pd.DataFrame:
 
 
 def accumulate_vectors(
-    recording,
+    recording: FrameSequence,
     params: FlowParams | None = None,
     *,
     gaps: Sequence[int] = (1,),
