@@ -119,7 +119,7 @@ def rest_state() -> dict:
     s = integrate(pb, s0, np.array([0.0, 1000.0])).states[-1]
     w = s.Phi * pb.Gb * pb.dz
     weight = np.cumsum(w[::-1])[::-1] - 0.5 * w
-    p41 = cfg.pressure_gradient * (cfg.h_tilde - grid.centres)
+    p41 = cfg.normal_pressure_gradient * (cfg.h_tilde - grid.centres)
     dev = np.abs(s.p_m / p41 - 1)
     return {
         "max_velocity_after_1000": float(max(np.abs(a).max() for a in (s.w_m, s.w_f, s.w_s))),

@@ -48,7 +48,7 @@ def test_rest_state_one_grain_size_stays_at_rest():
     np.testing.assert_allclose(s0.p_m, _weight_above(pb, s0.Phi), rtol=1e-10)
     # with Phi = config.Phi = 0.61 constant, II.41 is within 1 % below z~ = 6.5 (the JJ bed is
     # looser near its surface, where p^m -> 0 needs Phi -> Phi_min^Fric)
-    p41 = pb.config.pressure_gradient * (pb.config.h_tilde - grid.centres)
+    p41 = pb.config.normal_pressure_gradient * (pb.config.h_tilde - grid.centres)
     dev = np.abs(s0.p_m / p41 - 1)
     assert dev[grid.centres < 6.5].max() < 0.01
     assert 0.57 < s0.Phi.min() < s0.Phi.max() < 0.635

@@ -171,7 +171,7 @@ class Rheology:
         """p~ and dp~/dz~ at z~: II.65 unless a profile ``p`` was given."""
         z = np.asarray(z, dtype=float)
         if self.p is None:
-            G = config.pressure_gradient
+            G = config.normal_pressure_gradient
             return G * (config.h_tilde - z), np.full_like(z, -G)
         if callable(self.p):
             p = self._eval("p", z, log=False)
@@ -313,8 +313,10 @@ class ContinuumConfig(DocumentedFields):
         return self.rho_f / self.rho_p
 
     @property
-    def pressure_gradient(self) -> float:
-        """G = Phi (1 - rho_f/rho_p) cos(theta) = -dp~/dz~ of II.65 [-]."""
+    def normal_pressure_gradient(self) -> float:
+        """G cos(theta) = Phi (1 - rho_f/rho_p) cos(theta) = -dp~/dz~ of II.65 [-]: the
+        bed-normal gradient on the slope (:attr:`flume.material.Material.pressure_gradient` is G,
+        without the cos(theta) of the slope)."""
         return self.Phi * (1.0 - self.density_ratio) * self.cos_theta
 
     @property
@@ -348,7 +350,7 @@ class ContinuumConfig(DocumentedFields):
         out["derived"] = {
             "d_s_m": self.d_s_m,
             "cos_theta": self.cos_theta,
-            "pressure_gradient": self.pressure_gradient,
+            "normal_pressure_gradient": self.normal_pressure_gradient,
             "layer_mass": self.layer_mass,
             "layer_sigma": self.layer_sigma,
             "time_scale_s": self.time_scale_s,
