@@ -1,4 +1,4 @@
-"""The three-phase PISO model against the advection-diffusion model (issue 15), and its speed.
+"""The three-phase PISO model against the advection-diffusion model, and its speed.
 
 For each force closure (constant, rousseau, guillard) at N_s = 1.5, r = 1.5, 80 cells, t~ = 60000:
 one multi-phase run (with a tqdm bar) and one advection-diffusion run in the same process, then
@@ -119,7 +119,7 @@ def rest_state() -> dict:
     s = integrate(pb, s0, np.array([0.0, 1000.0])).states[-1]
     w = s.Phi * pb.Gb * pb.dz
     weight = np.cumsum(w[::-1])[::-1] - 0.5 * w
-    p41 = cfg.pressure_gradient * (cfg.h_tilde - grid.centres)
+    p41 = cfg.normal_pressure_gradient * (cfg.h_tilde - grid.centres)
     dev = np.abs(s.p_m / p41 - 1)
     return {
         "max_velocity_after_1000": float(max(np.abs(a).max() for a in (s.w_m, s.w_f, s.w_s))),

@@ -24,7 +24,7 @@ The interface
   :meth:`Rheology.from_si` converts measured SI profiles.
 - :class:`Grid`: ``n`` cells on [0, h~]: ``centres`` (n), ``faces`` (n + 1), ``dz``.
 - :func:`initial_layer`: the Gaussian layer centred at z~0 = 8.5, peak 1, integral N_s/r.
-- :func:`bed_fields` -> :class:`BedFields` with ``.centres`` and ``.faces`` (the n - 1 INTERIOR
+- :func:`bed_fields` -> :class:`GridFields` with ``.centres`` and ``.faces`` (the n - 1 INTERIOR
   faces; the boundary faces carry no flux, and p~ = 0 at the top face), each a :class:`FieldsAt`
   with ``z, p_tilde, dp_dz, gdot_tilde, tau_tilde, mu, I`` and ``mu_bed_min``.
   :func:`fields_at` evaluates the same at any points (with the same validation).
@@ -50,10 +50,10 @@ from scipy.special import erf
 from model.closures import DocumentedFields
 
 __all__ = [
-    "BedFields",
     "ContinuumConfig",
     "FieldsAt",
     "Grid",
+    "GridFields",
     "Rheology",
     "bed_fields",
     "fields_at",
@@ -171,7 +171,7 @@ class Rheology:
         """p~ and dp~/dz~ at z~: II.65 unless a profile ``p`` was given."""
         z = np.asarray(z, dtype=float)
         if self.p is None:
-            G = config.pressure_gradient
+            G = config.normal_pressure_gradient
             return G * (config.h_tilde - z), np.full_like(z, -G)
         if callable(self.p):
             p = self._eval("p", z, log=False)
@@ -313,8 +313,10 @@ class ContinuumConfig(DocumentedFields):
         return self.rho_f / self.rho_p
 
     @property
-    def pressure_gradient(self) -> float:
-        """G = Phi (1 - rho_f/rho_p) cos(theta) = -dp~/dz~ of II.65 [-]."""
+    def normal_pressure_gradient(self) -> float:
+        """G cos(theta) = Phi (1 - rho_f/rho_p) cos(theta) = -dp~/dz~ of II.65 [-]: the
+        bed-normal gradient on the slope (:attr:`flume.material.Material.pressure_gradient` is G,
+        without the cos(theta) of the slope)."""
         return self.Phi * (1.0 - self.density_ratio) * self.cos_theta
 
     @property
@@ -348,7 +350,7 @@ class ContinuumConfig(DocumentedFields):
         out["derived"] = {
             "d_s_m": self.d_s_m,
             "cos_theta": self.cos_theta,
-            "pressure_gradient": self.pressure_gradient,
+            "normal_pressure_gradient": self.normal_pressure_gradient,
             "layer_mass": self.layer_mass,
             "layer_sigma": self.layer_sigma,
             "time_scale_s": self.time_scale_s,
@@ -450,8 +452,10 @@ class FieldsAt:
 
 
 @dataclass(frozen=True)
-class BedFields:
-    """Bed fields at the cell centres and at the n - 1 interior faces."""
+class GridFields:
+    """The bed fields of the continuum models on their grid: at the cell centres and at the n - 1
+    interior faces (the intruder model's fields along a path are
+    :class:`model.intruder.equations.IntruderFields`)."""
 
     centres: FieldsAt
     faces: FieldsAt
@@ -491,11 +495,11 @@ def fields_at(config: ContinuumConfig, z: np.ndarray, mu_bed_min: float | None =
     return FieldsAt(z, p, dp, gd, tau, mu, inertial, m)
 
 
-def bed_fields(config: ContinuumConfig, grid: Grid) -> BedFields:
+def bed_fields(config: ContinuumConfig, grid: Grid) -> GridFields:
     """p~, dp~/dz~, gdot~, tau~, mu and I at the cell centres and interior faces of ``grid``."""
     zc, zf = grid.centres, grid.interior_faces
     # mu's bed minimum includes the bottom face z~ = 0 so that it does not depend on the grid
     mu_all = np.concatenate([_raw_fields(config, np.array([0.0]))[4], _raw_fields(config, zf)[4]])
     c = fields_at(config, zc)
     m = float(min(mu_all.min(), c.mu.min()))
-    return BedFields(centres=dataclasses.replace(c, mu_bed_min=m), faces=fields_at(config, zf, m))
+    return GridFields(centres=dataclasses.replace(c, mu_bed_min=m), faces=fields_at(config, zf, m))
