@@ -157,7 +157,7 @@ def test_flume_bed_averages_runs_with_their_spread(tmp_path):
 
 @pytest.mark.parametrize("closure", ["rousseau", "guillard"])
 def test_dilute_velocity_is_the_intruders_terminal_velocity(tmp_path, closure):
-    from model.intruder.equations import BedFields as IntruderFields  # the intruder's own fields
+    from model.intruder.equations import IntruderFields  # the intruder model's own fields
 
     bed = flume_bed([write_run(tmp_path)])
     fields = IntruderFields(bed.intruder_profile(), bed.material, closure, bed.model_parameters())

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from flume.plots._style import new_figure, save_figure
+from flume.plots.style import new_figure, save_figure
 from model.continuum.flume_bed import FlumeBed
-from model.intruder.equations import Prediction
+from model.intruder.prediction import Prediction
 from model.population.campaign import Repetition
 from model.population.population import PopulationResult
 

@@ -59,7 +59,8 @@ from model.continuum.advection_diffusion import RECONSTRUCTIONS, closure_coeffic
 from model.continuum.flume_bed import FlumeBed
 from model.continuum.multiphase import MultiphaseSettings, initial_state, integrate, make_problem
 from model.continuum.setup import ContinuumConfig, Grid, bed_fields, make_grid
-from model.intruder.equations import Prediction, SolverOptions, Start, predict
+from model.intruder.equations import SolverOptions
+from model.intruder.prediction import Prediction, Start, predict
 
 __all__ = [
     "CONSTANTS",
