@@ -347,7 +347,7 @@ def lift_function_continuum(
     mu: np.ndarray,
     p_tilde: np.ndarray,
     r: float,
-    Phi: float,
+    phi_max: float,
     density_ratio: float,
     params: ContinuumParameters,
     mu_c: float | None = None,
@@ -363,8 +363,8 @@ def lift_function_continuum(
         Friction coefficient |tau~|/p~ [-] and dimensionless pressure p~ = p/(rho_p g d_l) [-].
     r : float
         Size ratio d_l/d_s [-] (rousseau, through f(r)/f(r_ref)).
-    Phi : float
-        Total solid volume fraction [-].
+    phi_max : float
+        Total solid volume fraction Phi_max of the bed [-].
     density_ratio : float
         rho_f / rho_p [-].
     params : ContinuumParameters
@@ -386,7 +386,7 @@ def lift_function_continuum(
         return lift_function("guillard", intruder, mu=mu, p_nd=p_tilde, I_l=mu, G=1.0)[0]
     # rousseau: the intruder's F_l = F_0 c p~ with F_0 = 6 S_r0 rho_p / (C_0 Phi (rho_p - rho_f))
     # (III.27, IV.9), its constant c replaced by c(phi) (III.25) and scaled by f(r)/f(r_ref) (III.28)
-    G = Phi * (1.0 - density_ratio)
+    G = phi_max * (1.0 - density_ratio)
     intruder = _intruder_parameters(params, None)
     F_0_p = lift_function("rousseau", intruder, mu=mu, p_nd=p_tilde, I_l=mu, G=G)[0]
     c = drag_coefficient_continuum("rousseau", phi, params)
@@ -418,7 +418,7 @@ def segregation_coefficients(
         Bed fields at the same points, with attributes ``p_tilde``, ``dp_dz`` (dp~/dz~), ``mu``,
         ``I`` and ``mu_bed_min`` (see :class:`model.continuum.setup.FieldsAt`).
     config : object
-        With attributes ``r``, ``Phi`` and ``density_ratio`` (rho_f/rho_p), e.g.
+        With attributes ``r``, ``material.phi_max`` and ``density_ratio`` (rho_f/rho_p), e.g.
         :class:`model.continuum.setup.ContinuumConfig`.
     params : ContinuumParameters
 
@@ -442,13 +442,13 @@ def segregation_coefficients(
         mu=fields.mu,
         p_tilde=fields.p_tilde,
         r=config.r,
-        Phi=config.Phi,
+        phi_max=config.material.phi_max,
         density_ratio=config.density_ratio,
         params=params,
         mu_c=getattr(fields, "mu_bed_min", None),
     )
     S_r = F_l * St * fields.dp_dz
-    D = phi * fields.p_tilde * St / config.Phi
+    D = phi * fields.p_tilde * St / config.material.phi_max
     return S_r, D
 
 
@@ -461,7 +461,11 @@ def diffusion_derivative(
     if closure == "chassagne":
         return np.zeros_like(phi)
     # D = phi p St(c) / Phi with St proportional to 1/c: D = A phi / c(phi)
-    A = fields.p_tilde * stokes_number(fields.I, fields.mu, fields.p_tilde, 1.0) / config.Phi
+    A = (
+        fields.p_tilde
+        * stokes_number(fields.I, fields.mu, fields.p_tilde, 1.0)
+        / config.material.phi_max
+    )
     if closure == "rousseau":
         c0, k = params.c_rousseau_0, params.c_rousseau_slope
         return A / (c0 * (1.0 + k * phi) ** 2)

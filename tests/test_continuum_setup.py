@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from flume.material import Material
 from model.closures import (
     CONTINUUM_CLOSURES,
     ContinuumParameters,
@@ -27,7 +28,8 @@ from model.continuum.setup import (
 
 def test_defaults_are_thesis_iii1():
     cfg = ContinuumConfig()
-    assert (cfg.d_l_m, cfg.r, cfg.rho_p, cfg.rho_f, cfg.slope, cfg.Phi) == (
+    m = cfg.material
+    assert (m.d_l_m, cfg.r, m.rho_p, m.rho_f, cfg.slope, m.phi_max) == (
         6e-3,
         1.5,
         2500.0,
@@ -36,14 +38,14 @@ def test_defaults_are_thesis_iii1():
         0.61,
     )
     assert cfg.h_tilde == 10.0 and cfg.z0_tilde == 8.5 and cfg.n_cells == 80
-    assert math.isclose(cfg.d_s_m, 4e-3)
+    assert math.isclose(m.d_s_m, 4e-3)
     grid = make_grid(cfg)
     assert math.isclose(grid.dz, 10.0 / 80)
     assert grid.faces.size == 81 and grid.centres.size == 80
 
 
 def test_initial_layer_mass_peak_and_width():
-    cfg = ContinuumConfig(Ns=1.5, r=1.5)
+    cfg = ContinuumConfig(Ns=1.5).replace(r=1.5)
     grid = make_grid(cfg, 800)
     phi = initial_layer(cfg, grid)
     # the Gaussian's integral is Ns/r, less the 8.5e-5 beyond the top z~ = 10
@@ -102,18 +104,19 @@ def test_user_rheology_tables_and_callables_match_the_fits():
         ({"Ns": 12.0}, "does not fit in the bed"),
         ({"z0_tilde": 9.9}, "does not fit in the bed"),
         ({"z0_tilde": 11.0}, "inside the bed"),
-        ({"rho_f": 2500.0}, "p~"),
-        ({"Phi": 0.0}, "Phi"),
+        ({"rho_f": 2500.0}, "must exceed rho_f"),
+        ({"phi_max": 0.0}, "phi_max"),
+        ({"phi_max": 1.0}, "phi_max"),
         ({"n_cells": 2}, "n_cells"),
     ],
 )
 def test_bad_configuration(kw, match):
     with pytest.raises(ValueError, match=match):
-        ContinuumConfig(**kw)
+        ContinuumConfig().replace(**kw)
 
 
 def test_layer_thinner_than_the_grid():
-    cfg = ContinuumConfig(Ns=0.05, r=2.0)
+    cfg = ContinuumConfig(Ns=0.05).replace(r=2.0)
     with pytest.raises(ValueError, match="use more cells"):
         initial_layer(cfg, make_grid(cfg))
     assert initial_layer(cfg, make_grid(cfg, 2000)).sum() > 0
@@ -189,3 +192,18 @@ def test_closure_names():
         check_continuum_closure("chassagne", force_form=True)
     with pytest.raises(ValueError, match="must be > 0"):
         ContinuumParameters(D_0=0.0)
+
+
+def test_the_configuration_holds_a_material():
+    """d_l, d_s, rho_p, rho_f and phi_max live in one flume.material.Material; replace() reaches
+    them by name, the size ratio sets d_s, and d_l alone keeps the ratio."""
+    cfg = ContinuumConfig()
+    assert isinstance(cfg.material, Material)
+    assert cfg.replace(r=2.0).material.d_s_m == pytest.approx(3e-3)
+    big = cfg.replace(d_l_m=12e-3)
+    assert big.r == pytest.approx(1.5) and big.material.d_s_m == pytest.approx(8e-3)
+    assert cfg.replace(phi_max=0.58).normal_pressure_gradient == pytest.approx(
+        0.58 * (1 - 1000 / 2500) / math.sqrt(1 + 0.1**2)
+    )
+    with pytest.raises(ValueError, match="not both"):
+        cfg.replace(r=2.0, d_s_m=3e-3)

@@ -6,8 +6,8 @@
         --t-end 60000 --out DIR [--cells 80] [--set NAME=VALUE ...] [--rheology FILE.csv] [--force]
     python -m model continuum-sweep --sweep both --out DIR [--workers 2] [--force]
 
-``--set`` overrides any field of :class:`model.continuum.setup.ContinuumConfig` (d_l_m, rho_p,
-rho_f, slope, Phi, h_tilde, z0_tilde, g, layer_tolerance, ...) or of
+``--set`` overrides any field of :class:`model.continuum.setup.ContinuumConfig` (slope, h_tilde,
+z0_tilde, g, layer_tolerance, ...), of its material (d_l_m, rho_p, rho_f, phi_max; r for d_s) or of
 :class:`model.closures.ContinuumParameters` (mu_c, F_l_constant, S_r0, C_0, D_0, ...).
 ``--rheology`` reads a CSV with columns ``z_tilde, gdot_tilde, tau_tilde`` (dimensionless,
 optional ``p_tilde``) or ``z_m, gdot_1_s, tau_Pa`` (SI, z above the bottom of the bed).
@@ -23,6 +23,7 @@ from typing import Any
 
 import pandas as pd
 
+from flume.material import Material
 from flume.rundir import RunDir
 from model.closures import CONTINUUM_CLOSURES, ContinuumParameters
 from model.continuum.advection_diffusion import RECONSTRUCTIONS, TIME_SCHEMES
@@ -34,7 +35,16 @@ from model.continuum.sweep import SWEEPS, run_sweep
 
 __all__ = ["add_cli", "config_from_args", "read_rheology_csv"]
 
-_CONFIG_FIELDS = {f.name: f for f in dataclasses.fields(ContinuumConfig) if f.name != "rheology"}
+#: what --set may change of the configuration: its plain fields, the material's and the size ratio
+_CONFIG_FIELDS = {
+    **{
+        f.name: f
+        for f in dataclasses.fields(ContinuumConfig)
+        if f.name not in ("rheology", "material")
+    },
+    **{f.name: f for f in dataclasses.fields(Material) if f.name != "d_s_m"},
+    "r": dataclasses.field(default=1.5),
+}
 _PARAM_FIELDS = {f.name: f for f in dataclasses.fields(ContinuumParameters)}
 
 
@@ -60,7 +70,7 @@ def read_rheology_csv(path: str | Path, config: ContinuumConfig) -> Rheology:
         try:
             return Rheology.from_si(
                 df["z_m"], df["gdot_1_s"], df["tau_Pa"],
-                d_l_m=config.d_l_m, rho_p=config.rho_p, g=config.g,
+                d_l_m=config.material.d_l_m, rho_p=config.material.rho_p, g=config.g,
             )  # fmt: skip
         except ValueError as exc:
             raise ValueError(f"{path}: {exc}") from exc
@@ -107,7 +117,7 @@ def config_from_args(args: argparse.Namespace) -> tuple[ContinuumConfig, Continu
         v = getattr(args, opt, None)
         if v is not None:
             par_kw[name] = v
-    config = ContinuumConfig(**cfg_kw)
+    config = ContinuumConfig().replace(**cfg_kw)
     if args.rheology:
         config = config.replace(rheology=read_rheology_csv(args.rheology, config))
     return config, ContinuumParameters(**par_kw)

@@ -528,7 +528,7 @@ def run_multiphase(
         "Phi_bed_range": [float(s0.Phi.min()), float(s0.Phi.max())],
         "notes": [
             "Phi(z) of the bed is the Johnson-Jackson equilibrium (II.41, II.42), not "
-            "config.Phi (which enters rousseau's F_0 only)",
+            "config.material.phi_max (which enters rousseau's F_0 only)",
             "p^m is the model's own mixture pressure; a rheology p~ profile is not used"
             if config.rheology.p is not None
             else "p^m is the model's own mixture pressure (II.42), not II.65",

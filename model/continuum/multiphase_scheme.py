@@ -218,11 +218,11 @@ def make_problem(
     """Validate the inputs and precompute the constant arrays of a run."""
     check_continuum_closure(closure, force_form=True)
     fields = bed_fields(config, grid)  # validates the rheology where it is used
-    scale_p = config.rho_p * config.g * config.d_l_m
-    t_scale = math.sqrt(config.d_l_m / config.g)
+    scale_p = config.material.rho_p * config.g * config.material.d_l_m
+    t_scale = math.sqrt(config.material.d_l_m / config.g)
 
     def t_resp(d: float) -> float:
-        return config.rho_p * d**2 / (18.0 * settings.eta_f_Pa_s) / t_scale
+        return config.material.rho_p * d**2 / (18.0 * settings.eta_f_Pa_s) / t_scale
 
     return Problem(
         config=config,
@@ -235,8 +235,8 @@ def make_problem(
         R=config.density_ratio,
         Gb=(1.0 - config.density_ratio) * config.cos_theta,
         P0=settings.P0_Pa / scale_p,
-        t_l0=t_resp(config.d_l_m),
-        t_s0=t_resp(config.d_s_m),
+        t_l0=t_resp(config.material.d_l_m),
+        t_s0=t_resp(config.material.d_s_m),
         gdot_f=fields.faces.gdot_tilde,
         tau_f=np.abs(fields.faces.tau_tilde),
         gdot_c=fields.centres.gdot_tilde,
@@ -485,7 +485,7 @@ def piso_step(pb: Problem, s: State, dt: float) -> tuple[State, StepLimits, dict
         mu=mu,
         p_tilde=pm_face,
         r=pb.config.r,
-        Phi=pb.config.Phi,
+        phi_max=pb.config.material.phi_max,
         density_ratio=R,
         params=pb.params,
         mu_c=pb.mu_bed_min,

@@ -108,7 +108,7 @@ class ContinuumResult:
                 "t_tilde": self.times_tilde,
                 "t_s": self.times_tilde * ts,
                 "z_c_tilde": zc,
-                "z_c_mm": zc * self.config.d_l_m * 1e3,
+                "z_c_mm": zc * self.config.material.d_l_m * 1e3,
                 "mass_tilde": self.mass_tilde,
             }
         )

@@ -8,7 +8,7 @@ p~ = p/(rho_p g d_l), tau~ = tau/(rho_p g d_l), gdot~ = gdot sqrt(d_l/g).
 The interface
 -------------
 >>> from model.continuum.setup import ContinuumConfig, make_grid, initial_layer, bed_fields
->>> cfg = ContinuumConfig(Ns=1.5, r=1.5)          # thesis III.1 defaults, every field overridable
+>>> cfg = ContinuumConfig(Ns=1.5).replace(r=1.5)  # thesis III.1 defaults, every field overridable
 >>> grid = make_grid(cfg)                           # n_cells = 80: dz~ = h~/80
 >>> phi0 = initial_layer(cfg, grid)                 # phi^s at the cell centres, mass Ns/r
 >>> fields = bed_fields(cfg, grid)                  # p~, dp~/dz~, gdot~, tau~, mu, I
@@ -17,7 +17,8 @@ The interface
 
 - :class:`ContinuumConfig` (frozen): the physical configuration of III.1 and the grid size;
   ``cfg.replace(**kw)`` gives a modified copy; validation in ``__post_init__`` (N_s > 0, r > 1,
-  rho_f < rho_p, 0 < Phi <= 1, the layer fits in the bed, ...).
+  the layer fits in the bed, ...); the grains and the fluid are one :class:`flume.material.Material`
+  (``cfg.material``: d_l, d_s, rho_p, rho_f, phi_max), which checks itself.
 - :class:`Rheology` (frozen): gdot~(z~) and tau~(z~), by default the DEM fits of III.1
   (gdot~ = 1.64e-7 exp(z~/0.74), tau~ = -0.078 z~ + 0.91); or a user's callables or tables
   ``(z_tilde, values)``; optionally a pressure profile p~(z~) instead of II.65.
@@ -47,6 +48,7 @@ from typing import Any
 import numpy as np
 from scipy.special import erf
 
+from flume.material import Material
 from model.closures import DocumentedFields
 
 __all__ = [
@@ -60,6 +62,12 @@ __all__ = [
     "initial_layer",
     "make_grid",
 ]
+
+#: the large grain diameter of the DEM configuration (III.1) [m]
+_D_L_M = 6e-3
+
+#: the names :meth:`ContinuumConfig.replace` passes on to the material
+MATERIAL_KEYS = tuple(f.name for f in dataclasses.fields(Material))
 
 #: a profile: a callable z~ -> value, or a table (z~ values, values) interpolated in between
 Profile = Callable[[np.ndarray], np.ndarray] | tuple[Any, Any]
@@ -225,12 +233,18 @@ class ContinuumConfig(DocumentedFields):
     only convert them (t_s = t~ sqrt(d_l/g), z_mm = 1000 d_l z~).
     """
 
-    d_l_m: float = _param(6e-3, "large grain diameter d_l", "m")
-    r: float = _param(1.5, "size ratio d_l / d_s (> 1)")
-    rho_p: float = _param(2500.0, "grain density", "kg/m^3")
-    rho_f: float = _param(1000.0, "fluid density", "kg/m^3")
+    material: Material = field(
+        default_factory=lambda: Material(
+            d_s_m=_D_L_M / 1.5, d_l_m=_D_L_M, rho_p=2500.0, rho_f=1000.0, phi_max=0.61
+        ),
+        metadata={
+            "unit": "1",
+            "doc": "the grains and the fluid (flume.material.Material): d_l, d_s = d_l / r, "
+            "rho_p, rho_f and phi_max, the total solid volume fraction, constant (II.65); "
+            "default DEM III.1 (d_l = 6 mm, r = 1.5)",
+        },
+    )
     slope: float = _param(0.10, "bed slope tan(theta)")
-    Phi: float = _param(0.61, "total solid volume fraction, constant (II.65)")
     h_tilde: float = _param(10.0, "bed height h/d_l: the domain is 0 <= z~ <= h~")
     Ns: float = _param(1.5, "small-grain layers N_s; the layer's mass is N_s/r (in d_l)")
     z0_tilde: float = _param(8.5, "centre of the initial Gaussian layer z~_0")
@@ -248,13 +262,15 @@ class ContinuumConfig(DocumentedFields):
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            if f.name == "rheology":
+            if f.name in ("rheology", "material"):
                 continue
             v = getattr(self, f.name)
             if not isinstance(v, float | int) or isinstance(v, bool) or not np.isfinite(v):
                 raise ValueError(f"ContinuumConfig.{f.name} = {v!r} is not a finite number")
         if not isinstance(self.rheology, Rheology):
             raise ValueError("ContinuumConfig.rheology must be a model.continuum.setup.Rheology")
+        if not isinstance(self.material, Material):
+            raise ValueError("ContinuumConfig.material must be a flume.material.Material")
         if not self.Ns > 0:
             raise ValueError(
                 f"ContinuumConfig.Ns = {self.Ns!r}: the number of small-grain layers must be > 0"
@@ -264,16 +280,9 @@ class ContinuumConfig(DocumentedFields):
                 f"ContinuumConfig.r = {self.r!r}: the size ratio d_l/d_s must be > 1 "
                 "(small grains smaller than the large ones)"
             )
-        for name in ("d_l_m", "rho_p", "h_tilde", "g"):
+        for name in ("h_tilde", "g"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"ContinuumConfig.{name} = {getattr(self, name)!r} must be > 0")
-        if not 0 <= self.rho_f < self.rho_p:
-            raise ValueError(
-                f"ContinuumConfig: rho_f = {self.rho_f!r} must satisfy 0 <= rho_f < rho_p = "
-                f"{self.rho_p!r}, else the buoyant pressure p~ (II.65) is <= 0"
-            )
-        if not 0 < self.Phi <= 1:
-            raise ValueError(f"ContinuumConfig.Phi = {self.Phi!r} must be in (0, 1]")
         if self.slope < 0:
             raise ValueError(f"ContinuumConfig.slope = {self.slope!r} must be >= 0 (tan theta)")
         if not isinstance(self.n_cells, int) or isinstance(self.n_cells, bool) or self.n_cells < 4:
@@ -299,9 +308,9 @@ class ContinuumConfig(DocumentedFields):
 
     # derived quantities -------------------------------------------------------------------------
     @property
-    def d_s_m(self) -> float:
-        """Small grain diameter d_l / r [m]."""
-        return self.d_l_m / self.r
+    def r(self) -> float:
+        """Size ratio d_l / d_s of the material [-]."""
+        return self.material.size_ratio
 
     @property
     def cos_theta(self) -> float:
@@ -310,14 +319,14 @@ class ContinuumConfig(DocumentedFields):
     @property
     def density_ratio(self) -> float:
         """rho_f / rho_p [-]."""
-        return self.rho_f / self.rho_p
+        return self.material.rho_f / self.material.rho_p
 
     @property
     def normal_pressure_gradient(self) -> float:
         """G cos(theta) = Phi (1 - rho_f/rho_p) cos(theta) = -dp~/dz~ of II.65 [-]: the
         bed-normal gradient on the slope (:attr:`flume.material.Material.pressure_gradient` is G,
         without the cos(theta) of the slope)."""
-        return self.Phi * (1.0 - self.density_ratio) * self.cos_theta
+        return self.material.phi_max * (1.0 - self.density_ratio) * self.cos_theta
 
     @property
     def layer_mass(self) -> float:
@@ -338,17 +347,40 @@ class ContinuumConfig(DocumentedFields):
     @property
     def time_scale_s(self) -> float:
         """sqrt(d_l / g): t_s = t~ * time_scale_s [s]."""
-        return math.sqrt(self.d_l_m / self.g)
+        return math.sqrt(self.material.d_l_m / self.g)
 
     def replace(self, **changes: Any) -> ContinuumConfig:
-        """A copy with some fields changed (validated again)."""
+        """A copy with some fields changed (validated again).
+
+        Besides the fields, the material's fields (``d_l_m``, ``d_s_m``, ``rho_p``, ``rho_f``,
+        ``phi_max``, ``nu``) and the size ratio ``r`` (d_s = d_l / r) may be given; ``d_l_m``
+        alone keeps the size ratio.
+        """
+        mat = {k: changes.pop(k) for k in MATERIAL_KEYS if k in changes}
+        r = changes.pop("r", None)
+        if mat or r is not None:
+            base = changes.get("material", self.material)
+            if r is not None:
+                if "d_s_m" in mat:
+                    raise ValueError("ContinuumConfig.replace: give r or d_s_m, not both")
+                if not (isinstance(r, int | float) and math.isfinite(r) and r > 1):
+                    raise ValueError(
+                        f"ContinuumConfig.r = {r!r}: the size ratio d_l/d_s must be > 1 "
+                        "(small grains smaller than the large ones)"
+                    )
+            else:
+                r = base.size_ratio
+            if "d_s_m" not in mat:
+                mat["d_s_m"] = mat.get("d_l_m", base.d_l_m) / r
+            changes["material"] = dataclasses.replace(base, **mat)
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out["material"] = self.material.to_dict()
         out["rheology"] = self.rheology.to_dict()
         out["derived"] = {
-            "d_s_m": self.d_s_m,
+            "r": self.r,
             "cos_theta": self.cos_theta,
             "normal_pressure_gradient": self.normal_pressure_gradient,
             "layer_mass": self.layer_mass,
