@@ -489,12 +489,8 @@ class FlumeBed:
         (e.g. r = d_l/d_s <= 1)."""
         m = self.material
         base = {
-            "d_l_m": m.d_l_m,
-            "r": m.size_ratio,
-            "rho_p": m.rho_p,
-            "rho_f": m.rho_f,
+            "material": m,  # d_l, d_s, rho_p, rho_f and Phi = phi_max of the experiment
             "slope": self.slope,
-            "Phi": m.phi_max,
             "h_tilde": self.h_tilde,
             "z0_tilde": 0.5 * self.h_tilde,
             "Ns": min(1.5, 0.1 * self.h_tilde * m.size_ratio),

@@ -322,7 +322,8 @@ class PopulationResult:
         """S_r, D of the closure at the interior faces in the dilute limit (phi^s = 1), with
         w_l = -S_r and D in SI (m/s, m^2/s)."""
         z, w, D = _dilute_velocity(self.closure, self.config, self.params, make_grid(self.config))
-        d_l, W = self.config.d_l_m, math.sqrt(self.config.g * self.config.d_l_m)
+        d_l = self.config.material.d_l_m
+        W = math.sqrt(self.config.g * d_l)
         depth = self.bed.z_tilde_to_depth(z)
         return pd.DataFrame(
             {
