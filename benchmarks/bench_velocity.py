@@ -15,10 +15,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import itertools
+import sys
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
 
 from data_synthetic import Scene, preset
 from flume.calibration import Calibration

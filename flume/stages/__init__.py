@@ -21,6 +21,10 @@ Every stage module defines the same interface (``docs/architecture.md``, "Stage 
 
 A stage whose needs depend on its options also defines ``needs(options) -> tuple[str, ...]``
 (``numbers`` reads no ``lines.json`` when the water depth is given).
+
+The stage modules are the stage table of the command line: their module-level imports are light,
+and ``run()`` imports its subject's entry point (``measure_*``), the frame reader and its figures
+when the stage runs, so ``python -m flume --help`` starts at once.
 """
 
 from __future__ import annotations
