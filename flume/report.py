@@ -2,6 +2,9 @@
 
 The pages hold tables (results, flow numbers, aggregates), the figures (PNG linked relatively, with
 their PDF next to them, so the folder can be moved or archived as a whole) and the settings used.
+When the folder holds a model prediction or a fit of beta in ``model/`` (``python -m model
+predict|fit``, which ``flume demo`` runs), the page shows its figures and its slope and time beside
+the measured ones.
 No script, no external resource: the pages render without a network.
 """
 
@@ -98,6 +101,11 @@ def _kv_table(rows: list[tuple[str, Any, str]]) -> str:
     return f"<table>{body}</table>"
 
 
+def _warnings(items: list[Any]) -> str:
+    """A paragraph of warnings, escaped, one per line."""
+    return "<p class='bad'>" + "<br>".join(html.escape(str(w)) for w in items) + "</p>"
+
+
 def _df_table(df: pd.DataFrame, *, links: dict[str, str] | None = None) -> str:
     if df is None or df.empty:
         return "<p>none</p>"
@@ -166,6 +174,78 @@ def _csv_or_none(path: Path) -> pd.DataFrame | None:
         return None
 
 
+def _model_section(root: Path, folder: Path, measured: dict[str, Any]) -> str:
+    """The model's prediction and fit of beta found in ``folder`` (``python -m model predict|fit``
+    outputs), beside the measured slope and time of ``measured`` (a run's summary.json, or the
+    campaign's means); empty if ``folder`` holds neither."""
+    pred = read_json(folder / "prediction.json", default={})
+    fit = read_json(folder / "fit.json", default={})
+    if not pred and not fit:
+        return ""
+    parts = ["<h2>Intruder model</h2>"]
+    if pred:
+        p = pred.get("parameters") or {}
+        inputs = pred.get("inputs") or {}
+        parts.append(
+            f"<p>Prediction by <code>python -m model predict</code>: closure "
+            f"{_e(p.get('closure'))}, beta = {_e(p.get('beta'))}, start "
+            f"{_e((inputs.get('start') or {}).get('source'))}, profile {_e(inputs.get('profile'))}."
+            "</p>"
+        )
+        parts.append(
+            "<table><tr><th class='l'>quantity</th><th>measured</th><th>model</th>"
+            "<th class='l'>unit</th></tr>"
+            + "".join(
+                f"<tr><th class='l'>{html.escape(k)}</th><td>{_e(m)}</td><td>{_e(v)}</td>"
+                f"<td class='l'>{html.escape(u)}</td></tr>"
+                for k, m, v, u in [
+                    ("rise slope dz/dx", measured.get("tan_alpha"), pred.get("slope_dz_dx"), "–"),
+                    (
+                        "mean measured slope (the runs compared)",
+                        inputs.get("mean_measured_slope_dz_dx"),
+                        None,
+                        "–",
+                    ),
+                    (
+                        "time to the bed line",
+                        measured.get("segregation_time_s"),
+                        pred.get("duration_s"),
+                        "s",
+                    ),
+                    (
+                        "reached the bed line",
+                        measured.get("reached_bed_line"),
+                        pred.get("reached_bed_line"),
+                        "",
+                    ),
+                ]
+            )
+            + "</table>"
+        )
+        if pred.get("warnings"):
+            parts.append(_warnings(pred["warnings"]))
+    if fit:
+        est, err = fit.get("estimates") or {}, fit.get("stderr") or {}
+        parts.append(
+            f"<h3>Fit of beta ({_e(fit.get('n_runs'))} repetition(s), closure "
+            f"{_e(fit.get('closure'))})</h3>"
+            + _kv_table(
+                [
+                    (f"{k} (± standard error)", f"{_fmt(v)} ± {_fmt(err.get(k))}", "–")
+                    for k, v in est.items()
+                ]
+                + [
+                    ("uncertainty from", fit.get("uncertainty_method"), ""),
+                    ("rms residual", fit.get("rms_residual_mm"), "mm"),
+                    ("points fitted", fit.get("n_points"), ""),
+                    ("converged", fit.get("success"), ""),
+                ]
+            )
+        )
+    parts.append(_figures(root, folder / "figures", figure_stems("model")))
+    return "".join(parts)
+
+
 def write_run_report(run_dir: RunDir | str | Path) -> Path:
     """Write ``RUN/report.html``: results, flow numbers, stage errors, every figure, settings.
 
@@ -194,9 +274,7 @@ def write_run_report(run_dir: RunDir | str | Path) -> Path:
     if s.get("msd"):
         parts.append("<h3>MSD log-log slopes</h3>" + _df_table(pd.DataFrame(s["msd"])))
     if s.get("stats_warnings"):
-        parts.append(
-            "<p class='bad'>" + "<br>".join(html.escape(w) for w in s["stats_warnings"]) + "</p>"
-        )
+        parts.append(_warnings(s["stats_warnings"]))
     vel = [(f"velocity_fit.{k}", v, "") for k, v in (s.get("velocity_fit") or {}).items()]
     vel += [(f"inertial_band.{k}", v, "mm") for k, v in (s.get("inertial_band") or {}).items()]
     if vel:
@@ -212,11 +290,7 @@ def write_run_report(run_dir: RunDir | str | Path) -> Path:
             )
         )
         if lines.get("warnings"):
-            parts.append(
-                "<p class='bad'>"
-                + "<br>".join(html.escape(str(w)) for w in lines["warnings"])
-                + "</p>"
-            )
+            parts.append(_warnings(lines["warnings"]))
     if num:
         rows = [
             (k, v, FLOW_NUMBER_UNITS.get(k, ""))
@@ -225,13 +299,10 @@ def write_run_report(run_dir: RunDir | str | Path) -> Path:
         ]
         parts.append("<h2>Flow numbers</h2>" + _kv_table(rows))
         if num.get("warnings"):
-            parts.append(
-                "<p class='bad'>"
-                + "<br>".join(html.escape(str(w)) for w in num["warnings"])
-                + "</p>"
-            )
+            parts.append(_warnings(num["warnings"]))
     stages = figure_stems("lines", "track", "velocity", "stats")
     parts.append("<h2>Figures</h2>" + _figures(root, root / "figures", stages))
+    parts.append(_model_section(root, root / "model", s))
     if s.get("stage_seconds"):
         parts.append(
             "<h2>Stage times</h2>" + _kv_table([(k, v, "s") for k, v in s["stage_seconds"].items()])
@@ -312,7 +383,17 @@ def write_campaign_report(out_dir: str | Path) -> Path:
             if (root / d / "report.html").is_file()
         }
     parts.append("<h2>Repetitions</h2>" + _df_table(table, links=links))
-    parts.append("<h2>Figures</h2>" + _figures(root, root / "figures", figure_stems("campaign")))
+    # The configuration figures of chapter IV (t_end and slope against r, the linear trajectories)
+    # first, then the others.
+    key = ["campaign_t_end", "campaign_slope", "campaign_linear"]
+    stems = key + [k for k in figure_stems("campaign") if k not in key]
+    parts.append(
+        "<h2>Figures</h2><p>t_end and tan(alpha) against the size ratio and every linear "
+        "trajectory (thesis figs. IV.8–IV.10), then the trajectories, approach and MSD.</p>"
+        + _figures(root, root / "figures", stems)
+    )
+    means = {"tan_alpha": lin.get("tan_alpha_mean")}
+    parts.append(_model_section(root, root / "model", means))
     parts.append(
         "<h2>Settings</h2>"
         + _kv_table([("initial-depth windows", summ.get("depth_windows_ds"), "d_s")])

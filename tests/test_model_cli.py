@@ -262,3 +262,41 @@ def test_load_run_profile_choice(tmp_path, exp_path):
     assert fit.material == measured.material == MATERIAL
     with pytest.raises(ValueError, match="profile = 'smoothed'"):
         load_run(run, profile="smoothed")
+
+
+def test_measured_slope_line_starts_on_the_fitted_rise(tmp_path, exp_path):
+    """model_z_x draws the mean measured slope from the start of the run's fitted rise: the point
+    of summary.json's fit line at its first x, else of a fit of the rise itself; both lie on the
+    data, unlike the first tracked point."""
+    run = _write_run(tmp_path / "run", exp_path)
+    rng = np.random.default_rng(1)
+    # a plateau of 3 s at 6 mm depth, carried downstream, then a straight rise of slope 0.3
+    t = np.arange(0.0, 20.0, 1 / FPS)
+    x = 5.0 + 10.0 * t
+    z = np.where(t < 3.0, Z_BED_MM - 6.0, Z_BED_MM - 6.0 + 0.3 * (x - 35.0))
+    z = np.minimum(z, Z_BED_MM + 0.5) + 0.05 * rng.standard_normal(t.size)
+    track = pd.DataFrame(
+        {"frame": np.arange(t.size), "t_s": t, "particle": 0, "x_mm": x, "z_mm": z}
+    ).assign(depth_mm=lambda d: Z_BED_MM - d.z_mm)
+    plateau, track = track[t < 3.0], track[t >= 3.0]
+    rise = track[track.depth_mm > 0]
+    slope, intercept = np.polyfit(rise.x_mm, rise.z_mm, 1)
+    x_fit = (float(rise.x_mm.min()), float(rise.x_mm.max()))
+    (run / "summary.json").write_text(
+        json.dumps(
+            {"tan_alpha": slope, "fit_intercept_mm": intercept, "fit_range_x_mm": list(x_fit)}
+        )
+    )
+    predict_run(run, beta=0.9, out_dir=tmp_path / "pred")
+    info = json.loads((tmp_path / "pred" / "prediction.json").read_text())
+    x0, z0 = info["inputs"]["measured_rise_start_mm"]
+    assert x0 == pytest.approx(x_fit[0]) and z0 == pytest.approx(intercept + slope * x_fit[0])
+    z_data = np.interp(x0, rise.x_mm, rise.z_mm)
+    assert abs(z0 - z_data) < 0.3  # on the data (0.05 mm noise, a fitted line through it)
+    assert x0 > plateau.x_mm.iloc[-1]  # after the plateau, not its first point
+    (run / "summary.json").unlink()  # no stats stage: the rise is fitted here
+    pd.concat([plateau, track]).iloc[60:].to_csv(run / "intruder.csv", index=False)
+    predict_run(run, beta=0.9, out_dir=tmp_path / "pred2")
+    info = json.loads((tmp_path / "pred2" / "prediction.json").read_text())
+    x0, z0 = info["inputs"]["measured_rise_start_mm"]
+    assert abs(z0 - np.interp(x0, rise.x_mm, rise.z_mm)) < 0.3

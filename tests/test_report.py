@@ -55,7 +55,10 @@ def test_every_figure_of_a_run_and_a_campaign_has_a_registered_caption(tmp_path)
     from flume.plots import caption, figure_stems
     from flume.stages import STAGES
 
-    assert {stage for stage, _ in FIGURES.values()} == set(STAGES) - {"numbers"} | {"campaign"}
+    assert {stage for stage, _ in FIGURES.values()} == set(STAGES) - {"numbers"} | {
+        "campaign",
+        "model",
+    }
     assert figure_stems("track") == ["track_overlay", "trajectory"]
     assert caption("track_overlay_000123").endswith("; frame 123")
     assert caption("velocity_roi") == FIGURES["velocity_roi"][1]
@@ -67,6 +70,74 @@ def test_every_figure_of_a_run_and_a_campaign_has_a_registered_caption(tmp_path)
     assert html.index("lines_overlay.png") < html.index("track_overlay_000010.png")
     assert html.index("track_overlay_000010.png") < html.index("stray_plot.png")
     assert caption("track_overlay_000010") in html and ">stray plot<" in html
+
+
+def _write_model_outputs(folder, *, fit: bool) -> None:
+    (folder / "figures").mkdir(parents=True)
+    for stem in ("model_z_x", "model_z_t", *(("fit_z_x",) if fit else ())):
+        (folder / "figures" / f"{stem}.png").write_bytes(b"")
+    RunDir(folder).write_json(
+        "prediction.json",
+        {
+            "parameters": {"closure": "rousseau", "beta": 0.9},
+            "slope_dz_dx": 0.3125,
+            "duration_s": 41.5,
+            "reached_bed_line": True,
+            "warnings": ["<i>extrapolated</i>"],
+            "inputs": {"start": {"source": "measured"}, "mean_measured_slope_dz_dx": 0.29},
+        },
+    )
+    if fit:
+        RunDir(folder).write_json(
+            "fit.json",
+            {
+                "closure": "rousseau",
+                "estimates": {"beta": 0.87},
+                "stderr": {"beta": 0.04},
+                "n_runs": 3,
+                "uncertainty_method": "bootstrap",
+            },
+        )
+
+
+def test_run_report_shows_the_model_beside_the_measurement(tmp_path):
+    run = make_run(tmp_path)
+    assert "Intruder model" not in report.write_run_report(run).read_text()
+    _write_model_outputs(run.path / "model", fit=True)
+    html = report.write_run_report(run).read_text()
+    s = run.read_json("summary.json")
+    model = html[html.index("<h2>Intruder model</h2>") :]
+    row = re.search(r"rise slope dz/dx</th><td>([^<]+)</td><td>([^<]+)</td>", model)
+    assert row and row.groups() == (f"{s['tan_alpha']:.4g}", "0.3125")
+    row = re.search(r"time to the bed line</th><td>([^<]+)</td><td>([^<]+)</td>", model)
+    assert row and row.groups() == (f"{s['segregation_time_s']:.4g}", "41.5")
+    assert "&lt;i&gt;extrapolated" in model and "0.87 ± 0.04" in model
+    srcs = re.findall(r"<img src='([^']+)'", model)
+    assert srcs == [
+        "model/figures/model_z_x.png",
+        "model/figures/model_z_t.png",
+        "model/figures/fit_z_x.png",
+    ]
+    assert FIGURES["model_z_x"][1] in model
+
+
+def test_campaign_report_orders_the_chapter_iv_figures_and_shows_a_fit(tmp_path):
+    out = tmp_path / "campaign"
+    (out / "figures").mkdir(parents=True)
+    for stem in ("campaign_z_t", "campaign_linear", "campaign_slope", "campaign_t_end"):
+        (out / "figures" / f"{stem}.png").write_bytes(b"")
+    html = report.write_campaign_report(out).read_text()
+    srcs = re.findall(r"<img src='([^']+)'", html)
+    assert [Path(p).stem for p in srcs] == [
+        "campaign_t_end",
+        "campaign_slope",
+        "campaign_linear",
+        "campaign_z_t",
+    ]
+    assert "Intruder model" not in html
+    _write_model_outputs(out / "model", fit=True)
+    html = report.write_campaign_report(out).read_text()
+    assert "Fit of beta (3 repetition(s)" in html and "model/figures/fit_z_x.png" in html
 
 
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="chromium not installed")

@@ -1,7 +1,7 @@
 """Figures by subject (matplotlib, Agg backend), and the one registry of figures and captions.
 
 Each module holds the figures of one subject (``lines``, ``trajectory``, ``profile``, ``stats``,
-``campaign``); every figure is written as PNG and PDF under a file stem listed in :data:`FIGURES`,
+``campaign``; the model's figures are drawn by :mod:`model`); every figure is written as PNG and PDF under a file stem listed in :data:`FIGURES`,
 which the report (:mod:`flume.report`) takes its captions and its order from.
 """
 
@@ -78,6 +78,18 @@ FIGURES: dict[str, tuple[str, str]] = {
         "and its standard deviation (thesis fig. IV.10)",
     ),
     "campaign_msd": ("campaign", "Vertical mean-square displacement of every repetition"),
+    # written by ``python -m model predict|fit`` into RUN/model/figures/ (or a campaign's model/)
+    "model_z_x": (
+        "model",
+        "Model trajectory z(x) against the measured one, with the mean measured slope drawn "
+        "from the start of the fitted rise (thesis figs. IV.13, IV.15)",
+    ),
+    "model_z_t": (
+        "model",
+        "Model elevation z(t) against the measured one, time from the start (thesis fig. IV.14)",
+    ),
+    "fit_z_x": ("model", "Trajectories z(x) of the model with the fitted beta, per repetition"),
+    "fit_z_t": ("model", "Elevations z(t) of the model with the fitted beta, per repetition"),
 }
 
 _NUMBERED = re.compile(r"^(?P<stem>.+)_(?P<n>\d+)$")

@@ -43,27 +43,49 @@ PREDICTION_OUTPUTS = (
 FIT_OUTPUTS = ("fit.json", "figures/fit_z_x.png", "figures/fit_z_t.png")
 
 
-def _measured_slope(run_dir: Path, track: pd.DataFrame | None) -> float | None:
-    """tan_alpha of summary.json, else a least-squares slope of the rise (depth > 0)."""
-    summary = run_dir / "summary.json"
-    if summary.is_file():
-        v = read_json(summary).get("tan_alpha")
-        if v is not None and np.isfinite(v):
-            return float(v)
+def _measured_rise(
+    run_dir: Path, track: pd.DataFrame | None
+) -> tuple[float | None, tuple[float, float] | None]:
+    """The measured rise of a run: its slope dz/dx and the point (x, z) [mm] where it starts.
+
+    The slope is ``tan_alpha`` of summary.json, else a least-squares slope of the rise (depth > 0);
+    the start point lies on that fitted line at the first x of the fit, so that a slope drawn from
+    it lies on the data (the first tracked point is on the plateau, below the rise's line).
+    """
+    summary = read_json(run_dir / "summary.json") if (run_dir / "summary.json").is_file() else {}
+    v, x_range = summary.get("tan_alpha"), summary.get("fit_range_x_mm")
+    if v is not None and np.isfinite(v):
+        b = summary.get("fit_intercept_mm")
+        anchor = None
+        if x_range and b is not None and np.isfinite(b):
+            anchor = (float(x_range[0]), float(b + v * x_range[0]))
+        return float(v), anchor
     if track is None:
-        return None
+        return None, None
     from flume.plateau import fit_rise_slope  # lazy: imports scipy.stats, rarely needed
 
     above = np.flatnonzero(track["depth_mm"].to_numpy() <= 0)  # rise: until the bed line
     rise = track.iloc[: above[0]] if above.size else track
     try:
-        return fit_rise_slope(rise["x_mm"], rise["z_mm"]).tan_alpha
+        fit = fit_rise_slope(rise["x_mm"], rise["z_mm"])
     except ValueError:
-        return None
+        return None, None
+    x0 = fit.x_range_mm[0]
+    return fit.tan_alpha, (x0, fit.intercept_mm + fit.tan_alpha * x0)
 
 
 def _default_out(out_dir: str | Path | None, run_dir: str | Path) -> RunDir:
     return RunDir(out_dir if out_dir else Path(run_dir) / "model")
+
+
+def _refresh_report(run_dir: str | Path, out: RunDir) -> None:
+    """Rewrite ``RUN/report.html`` when the model's outputs went into ``RUN/model/``, so that the
+    report shows them (the report is a view of the run's files, rewritten by every stage)."""
+    root = Path(run_dir).expanduser().resolve()
+    if out.path == root / "model" and (root / "report.html").is_file():
+        from flume.report import write_run_report  # lazy: only needed when a report exists
+
+        write_run_report(root)
 
 
 def predict_run(
@@ -86,7 +108,10 @@ def predict_run(
 
     Writes ``prediction.csv`` (t_s, x_mm, z_mm, u_m_s, w_m_s, St, F_l, ...), ``prediction.json``
     (parameters, solver statistics, slope, duration, warnings, inputs) and the figures
-    ``figures/model_z_x`` and ``figures/model_z_t`` (PNG + PDF), atomically, into ``out_dir``.
+    ``figures/model_z_x`` and ``figures/model_z_t`` (PNG + PDF), atomically, into ``out_dir``. In
+    ``model_z_x`` the mean measured slope is drawn from the start of the run's fitted rise. When
+    ``out_dir`` is ``RUN/model`` and ``RUN/report.html`` exists, the report is rewritten so that it
+    shows the prediction beside the measured slope and time.
 
     Parameters
     ----------
@@ -150,6 +175,7 @@ def predict_run(
         start = {"source": "--depth0-mm", "depth_mm": depth0_mm, "x_mm": x0}
     elapsed = time.perf_counter() - tic
     measured, slopes = [], []
+    anchor = None  # where the measured rise of run_dir starts, on its fitted line
     for run in [run_dir, *compare]:
         try:
             other = inputs if run == run_dir else load_run(run, config=config)
@@ -159,19 +185,22 @@ def predict_run(
         if other.intruder is not None:
             t0 = initial_position(other.intruder, n_start)["t_s"]
             measured.append((Path(run).name, other.intruder[other.intruder["t_s"] >= t0]))
-            s = _measured_slope(Path(run), other.intruder)
+            s, start_mm = _measured_rise(Path(run), other.intruder)
             if s is not None:
                 slopes.append(s)
+            if run == run_dir:
+                anchor = start_mm
     if mean_slope is None and slopes:
         mean_slope = float(np.mean(slopes))
-    x0, z0 = float(pred.trajectory["x_mm"].iloc[0]), float(pred.trajectory["z_mm"].iloc[0])
+    if anchor is None:  # no measured rise to lie on: start from the model's start
+        anchor = (float(pred.trajectory["x_mm"].iloc[0]), float(pred.trajectory["z_mm"].iloc[0]))
     label = f"{closure}, beta={beta:g}"
     plot_trajectory_zx(
         [(label, pred)],
         measured,
         z_bed_mm=inputs.z_bed_mm,
         mean_slope=mean_slope,
-        slope_origin_mm=(x0, z0),
+        slope_origin_mm=anchor,
         path_without_suffix=out.figures_dir / "model_z_x",
     )
     plot_trajectory_zt(
@@ -189,9 +218,11 @@ def predict_run(
         "start": start,
         "measured_slopes_dz_dx": slopes,
         "mean_measured_slope_dz_dx": mean_slope,
+        "measured_rise_start_mm": list(anchor),
     }
     info["prediction_wall_time_s"] = elapsed
     out.write_json("prediction.json", info)
+    _refresh_report(run_dir, out)
     return pred
 
 
@@ -251,4 +282,5 @@ def fit_runs(
     plot_trajectory_zt(
         preds, meas, z_bed_mm=data[0].z_bed_mm, path_without_suffix=out.figures_dir / "fit_z_t"
     )
+    _refresh_report(run_dirs[0], out)
     return res
