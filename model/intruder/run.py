@@ -62,7 +62,7 @@ def _measured_rise(
         return float(v), anchor
     if track is None:
         return None, None
-    from flume.plateau import fit_rise_slope  # lazy: imports scipy.stats, rarely needed
+    from flume.statistics.plateau import fit_rise_slope  # lazy: imports scipy.stats, rarely needed
 
     above = np.flatnonzero(track["depth_mm"].to_numpy() <= 0)  # rise: until the bed line
     rise = track.iloc[: above[0]] if above.size else track
