@@ -70,11 +70,17 @@ def home_of(modules: dict[str, ModuleType]) -> dict[tuple[str, str], str]:
     whose ``__all__`` lists the same object under the same name, the one with the shortest dotted
     name (a package before the modules it re-exports from). Each object is documented once."""
     owners: dict[tuple[str, int], list[str]] = {}
+    objects: dict[int, object] = {}
     for mod_name, mod in modules.items():
         for n in exported(mod):
-            owners.setdefault((n, id(getattr(mod, n))), []).append(mod_name)
+            obj = getattr(mod, n)
+            objects[id(obj)] = obj
+            owners.setdefault((n, id(obj)), []).append(mod_name)
     home: dict[tuple[str, str], str] = {}
-    for (n, _), mods in owners.items():
+    for (n, key), mods in owners.items():
+        # model re-exports flume.material.Material: it stays documented in flume.
+        top = (getattr(objects[key], "__module__", None) or "").split(".")[0]
+        mods = [m for m in mods if m.split(".")[0] == top] or mods
         # ``flume.campaign.aggregate`` is a module: its function ``aggregate`` is documented
         # in it rather than under the package, where the two full names would be the same.
         free = [m for m in mods if f"{m}.{n}" not in modules] or mods
