@@ -56,7 +56,7 @@ def granular_pressure(
 def inertial_number(
     shear_rate_1_s: ArrayLike, pressure_pa: ArrayLike, d_m: float, rho_p: float
 ) -> np.ndarray:
-    """Inertial number I = |gdot| d / sqrt(p / rho_p) (thesis III.11).
+    """Inertial number I = abs(gdot) d / sqrt(p / rho_p) (thesis III.11).
 
     Parameters
     ----------
@@ -98,7 +98,7 @@ def friction_coefficient(
 def granular_viscosity(
     mu: ArrayLike, pressure_pa: ArrayLike, shear_rate_1_s: ArrayLike
 ) -> np.ndarray:
-    """Granular viscosity eta = mu p / |gdot| [Pa s] (thesis III.12); NaN where gdot = 0."""
+    """Granular viscosity eta = mu p / abs(gdot) [Pa s] (thesis III.12); NaN where gdot = 0."""
     gdot = np.abs(np.asarray(shear_rate_1_s, dtype=float))
     with np.errstate(divide="ignore", invalid="ignore"):
         out = np.asarray(mu, dtype=float) * np.asarray(pressure_pa, dtype=float) / gdot

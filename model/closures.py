@@ -360,7 +360,7 @@ def lift_function_continuum(
     phi : ndarray
         Small-grain fraction phi^s of the solids [-] (used by rousseau).
     mu, p_tilde : ndarray
-        Friction coefficient |tau~|/p~ [-] and dimensionless pressure p~ = p/(rho_p g d_l) [-].
+        Friction coefficient abs(tau~)/p~ [-] and dimensionless pressure p~ = p/(rho_p g d_l) [-].
     r : float
         Size ratio d_l/d_s [-] (rousseau, through f(r)/f(r_ref)).
     Phi : float
@@ -399,7 +399,7 @@ def stokes_number(
     p_tilde: np.ndarray,
     c: np.ndarray | float,
 ) -> np.ndarray:
-    """Granular Stokes number St^p = I / (6 c mu sqrt(p~)) (III.15) [-] (= gdot~ / (6 c |tau~|))."""
+    """Granular Stokes number St^p = I / (6 c mu sqrt(p~)) (III.15) [-] (= gdot~ / (6 c abs(tau~)))."""
     return np.asarray(I, dtype=float) / (6.0 * c * np.asarray(mu) * np.sqrt(p_tilde))
 
 

@@ -80,10 +80,10 @@ def home_of(modules: dict[str, ModuleType]) -> dict[tuple[str, str], str]:
     for (n, key), mods in owners.items():
         # model re-exports flume.material.Material: it stays documented in flume.
         top = (getattr(objects[key], "__module__", None) or "").split(".")[0]
-        mods = [m for m in mods if m.split(".")[0] == top] or mods
+        own = [m for m in mods if m.split(".")[0] == top] or mods
         # ``flume.campaign.aggregate`` is a module: its function ``aggregate`` is documented
         # in it rather than under the package, where the two full names would be the same.
-        free = [m for m in mods if f"{m}.{n}" not in modules] or mods
+        free = [m for m in own if f"{m}.{n}" not in modules] or own
         best = min(free, key=lambda m: (m.count("."), m))
         for m in mods:
             home[(m, n)] = best
@@ -188,10 +188,11 @@ def write_pages(out_dir: Path, modules: dict[str, ModuleType] | None = None) -> 
     return sorted(texts)
 
 
-def _on_builder_inited(app) -> None:
+def _on_config_inited(app, config) -> None:
+    # Before the source files are looked for, so that new pages are read in this build.
     write_pages(Path(app.srcdir) / "api")
 
 
 def setup(app):
-    app.connect("builder-inited", _on_builder_inited)
+    app.connect("config-inited", _on_config_inited)
     return {"parallel_read_safe": True, "parallel_write_safe": True}

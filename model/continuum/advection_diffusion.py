@@ -24,7 +24,7 @@ Discretisation (finite volumes on the cells of :class:`model.continuum.setup.Gri
 Time integration (``time_scheme``)
 ----------------------------------
 ``implicit`` (default): the semi-discrete system is stiff (D/dz~^2 and the advective rate
-    |S_r|/dz~ are largest at the top of the bed, while the layer's time scale grows like t~), so
+    abs(S_r)/dz~ are largest at the top of the bed, while the layer's time scale grows like t~), so
     it is integrated with SciPy's variable-order BDF and the analytic tridiagonal Jacobian.
     Measured (docs/continuum.md): 0.3-0.4 s to t~ = 60000 at 80 cells (500-800 steps), against
     0.5 s (rousseau) to 9 s (chassagne, 60000 steps) for the explicit scheme, with the same
@@ -32,7 +32,7 @@ Time integration (``time_scheme``)
     update is a combination of past states and of divergences of fluxes, so the mass is conserved
     to round-off (measured <= 1e-15 relative).
 ``explicit``: forward Euler under the combined CFL and diffusion limit
-    dt~ <= cfl / (max|f'|/dz~ + 2 max D_eff/dz~^2), monotone and positivity preserving; kept as a
+    dt~ <= cfl / (max abs(f')/dz~ + 2 max D_eff/dz~^2), monotone and positivity preserving; kept as a
     check of the implicit scheme and for the pure-advection tests.
 """
 

@@ -18,21 +18,23 @@ Equations
 - Mass: dw/dz = 0 with w = epsilon w^f + Phi w^m (II.58); d Phi/dt + d(Phi w^m)/dz = 0 (II.59);
   d Phi^s/dt + d(Phi^s w^s)/dz = 0 (II.60); conservative upwind fluxes, the donor cell's face
   value reconstructed (minmod, departure 9) or its cell value (A.8, ``reconstruction``).
-- Momentum (non-conservative form, per unit volume of each phase, II.35-II.37 with the closures):
-  mixture  Phi Dw^m/Dt = -dp^m/dz - Phi (dp_f/dz + (1 - R) cos theta) + B (w^f - w^m) - E_d
-  fluid    R eps Dw^f/Dt = -eps dp_f/dz - B (w^f - w^m) + E_d
-  small    Phi^s Dw^s/Dt = -dp^s/dz - Phi^s (dp_f/dz + (1 - R) cos theta)
-                           + (Phi^s/t_s)(w^f - w^s) - (Phi/t_ls)(w^s - w^m) + Phi^l F_l dp^m/dz
+- Momentum (non-conservative form, per unit volume of each phase, II.35-II.37 with the closures)::
+
+      mixture  Phi Dw^m/Dt = -dp^m/dz - Phi (dp_f/dz + (1 - R) cos theta) + B (w^f - w^m) - E_d
+      fluid    R eps Dw^f/Dt = -eps dp_f/dz - B (w^f - w^m) + E_d
+      small    Phi^s Dw^s/Dt = -dp^s/dz - Phi^s (dp_f/dz + (1 - R) cos theta)
+                               + (Phi^s/t_s)(w^f - w^s) - (Phi/t_ls)(w^s - w^m) + Phi^l F_l dp^m/dz
+
   with the fluid drag II.38, B = Phi^l/t_l + Phi^s/t_s, t_i = rho_p d_i^2 (1 - Phi)^3 / (18 eta^f)
   (Richardson-Zaki), E_d = Phi^s (1/t_s - 1/t_l)(w^s - w^m) (the drag difference of the two sizes
   on the small grains' drift); the solid interaction II.40, t_ls = rho_p d_l^2 / (6 c eta^p) with
-  eta^p = |tau|/|gdot| from the rheology profiles (III.8), i.e. t_ls~ = St^p = gdot~/(6 c |tau~|);
+  eta^p = abs(tau)/abs(gdot) from the rheology profiles (III.8), i.e. t_ls~ = St^p = gdot~/(6 c abs(tau~));
   the mixture pressure of Johnson & Jackson II.42 (P_0 = 0.05 Pa, Phi_min^Fric = 0.57,
   Phi_max = 0.635) and its partition p^s = (Phi^s/Phi) p^m (II.44).
 - Closures by name from :mod:`model.closures` (the continuum section): ``guillard``, ``constant``,
   ``rousseau`` give F_l and c (:func:`model.closures.lift_function_continuum`,
   :func:`model.closures.drag_coefficient_continuum`). ``chassagne`` prescribes S_r and D and has no
-  force form: a ValueError says so. mu = |tau~|/p^m (III.7) uses the model's own p^m; guillard's
+  force form: a ValueError says so. mu = abs(tau~)/p^m (III.7) uses the model's own p^m; guillard's
   mu_c is the bed fields' one (the minimum of mu over the bed, see model.closures).
 
 One time step (II.2.4, steps 1-8, in the order used here)
@@ -48,12 +50,14 @@ One time step (II.2.4, steps 1-8, in the order used here)
    for p_f with A.3's boundary conditions (the bottom gradient balances the predicted flux,
    p_f = 0 in the top cell), tridiagonal too; both with :func:`scipy.linalg.solve_banded`.
 7. Corrector: w^m, w^f from the pressure gradients (exact: the off-diagonal terms are lagged).
+
 1. Mixture mass: Phi^{n+1} with the upwind fluxes Phi w^m^{n+1} (the fluxes of step 6).
    Then the small grains' momentum, implicit in w^s (inertia, fluid drag and the stiff granular
    drag Phi/t_ls: t_ls~ = St^p falls to 1e-8 at the bottom of the bed, 8 orders of magnitude
    below the time step), with the new w^m, w^f, p_f and p^m.
 2. Small-grain mass: Phi^{s,n+1} with the upwind fluxes Phi^s w^s (explicit).
-3.-4., 8. Phi^l = Phi - Phi^s, epsilon = 1 - Phi, w^l from II.47.
+
+Steps 3.-4., 8. Phi^l = Phi - Phi^s, epsilon = 1 - Phi, w^l from II.47.
 
 Boundary conditions: no velocity through the bottom face (all phases); p_f = 0 in the top cell;
 no flux of the solids through the top face (see the departures).
@@ -96,7 +100,7 @@ Departures from the thesis' appendix A, and why
    mixture/fluid pair (B (w^f - w^m)); only the drift term E_d is lagged.
 5. Momentum advection is explicit (lagged upwind) instead of implicit in [A^m], so the corrector
    is exact with one pressure solve (PISO's second corrector would change nothing). Measured:
-   max(|w^m|, |w^f|) dt/dz <= 3e-5 in the comparison runs (``courant_mixture_fluid``).
+   max(abs(w^m), abs(w^f)) dt/dz <= 3e-5 in the comparison runs (``courant_mixture_fluid``).
 6. The top face is closed to the solids (w^m = w^s = 0, hence w^f = 0 since the total volume flux
    vanishes at every face) instead of a zero-gradient condition: a zero gradient lets grains
    leave or enter through the top of the bed, and the mass of each phase would not be conserved

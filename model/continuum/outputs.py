@@ -4,16 +4,21 @@ A solver returns a :class:`ContinuumResult`; :func:`summarize` fills its ``summa
 descent fit of III.2, mass error, ...) and :func:`write_results` writes, atomically (each file
 through a temporary file) and only with ``force`` over existing outputs:
 
-``center_of_mass.csv``  t_tilde, t_s, z_c_tilde, z_c_mm, mass_tilde at t~ = 0 and every stored time
-                        (>= 50 log-spaced)
-``profiles.csv``        t_tilde, z_tilde, phi_s, long format: t~ = 0 and 25 log-spaced times
-                        including the last
-``coefficients.csv``    z_tilde, p_tilde, mu, I, S_r, D at the cell centres at the last time
-``summary.json``        a1, b, fit_range, mass_error, phi_max_final, n_steps, wall_s, closure,
-                        solver, Ns, r, ... plus the configuration, constants and solver settings;
-                        written last, so its presence means a complete output folder
-``figures/``            continuum_map (III.2), continuum_zc (III.3a), continuum_profiles (III.3b),
-                        continuum_coefficients (III.5), PNG + PDF
+``center_of_mass.csv``
+    t_tilde, t_s, z_c_tilde, z_c_mm, mass_tilde at t~ = 0 and every stored time
+    (>= 50 log-spaced)
+``profiles.csv``
+    t_tilde, z_tilde, phi_s, long format: t~ = 0 and 25 log-spaced times
+    including the last
+``coefficients.csv``
+    z_tilde, p_tilde, mu, I, S_r, D at the cell centres at the last time
+``summary.json``
+    a1, b, fit_range, mass_error, phi_max_final, n_steps, wall_s, closure,
+    solver, Ns, r, ... plus the configuration, constants and solver settings;
+    written last, so its presence means a complete output folder
+``figures/``
+    continuum_map (III.2), continuum_zc (III.3a), continuum_profiles (III.3b),
+    continuum_coefficients (III.5), PNG + PDF
 
 Both solvers (``run_advection_diffusion``, ``run_multiphase``) build their ContinuumResult the same
 way: phi (times x cells) at the times of :func:`output_times`, the coefficients of

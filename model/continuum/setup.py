@@ -423,7 +423,7 @@ class FieldsAt:
     p_tilde : mixture pressure p~ [-] (II.65 unless a profile was given)
     dp_dz : dp~/dz~ [-] (-Phi (1 - rho_f/rho_p) cos theta for II.65)
     gdot_tilde, tau_tilde : shear rate and shear stress [-]
-    mu : friction coefficient |tau~| / p~ (III.7) [-]
+    mu : friction coefficient abs(tau~) / p~ (III.7) [-]
     I : inertial number gdot~ / sqrt(p~) (III.11) [-]
     mu_bed_min : minimum of mu over the bed (centres, interior and bottom faces), guillard's
         default mu_c [-]

@@ -15,7 +15,7 @@ Solver
 ------
 Deep in the bed St is tiny (k ~ 1e3-1e6 and more): the velocities relax within St onto the slow
 manifold u = (1 - beta) u_s, w = St F_l G, whose own variation time is ~ lambda / w. The
-dimensionless ratio of both, eps = St |w| max(|d ln u_s/dz|, |d ln w_slow/dz|), measures the
+dimensionless ratio of both, eps = St abs(w) max(abs(d ln u_s/dz), abs(d ln w_slow/dz)), measures the
 error of the slow-manifold reduction (the O(eps) lag of the velocities). ``method="auto"``:
 
 1. while eps < ``eps_switch`` (default 1e-2) the reduced ODE is used. Its velocities depend on z
@@ -292,7 +292,7 @@ def _slow_velocities(fl: Fields, beta: float, order: int = 1) -> tuple[np.ndarra
 
 
 def _epsilon(fl: Fields) -> np.ndarray:
-    """Slow-manifold error indicator St |w| max(|d ln u_s/dz|, |d ln w_slow/dz|)."""
+    """Slow-manifold error indicator St abs(w) max(abs(d ln u_s/dz), abs(d ln w_slow/dz))."""
     w = fl.f / fl.k
     with np.errstate(divide="ignore", invalid="ignore"):
         rate = np.maximum(np.abs(fl.du_s / fl.u_s), np.abs(fl.df / fl.f - fl.dk / fl.k))
