@@ -9,11 +9,14 @@ the file system with the network disabled, so a page that needs anything online 
 from __future__ import annotations
 
 import argparse
-import shutil
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+# One lookup of the browser for the report check and the documentation check.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "docs"))
+from check_site import find_chromium
 
 FLAGS = [
     "--headless",
@@ -26,14 +29,6 @@ FLAGS = [
     "--disable-sync",
     "--hide-scrollbars",
 ]
-
-
-def find_chromium() -> str | None:
-    for name in ("chromium", "chromium-browser", "google-chrome"):
-        path = shutil.which(name)
-        if path:
-            return path
-    return None
 
 
 def screenshot(

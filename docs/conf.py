@@ -69,7 +69,9 @@ sphinx_gallery_conf = {
     "image_scrapers": ("matplotlib",),
     "reset_modules": ("matplotlib",),
     "capture_repr": (),
-    "write_computation_times": True,
+    # The timing pages load jQuery and DataTables from a CDN: not written (each example's page
+    # states its own running time, which docs/check_site.py reads).
+    "write_computation_times": False,
 }
 
 # --- HTML ---
@@ -82,6 +84,8 @@ html_theme_options = {
     "use_edit_page_button": False,
     "icon_links": [],
 }
+# Without a default the theme's script logs a console error on a first visit (empty mode).
+html_context = {"default_mode": "light"}
 html_show_sourcelink = True
 html_copy_source = True
 html_last_updated_fmt = None

@@ -18,7 +18,9 @@ from flume.tracking.intruder import track_intruder
 
 params = preset("Sh2W2r2.5", n_frames=40, seed=0)
 scene = Scene(params)
-recording = ArrayRecording(scene.frame, params.n_frames, name="Sh2W2r2.5 (memory)")
+# Rendered once: the measurement reads most frames several times (one per frame gap).
+frames = [scene.frame(i) for i in range(params.n_frames)]
+recording = ArrayRecording(frames, name="Sh2W2r2.5 (memory)")
 
 detections = track_intruder(recording, diameter_px=params.d_l_px, progress=False)
 truth = scene.truth_intruder()

@@ -22,7 +22,9 @@ params = preset("Sh2W2r2.5", n_frames=100, seed=0)
 scene = Scene(params)
 # The experiment description the renderer would write beside its frames, without the frames.
 exp = experiment_from_dict(tomllib.loads(experiment_toml(params, "frames.tif")))
-recording = ArrayRecording(scene.frame, params.n_frames, name="Sh2W2r2.5 (memory)")
+# Rendered once: the measurement reads most frames several times (one per frame gap).
+frames = [scene.frame(i) for i in range(params.n_frames)]
+recording = ArrayRecording(frames, name="Sh2W2r2.5 (memory)")
 
 result = measure_lines(recording, exp)
 lines = result.lines

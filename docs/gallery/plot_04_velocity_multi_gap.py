@@ -19,10 +19,12 @@ from flume.config import experiment_from_dict
 from flume.io import ArrayRecording
 from flume.velocity.profile import measure_profile
 
-params = preset("Sh2W2r2.5", n_frames=100, seed=0)
+params = preset("Sh2W2r2.5", n_frames=100, width_px=512, seed=0)  # half the width: faster
 scene = Scene(params)
 exp = experiment_from_dict(tomllib.loads(experiment_toml(params, "frames.tif")))
-recording = ArrayRecording(scene.frame, params.n_frames, name="Sh2W2r2.5 (memory)")
+# Rendered once: the measurement reads most frames several times (one per frame gap).
+frames = [scene.frame(i) for i in range(params.n_frames)]
+recording = ArrayRecording(frames, name="Sh2W2r2.5 (memory)")
 bed_row = scene.truth_lines()["bed_row"]
 
 measured = measure_profile(exp, recording, bed_row_px=bed_row)

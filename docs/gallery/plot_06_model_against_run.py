@@ -24,10 +24,12 @@ from flume.velocity.profile import measure_profile
 from model import MeasuredProfile, Start, predict
 from model.intruder.plots import plot_trajectory_zt, plot_trajectory_zx
 
-params = preset("Sh2W2r2.5", n_frames=60, seed=0)
+params = preset("Sh2W2r2.5", n_frames=60, width_px=512, seed=0)  # half the width: faster
 scene = Scene(params)
 exp = experiment_from_dict(tomllib.loads(experiment_toml(params, "frames.tif")))
-recording = ArrayRecording(scene.frame, params.n_frames, name="Sh2W2r2.5 (memory)")
+# Rendered once: the measurement reads most frames several times (one per frame gap).
+frames = [scene.frame(i) for i in range(params.n_frames)]
+recording = ArrayRecording(frames, name="Sh2W2r2.5 (memory)")
 measured = measure_profile(exp, recording, bed_row_px=scene.truth_lines()["bed_row"])
 rows = measured.profile[measured.profile["reliable"]]
 profile = MeasuredProfile.from_dataframe(rows, source="60 frames of Sh2W2r2.5")
