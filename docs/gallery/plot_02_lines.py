@@ -45,7 +45,7 @@ print(f"bed line error: {abs(np.nanmean(bed) - truth['bed_row']) / params.d_s_px
 
 cols = np.asarray(lines["columns"])
 fig, (ax, ax_prof) = plt.subplots(1, 2, figsize=(10, 4), width_ratios=(2.2, 1))
-ax.imshow(result.mean_image, cmap="gray")
+ax.imshow(result.mean_image, cmap="gray", aspect="auto")
 ax.plot(cols, water, color="tab:blue", lw=1, label="water line")
 ax.plot(cols, bed, color="tab:green", lw=1, label="bed line")
 ax.plot(cols, truth["water_rows_time_mean"], "--", color="w", lw=0.8, label="truth")

@@ -49,12 +49,12 @@ print(
 # where the exponential law is a straight line.
 
 fig, ax = plt.subplots(figsize=(6, 4.5))
-bad = prof[~prof["reliable"]]
+bad = prof[~prof["reliable"] & (prof["depth_mm"] < 1.5 * ok["depth_mm"].max())]
 ax.semilogx(ok["u_m_s"], ok["depth_mm"], "o", ms=3, color="tab:blue", label="measured, gap 1")
 ax.semilogx(
     bad["u_m_s"].clip(lower=1e-5), bad["depth_mm"], "x", ms=3, color="0.6", label="not reliable"
 )
-z = np.linspace(prof["z_mm"].min(), prof["z_mm"].max(), 200)
+z = np.linspace(-1.5 * ok["depth_mm"].max(), prof["z_mm"].max(), 200)  # a little deeper
 t = scene.truth_material_profile(z)
 ax.semilogx(t["u_m_s"], -z, "k-", lw=1, label="material truth")
 ax.invert_yaxis()
