@@ -10,19 +10,20 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import pandas as pd
+from flume.jsonsafe import sanitize_json
+from flume.lines_json import LINES_FILE, read_lines
 
-from flume.config import Experiment
-from flume.io import open_recording
-from flume.plots import statistics as plots_stats
-from flume.rundir import RunDir, sanitize_json
-from flume.statistics.analysis import OUTPUT_FILES, NoIntruderError, analyse_trajectory, roi_x_mm
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from flume.config import Experiment
+    from flume.rundir import RunDir
 
 NAME = "stats"
 NEEDS: tuple[str, ...] = ("lines", "track", "velocity")
-OUTPUTS: tuple[str, ...] = OUTPUT_FILES
+OUTPUTS: tuple[str, ...] = ("trajectory.csv", "msd.csv", "approach.csv")
 HELP = "trajectory statistics: t_end, plateau, tan(alpha), MSD, rescaled approach"
 DESCRIPTION = (
     "Read RUN/intruder.csv, lines.json and summary.json; write trajectory.csv (display-step "
@@ -42,12 +43,18 @@ def options_from_args(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _read_optional_csv(path) -> pd.DataFrame | None:
+    import pandas as pd  # the stage table stays light: pandas loads when the stage runs
+
     return pd.read_csv(path) if path.is_file() else None
 
 
 def _recording_extent(exp: Experiment) -> tuple[int | None, int | None]:
     """(number of frames, frame width in px) of the recording, None where it cannot be opened."""
     try:
+        from flume.io import (
+            open_recording,  # lazy: OpenCV and tifffile load when the stage reads frames
+        )
+
         with open_recording(exp) as rec:
             return len(rec), int(rec.frame_shape[1])
     except (OSError, ValueError):  # the statistics do not need the frames, only their count
@@ -92,13 +99,20 @@ def run(
     flume.rundir.OutputExistsError
         If the outputs exist and ``force`` is False.
     """
+    import pandas as pd  # the stage table stays light: pandas loads when the stage runs
+
+    from flume.plots import statistics as plots_stats  # lazy: matplotlib loads when the stage draws
+    from flume.statistics.analysis import (  # lazy: the stage table stays light; the algorithm loads when the stage runs
+        SUMMARY_KEYS,
+        NoIntruderError,
+        analyse_trajectory,
+        roi_x_mm,
+    )
+
     root = run_dir.path
     intruder_path = run_dir.require("intruder.csv", "track")
-    run_dir.check_writable(OUTPUT_FILES, force=force)
-    run_dir.require("lines.json", "lines")
-    lines = run_dir.read_json("lines.json")
-    if not isinstance(lines, dict):
-        raise ValueError(f"{root / 'lines.json'}: expected a JSON object with h_b_mm (mm)")
+    run_dir.check_writable(OUTPUTS, force=force)
+    lines = read_lines(run_dir.require(LINES_FILE, "lines"))
     summary = run_dir.read_json("summary.json", default={})
     if not isinstance(summary, dict):
         raise ValueError(
@@ -136,9 +150,7 @@ def run(
     run_dir.write_csv("approach.csv", an.approach)
     numbers = run_dir.read_json("numbers.json", default={})
     if figures:
-        plots_stats.run_figures(
-            run_dir.figures_dir, intruder, an, lines, summary, exp, numbers=numbers
-        )
+        plots_stats.run_figures(run_dir.figures_dir, intruder, an, summary, exp, numbers=numbers)
     run_dir.update_summary(an.summary)
     resolved = {
         k: an.summary[k]
@@ -153,19 +165,7 @@ def run(
     run_dir.record_stage(
         "stats", {**dataclasses.asdict(exp.processing.stats), "resolved": resolved}, exp
     )
-    out = {
-        k: an.summary[k]
-        for k in (
-            "t_end_s",
-            "reached_bed_line",
-            "end_reason",
-            "plateau_end_s",
-            "tan_alpha",
-            "tan_alpha_se",
-            "initial_depth_ds",
-            "position_step_s",
-        )
-    }
+    out = {k: an.summary.get(k) for k in (*SUMMARY_KEYS, "position_step_s")}
     out["warnings"] = list(an.warnings)
     return out
 
