@@ -5,8 +5,9 @@
 Checks, each printing what it found (exit status 1 if anything is wrong):
 
 - **internal links**: every ``href`` and ``src`` of every page that points inside the site resolves
-  to a file, and its ``#fragment`` to an ``id`` on the target page; nothing is loaded from the
-  network (no ``http(s)://`` script, style sheet, image or frame);
+  to a file, and its ``#fragment`` to an ``id`` on the target page; every cross-reference of the
+  written pages (guide, gallery) found its target; nothing is loaded from the network (no
+  ``http(s)://`` script, style sheet, image or frame);
 - **gallery**: every example page shows at least one figure, and ran in under
   ``--max-example-s`` seconds (the running time sphinx-gallery states on the page);
 - **API**: every name of every public ``__all__`` of ``flume``, ``model`` and ``data_synthetic``
@@ -58,15 +59,33 @@ class Page:
     resources: list[tuple[str, str]] = field(default_factory=list)  # loaded by the browser
     ids: set[str] = field(default_factory=set)
     images: list[str] = field(default_factory=list)
+    unresolved: list[str] = field(default_factory=list)  # cross-references Sphinx left as text
 
 
 class _Parser(html.parser.HTMLParser):
     def __init__(self) -> None:
         super().__init__(convert_charrefs=True)
         self.page = Page()
+        self.in_link = 0
+        self.xref: list[str] | None = None  # text of an unresolved cross-reference being read
+
+    def handle_endtag(self, tag: str) -> None:
+        if tag == "a":
+            self.in_link = max(0, self.in_link - 1)
+        if tag == "code" and self.xref is not None:
+            self.page.unresolved.append("".join(self.xref))
+            self.xref = None
+
+    def handle_data(self, data: str) -> None:
+        if self.xref is not None:
+            self.xref.append(data)
 
     def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
         a = {k: v for k, v in attrs if v is not None}
+        if tag == "a" and "href" in a:
+            self.in_link += 1
+        if tag == "code" and "xref" in a.get("class", "").split() and not self.in_link:
+            self.xref = []
         for key in ("id", "name"):
             if key in a and (key == "id" or tag == "a"):
                 self.page.ids.add(a[key])
@@ -94,6 +113,8 @@ def check_links(site: Path) -> list[str]:
     pages = {p: parse_page(p) for p in sorted(site.rglob("*.html")) if "_static" not in p.parts}
     for path, page in pages.items():
         rel = path.relative_to(site)
+        if rel.parts[0] != "api":  # the API pages name types that are not documented
+            problems += [f"{rel}: unresolved reference {x}" for x in page.unresolved]
         for tag, url in page.resources:
             if url.startswith(("http://", "https://", "//")):
                 problems.append(f"{rel}: <{tag}> loads {url} from the network")
@@ -170,7 +191,10 @@ def check_api(site: Path) -> tuple[list[str], int]:
             problems.append(f"module {mod_name} has no API entry")
         for name in apipages.exported(mod):
             n += 1
-            full = f"{home[(mod_name, name)]}.{name}"
+            obj = getattr(mod, name)
+            full = (
+                obj.__name__ if isinstance(obj, type(sys)) else f"{home[(mod_name, name)]}.{name}"
+            )
             if full not in entries:
                 problems.append(f"{mod_name}.{name} (documented as {full}) is not in objects.inv")
     return problems, n

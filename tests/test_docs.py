@@ -8,6 +8,7 @@ generator and the checker on small inputs, and the built site when there is one.
 from __future__ import annotations
 
 import importlib.util
+import inspect
 import re
 import sys
 from pathlib import Path
@@ -66,6 +67,9 @@ def test_every_name_of_every_all_is_on_an_api_page(tmp_path):
         obj = getattr(modules[module], name)
         if f"{module}.{name}" in documented:
             continue
+        if inspect.ismodule(obj):  # a function shadowed by its submodule: the module's section
+            assert obj.__name__ in modules and obj.__name__ in linked
+            continue
         # a re-export: linked, and documented where the same object is exported under its name
         homes = [
             f"{m}.{name}"
@@ -115,17 +119,20 @@ def _site(tmp_path: Path) -> Path:
         "<a href='sub/page.html#nowhere'>bad anchor</a><a href='gone.html'>bad</a>"
         "<img src='img.png'><img src='missing.png'><a href='https://example.org'>ext</a>"
         "<script src='https://cdn.example.org/x.js'></script><a href='#top'>self</a>"
+        "<a href='sub/page.html#here'><code class='xref py'><span>found()</span></code></a>"
+        "<code class='xref py py-func'><span class='pre'>lost()</span></code>"
         "</body></html>"
     )
     (site / "sub" / "page.html").write_text("<p id='here'>y</p><a href='../index.html'>up</a>")
     return site
 
 
-def test_link_check_finds_broken_links_images_anchors_and_network_resources(tmp_path):
+def test_link_check_finds_broken_links_images_anchors_references_and_network_resources(tmp_path):
     problems = check_site.check_links(_site(tmp_path))
     text = "\n".join(problems)
-    assert len(problems) == 4, text
+    assert len(problems) == 5, text
     assert "gone.html" in text and "missing.png" in text and "'nowhere'" in text
+    assert "unresolved reference lost()" in text and "found()" not in text
     assert "cdn.example.org/x.js from the network" in text
     assert "example.org'" not in text  # a plain link to a web site is allowed
 

@@ -100,7 +100,12 @@ def plan(modules: dict[str, ModuleType] | None = None) -> dict[str, list[Section
         sections = pages.setdefault(page, [])
         sec = Section(name)
         for n in exported(mod):
-            if home[(name, n)] == name:
+            obj = getattr(mod, n)
+            if inspect.ismodule(obj):
+                # A lazy package whose function shares its submodule's name: once the submodule
+                # is imported, the attribute is the module. It has its own section.
+                sec.linked.append(obj.__name__)
+            elif home[(name, n)] == name:
                 sec.documented.append(n)
             else:
                 sec.linked.append(f"{home[(name, n)]}.{n}")

@@ -2,7 +2,7 @@
 Detect and track the intruder
 =============================
 
-The intruder is the one large opaque disc in the backlit bed. :func:`flume.tracking.intruder.track_intruder`
+The intruder is the one large opaque disc in the backlit bed. :func:`flume.tracking.track_intruder`
 finds it in the first frame, then follows it in a window around its last position, fitting a
 circle to the edge points where the image leaves the opaque level. Here it runs on 40 frames of
 the thesis configuration Sh2W2r2.5, rendered in memory by :mod:`data_synthetic`, and the centres
@@ -14,7 +14,7 @@ import numpy as np
 
 from data_synthetic import Scene, preset
 from flume.io import ArrayRecording
-from flume.tracking.intruder import track_intruder
+from flume.tracking import track_intruder
 
 params = preset("Sh2W2r2.5", n_frames=40, seed=0)
 scene = Scene(params)

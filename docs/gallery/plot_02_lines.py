@@ -2,7 +2,7 @@
 The water line and the bed line
 ===============================
 
-:func:`flume.lines.measure.measure_lines` averages a sample of frames and finds, column by
+:func:`flume.lines.measure_lines` averages a sample of frames and finds, column by
 column, the water line (where the bright air meets the darker water band) and the bed line (where
 the time-averaged image crosses the grey level of a pixel covered by beads half of the time). Here
 on 100 frames of Sh2W2r2.5 made in memory, against the lines the renderer drew.
@@ -16,7 +16,7 @@ from data_synthetic import Scene, preset
 from data_synthetic.writer import experiment_toml
 from flume.config import experiment_from_dict
 from flume.io import ArrayRecording
-from flume.lines.measure import measure_lines
+from flume.lines import measure_lines
 
 params = preset("Sh2W2r2.5", n_frames=100, seed=0)
 scene = Scene(params)

@@ -2,7 +2,7 @@
 The granular velocity profile from one frame gap
 ================================================
 
-:func:`flume.velocity.profile.measure_profile` tracks good features between frame pairs with
+:func:`flume.velocity.measure_profile` tracks good features between frame pairs with
 pyramidal Lucas-Kanade optical flow, filters the vectors, interpolates them on a grid with a
 Gaussian kernel and averages each row: the material (slice-average) velocity u(z). With one frame
 gap, the displacement over one frame is large near the bed line and below a tenth of a pixel a
@@ -20,7 +20,7 @@ from data_synthetic import Scene, preset
 from data_synthetic.writer import experiment_toml
 from flume.config import experiment_from_dict
 from flume.io import ArrayRecording
-from flume.velocity.profile import measure_profile
+from flume.velocity import measure_profile
 
 params = preset("Sh2W2r2.5", n_frames=60, width_px=512, seed=0)  # half the width: faster
 scene = Scene(params)

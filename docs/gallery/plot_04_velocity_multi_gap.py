@@ -17,7 +17,7 @@ from data_synthetic import Scene, preset
 from data_synthetic.writer import experiment_toml
 from flume.config import experiment_from_dict
 from flume.io import ArrayRecording
-from flume.velocity.profile import measure_profile
+from flume.velocity import measure_profile
 
 params = preset("Sh2W2r2.5", n_frames=100, width_px=512, seed=0)  # half the width: faster
 scene = Scene(params)

@@ -2,7 +2,7 @@
 Statistics of a trajectory, short and long
 ==========================================
 
-:func:`flume.statistics.analysis.analyse_trajectory` turns an intruder track into the numbers of
+:func:`flume.statistics.analyse_trajectory` turns an intruder track into the numbers of
 chapter IV: the initial depth, the waiting plateau, the rise slope tan(alpha), the time t_end at
 which the centre reaches the bed line, the approach and the MSD. Positions are analysed at a
 display step: the thesis' 0.5 s where the recording is long enough, shorter on a short one (so
@@ -18,7 +18,7 @@ import tomllib
 from data_synthetic import Scene, preset
 from data_synthetic.writer import experiment_toml
 from flume.config import experiment_from_dict
-from flume.statistics.analysis import analyse_trajectory
+from flume.statistics import analyse_trajectory
 
 rng = np.random.default_rng(0)
 cases = {

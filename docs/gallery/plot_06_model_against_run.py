@@ -4,7 +4,7 @@ The intruder model against a run
 
 The Lagrangian model of the thesis (IV.6-IV.11) moves the intruder with the bed's velocity
 profile: lift and drag set its rise, the drift beta its streamwise lag. Here the profile is
-measured on 60 frames of Sh2W2r2.5 (:func:`flume.velocity.profile.measure_profile`, as the
+measured on 60 frames of Sh2W2r2.5 (:func:`flume.velocity.measure_profile`, as the
 velocity stage does), the model starts where the intruder of that recording starts, and its
 trajectory is drawn against the one the renderer prescribes (a plateau, then a straight rise of
 slope 0.34: a kinematic stand-in, not a physical trajectory, so the two need not agree). On a
@@ -20,7 +20,7 @@ from data_synthetic.writer import experiment_toml
 from flume.config import experiment_from_dict
 from flume.io import ArrayRecording
 from flume.material import Material
-from flume.velocity.profile import measure_profile
+from flume.velocity import measure_profile
 from model import MeasuredProfile, Start, predict
 from model.intruder.plots import plot_trajectory_zt, plot_trajectory_zx
 
