@@ -38,6 +38,11 @@ def test_demo_writes_every_output_of_the_run_directory(demo_result):
     assert settings["experiment"]["grains"]["d_l_mm"] > 0
     assert list((run / "figures").glob("*.png")) and list((run / "figures").glob("*.pdf"))
     assert (run / "model" / "prediction.csv").is_file() and result["model"]["slope_dz_dx"] > 0
+    # the report, rewritten after the model ran, shows its figures and numbers
+    html = (run / "report.html").read_text()
+    model = html[html.index("<h2>Intruder model</h2>") :]
+    assert "model/figures/model_z_x.png" in model and "model/figures/model_z_t.png" in model
+    assert f"{result['model']['slope_dz_dx']:.4g}" in model
 
 
 @pytest.mark.slow
