@@ -300,3 +300,17 @@ def test_measured_slope_line_starts_on_the_fitted_rise(tmp_path, exp_path):
     info = json.loads((tmp_path / "pred2" / "prediction.json").read_text())
     x0, z0 = info["inputs"]["measured_rise_start_mm"]
     assert abs(z0 - np.interp(x0, rise.x_mm, rise.z_mm)) < 0.3
+
+
+def test_fit_into_a_campaign_rewrites_its_report(tmp_path, exp_path):
+    """`model fit RUNS --out CAMPAIGN/model`: the campaign's report.html then shows the fit."""
+    from flume import report
+
+    campaign = tmp_path / "campaign"
+    run = _write_run(campaign / "runs" / "Sh2W2r2.5-rep1", exp_path, beta=0.85)
+    (campaign / "campaign_summary.json").write_text(json.dumps({"n_finished": 1}))
+    report.write_campaign_report(campaign)
+    assert "Fit of beta" not in (campaign / "report.html").read_text()
+    assert main(["fit", str(run), "--out", str(campaign / "model")]) == 0
+    html = (campaign / "report.html").read_text()
+    assert "Fit of beta (1 repetition(s)" in html and "model/figures/fit_z_x.png" in html

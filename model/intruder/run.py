@@ -80,13 +80,19 @@ def _default_out(out_dir: str | Path | None, run_dir: str | Path) -> RunDir:
 
 
 def _refresh_report(run_dir: str | Path, out: RunDir) -> None:
-    """Rewrite ``RUN/report.html`` when the model's outputs went into ``RUN/model/``, so that the
-    report shows them (the report is a view of the run's files, rewritten by every stage)."""
-    root = Path(run_dir).expanduser().resolve()
-    if out.path == root / "model" and (root / "report.html").is_file():
-        from flume.report import write_run_report  # lazy: only needed when a report exists
+    """Rewrite the report of the folder that holds ``out`` when ``out`` is its ``model/``: the
+    run's ``RUN/report.html`` (``out`` = ``RUN/model``), or a campaign's (``OUT/model`` beside
+    ``campaign_summary.json``), so that it shows the model's outputs. A report is a view of the
+    files of its folder; every stage rewrites it too."""
+    parent = out.path.parent
+    if out.path.name != "model" or not (parent / "report.html").is_file():
+        return
+    from flume import report  # lazy: only needed when a report exists
 
-        write_run_report(root)
+    if (parent / "campaign_summary.json").is_file():
+        report.write_campaign_report(parent)
+    elif parent == Path(run_dir).expanduser().resolve():
+        report.write_run_report(parent)
 
 
 def predict_run(
@@ -247,8 +253,9 @@ def fit_runs(
     """Fit beta (and S_r0) on the measured trajectories of repetitions and write the results.
 
     Writes ``fit.json`` and the figures ``figures/fit_z_x`` and ``figures/fit_z_t`` into
-    ``out_dir`` (default ``FIRST_RUN/model``). The arguments are those of
-    :func:`predict_run` and :func:`model.intruder.fit_trajectories`.
+    ``out_dir`` (default ``FIRST_RUN/model``). When ``out_dir`` is ``FIRST_RUN/model`` or a
+    campaign's ``OUT/model``, that folder's ``report.html`` is rewritten to show the fit. The
+    arguments are those of :func:`predict_run` and :func:`model.intruder.fit_trajectories`.
     """
     if not run_dirs:
         raise ValueError("fit_runs: no run directory given")
@@ -283,5 +290,5 @@ def fit_runs(
     plot_trajectory_zt(
         preds, meas, z_bed_mm=data[0].z_bed_mm, path_without_suffix=out.figures_dir / "fit_z_t"
     )
-    _refresh_report(run_dirs[0], out)
+    _refresh_report(run_dirs[0], out)  # FIRST_RUN/model, or a campaign's OUT/model
     return res
