@@ -89,6 +89,11 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+def _fmt_se(v: Any) -> str:
+    """A standard error: two significant digits."""
+    return f"{v:.2g}" if isinstance(v, float) and math.isfinite(v) else _fmt(v)
+
+
 def _e(v: Any) -> str:
     return html.escape(_fmt(v))
 
@@ -231,7 +236,7 @@ def _model_section(root: Path, folder: Path, measured: dict[str, Any]) -> str:
             f"{_e(fit.get('closure'))})</h3>"
             + _kv_table(
                 [
-                    (f"{k} (± standard error)", f"{_fmt(v)} ± {_fmt(err.get(k))}", "–")
+                    (f"{k} (± standard error)", f"{_fmt(v)} ± {_fmt_se(err.get(k))}", "–")
                     for k, v in est.items()
                 ]
                 + [
