@@ -13,7 +13,7 @@ import numpy as np
 
 from model.continuum import ContinuumConfig, run_continuum
 
-config = ContinuumConfig(Ns=1.5, r=1.5)
+config = ContinuumConfig().replace(Ns=1.5, r=1.5)  # the DEM bed of chapter III
 runs = {
     solver: run_continuum(config, solver=solver, closure="rousseau", t_end=60000.0)
     for solver in ("advection-diffusion", "multiphase")
