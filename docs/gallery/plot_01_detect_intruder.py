@@ -16,7 +16,7 @@ from data_synthetic import Scene, preset
 from flume.io import ArrayRecording
 from flume.tracking import track_intruder
 
-params = preset("Sh2W2r2.5", n_frames=40, seed=0)
+params = preset("Sh2W2r2.5", n_frames=40, width_px=512, seed=0)  # half the width: faster
 scene = Scene(params)
 # Rendered once: the measurement reads most frames several times (one per frame gap).
 frames = [scene.frame(i) for i in range(params.n_frames)]

@@ -18,7 +18,7 @@ from flume.config import experiment_from_dict
 from flume.io import ArrayRecording
 from flume.lines import measure_lines
 
-params = preset("Sh2W2r2.5", n_frames=100, seed=0)
+params = preset("Sh2W2r2.5", n_frames=100, width_px=512, seed=0)  # half the width: faster
 scene = Scene(params)
 # The experiment description the renderer would write beside its frames, without the frames.
 exp = experiment_from_dict(tomllib.loads(experiment_toml(params, "frames.tif")))
