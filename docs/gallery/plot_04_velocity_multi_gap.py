@@ -9,6 +9,8 @@ stage measures each depth with the frame gaps 1, 2, 4, ... that give it a trustw
 row from the smallest gap that resolves it. Here on 100 frames of Sh2W2r2.5.
 """
 
+import dataclasses
+
 import matplotlib.pyplot as plt
 import numpy as np
 import tomllib
@@ -27,7 +29,10 @@ frames = [scene.frame(i) for i in range(params.n_frames)]
 recording = ArrayRecording(frames, name="Sh2W2r2.5 (memory)")
 bed_row = scene.truth_lines()["bed_row"]
 
-measured = measure_profile(exp, recording, bed_row_px=bed_row)
+# At most 40 pairs per gap (processing.velocity.pairs, 2000 by default): the small gaps have
+# plenty, and the deep rows need the large gaps, whose non-overlapping pairs are fewer anyway.
+settings = dataclasses.replace(exp.processing.velocity, pairs=40)
+measured = measure_profile(exp, recording, bed_row_px=bed_row, settings=settings)
 prof = measured.profile
 ok = prof[prof["reliable"]]
 truth = scene.truth_material_profile(ok["z_mm"].to_numpy())
