@@ -73,6 +73,8 @@ class FrameMoments:
         )
         self.block_sums = np.zeros((self.n_blocks, *shape), np.float32)
         self.n_added = 0
+        # frames added per block: fewer than planned when the bad-frames policy skips some
+        self.block_n = np.zeros(self.n_blocks, np.int64)
         self._squares = np.zeros(shape, np.float64)
         self._squares32 = np.zeros(shape, np.float32)
 
@@ -83,6 +85,7 @@ class FrameMoments:
             raise ValueError(f"FrameMoments: more than the {self.n_frames} frames planned")
         cv2.accumulateSquare(frame, self._squares32)
         cv2.accumulate(frame, self.block_sums[self.block_of[j]])
+        self.block_n[self.block_of[j]] += 1
         if j % 256 == 255:
             self._flush()
         self.n_added += 1
@@ -93,17 +96,17 @@ class FrameMoments:
 
     def mean_image(self) -> np.ndarray:
         """Per-pixel mean over the sample (float64)."""
-        return self.block_sums.sum(axis=0, dtype=np.float64) / self.n_frames
+        return self.block_sums.sum(axis=0, dtype=np.float64) / max(self.n_added, 1)
 
     def std_image(self) -> np.ndarray:
         """Per-pixel standard deviation over the sample (float64)."""
         self._flush()
         mean = self.mean_image()
-        return np.sqrt(np.maximum(self._squares / self.n_frames - mean**2, 0.0))
+        return np.sqrt(np.maximum(self._squares / max(self.n_added, 1) - mean**2, 0.0))
 
     def block_means(self) -> list[np.ndarray]:
         """Mean image of each block (float32)."""
-        return [self.block_sums[k] / int(np.sum(self.block_of == k)) for k in range(self.n_blocks)]
+        return [self.block_sums[k] / max(int(self.block_n[k]), 1) for k in range(self.n_blocks)]
 
 
 def _sobel_magnitude(img: np.ndarray) -> np.ndarray:

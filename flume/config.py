@@ -103,6 +103,18 @@ class RecordingSettings:
         "px",
         0.0,
     )
+    bad_frames: str = _opt(
+        "fail",
+        "an unreadable frame stops the run (fail) or is left out as a gap (skip)",
+        choices=("fail", "skip"),
+    )
+    max_bad_fraction: float = _opt(
+        0.01,
+        "with bad_frames = skip, the run still fails when more frames than this share are bad",
+        "1",
+        0.0,
+        1.0,
+    )
 
     @property
     def flow_sign(self) -> int:

@@ -372,6 +372,8 @@ def accumulate_vectors(
             cache[i] = (img, pts, at)
             for a in schedule.pairs_ending.get(i, ()):
                 g = i - a
+                if a not in cache:  # frame a was left out (bad-frames policy): no pair
+                    continue
                 img0, pts0, at0 = cache[a]
                 if pts0 is None or len(pts0) < 3:
                     skipped.append((a, i))
@@ -433,8 +435,11 @@ def _read_frames(recording, needed: list[int]) -> Iterable[tuple[int, np.ndarray
     if contiguous and hasattr(recording, "iter_frames"):
         yield from recording.iter_frames(needed[0], needed[-1] + 1)
     else:
+        read = getattr(recording, "read_or_skip", recording.__getitem__)
         for i in needed:
-            yield i, recording[i]
+            frame = read(i)
+            if frame is not None:  # None: left out by the bad-frames policy
+                yield i, frame
 
 
 def _hist_median(hist: np.ndarray, edges: np.ndarray) -> float:

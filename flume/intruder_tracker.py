@@ -191,6 +191,14 @@ class IntruderTracker:
         self.lost_for = 0
         return res
 
+    def skip(self) -> None:
+        """A stride whose frame could not be read (a gap of the bad-frames policy): counted as
+        one where the intruder was not found, so the next frame is searched around the
+        prediction over the gap, as after a missed detection."""
+        self.t += 1
+        if self.lost_for is not None:
+            self.lost_for += 1
+
     def step_batch(self, frames: list[np.ndarray]) -> list[dict | None]:
         """:meth:`step` on several consecutive (strided) frames, the fast path fitted on all of
         them in one batch (:func:`flume.detection.refine_beads_batch`).
@@ -501,7 +509,18 @@ def track_intruder(
     with single_threaded():
         frames = recording.iter_frames(start, stop, every)
         buf: list[tuple[int, np.ndarray]] = []
+        expected = idx.start
         for item in progress_bar(frames, len(idx), progress, "track"):
+            # a frame left out by the bad-frames policy: the strides before it are fitted,
+            # then the tracker steps over the gap as over a missed detection
+            missing = (item[0] - expected) // every
+            expected = item[0] + every
+            if missing > 0:
+                if buf:
+                    _track_batch(trk, buf, rows)
+                    buf = []
+                for _ in range(missing):
+                    trk.skip()
             # frames are fitted ``batch`` at a time (the fast path's NumPy calls shared by all
             # of them); only this many frames are held, never the recording
             buf.append(item)

@@ -92,11 +92,76 @@ class _FileList(Sequence):
 
 class FrameSequence:
     """Random and streamed access shared by every frame source: subclasses define ``__len__``,
-    ``read(index)``, ``roi`` and ``roi_offset``."""
+    ``read(index)``, ``roi`` and ``roi_offset``.
+
+    Bad frames: with the policy ``"fail"`` (default) an unreadable frame raises
+    :class:`FrameReadError` when its turn comes. With ``"skip"`` (:meth:`set_bad_frames`) the
+    streams (:meth:`iter_frames`, :meth:`read_or_skip`) leave it out, logging it once, and
+    :attr:`bad_frames` lists it (index -> reason); once more than ``max_fraction`` of the
+    recording's frames are bad, the run fails naming them (a camera that drops one frame in
+    thousands is common, a recording that is mostly unreadable is not a recording).
+    """
 
     kind = "frames"
     roi: tuple[int, int, int, int]
     roi_offset: tuple[int, int] = (0, 0)
+    bad_frames_policy: str = "fail"
+    max_bad_fraction: float = 0.01
+
+    def set_bad_frames(self, policy: str, max_fraction: float = 0.01) -> FrameSequence:
+        """Choose what an unreadable frame does: ``"fail"`` or ``"skip"`` (see the class).
+
+        Parameters
+        ----------
+        policy : {"fail", "skip"}
+            Raise at the first unreadable frame, or leave it out as a gap.
+        max_fraction : float
+            With ``"skip"``: the share of the frames [1] that may be bad (at least one frame).
+        """
+        if policy not in ("fail", "skip"):
+            raise ValueError(f"bad_frames = {policy!r}; expected 'fail' or 'skip'")
+        if not 0.0 <= max_fraction <= 1.0:
+            raise ValueError(f"max_bad_fraction = {max_fraction!r}; expected a share in [0, 1]")
+        self.bad_frames_policy = policy
+        self.max_bad_fraction = float(max_fraction)
+        return self
+
+    @property
+    def bad_frames(self) -> dict[int, str]:
+        """Frames left out so far (index -> why), in the order met."""
+        if "_bad" not in self.__dict__:
+            self._bad: dict[int, str] = {}
+        return self._bad
+
+    def max_bad_frames(self) -> int:
+        """How many bad frames the ``"skip"`` policy tolerates in this recording."""
+        return max(1, int(self.max_bad_fraction * len(self)))
+
+    def _bad_frame(self, index: int, exc: BaseException) -> None:
+        """Frame ``index`` failed with ``exc``: raise it (policy ``"fail"``, or beyond the
+        limit), else note it as a gap."""
+        if self.bad_frames_policy != "skip" or not isinstance(exc, FrameReadError):
+            raise exc
+        if index not in self.bad_frames:
+            self.bad_frames[index] = str(exc)
+            log.warning("%s; left out as a gap (bad_frames = skip)", exc)
+        if len(self.bad_frames) > self.max_bad_frames():
+            listed = ", ".join(str(i) for i in sorted(self.bad_frames)[:20])
+            more = "" if len(self.bad_frames) <= 20 else ", ..."
+            raise FrameReadError(
+                f"{getattr(self, 'source', 'recording')}: {len(self.bad_frames)} unreadable frames "
+                f"({listed}{more}) out of {len(self)}; expected at most {self.max_bad_frames()} "
+                f"(max_bad_fraction = {self.max_bad_fraction:g}). The recording is damaged "
+                "beyond occasional dropped frames"
+            ) from exc
+
+    def read_or_skip(self, index: int) -> np.ndarray | None:
+        """Frame ``index``, or None when it is unreadable and the policy is ``"skip"``."""
+        try:
+            return self.read(index)
+        except FrameReadError as exc:
+            self._bad_frame(int(index) % len(self), exc)
+            return None
 
     def __len__(self) -> int:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -142,7 +207,9 @@ class FrameSequence:
             prefetch = 0  # one capture handle: sequential reads already stream
         if prefetch <= 0:
             for i in idx:
-                yield i, self.read(i)
+                frame = self.read_or_skip(i)
+                if frame is not None:
+                    yield i, frame
             return
         batch = max(1, int(batch))
         chunks = [idx[a : a + batch] for a in range(0, len(idx), batch)]
@@ -157,19 +224,21 @@ class FrameSequence:
                     nxt += 1
                 for i, frame in frames:
                     if isinstance(frame, BaseException):
-                        raise frame
+                        self._bad_frame(i, frame)  # raises unless the frame is a gap to skip
+                        continue
                     yield i, frame
 
     def _read_many(self, indices: range) -> list[tuple[int, np.ndarray | BaseException]]:
         """``(index, frame)`` of several frames, an exception in place of a frame that fails (the
-        caller raises it in order, after the frames before it)."""
+        caller raises it in order, after the frames before it, or skips it by the policy)."""
         out: list[tuple[int, np.ndarray | BaseException]] = []
         for i in indices:
             try:
                 out.append((i, self.read(i)))
             except Exception as exc:
                 out.append((i, exc))
-                break
+                if self.bad_frames_policy != "skip" or not isinstance(exc, FrameReadError):
+                    break
         return out
 
     def iter_chunks(
@@ -379,6 +448,8 @@ class Recording(FrameSequence):
     def _read_raw(self, index: int) -> np.ndarray:
         if self.kind == "images":
             path = self._files[index]
+            if path.suffix.lower() in (".tif", ".tiff"):
+                return self._read_tiff_file(path, index)
             img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
             if img is None:
                 what = "is missing" if not path.exists() else "cannot be read as an image"
@@ -400,12 +471,27 @@ class Recording(FrameSequence):
                 raise FrameReadError(
                     f"{self._frame_name(index)} cannot be read (tifffile: {exc}; OpenCV neither)"
                 ) from exc
-            img = pages[0]
-        if img.ndim == 3 and img.shape[2] in (3, 4):
-            img = cv2.cvtColor(img, cv2.COLOR_RGBA2BGRA if img.shape[2] == 4 else cv2.COLOR_RGB2BGR)
-        elif img.dtype == bool:
-            img = img.astype(np.uint8) * 255
-        return img
+            return pages[0]
+        return _tifffile_as_cv(img)
+
+    def _read_tiff_file(self, path: Path, index: int) -> np.ndarray:
+        """One single-page TIFF file of a folder. tifffile decodes an uncompressed page about
+        twice as fast as ``cv2.imread`` (``benchmarks/bench_track.py`` measures both), and
+        its ``TiffFile(...).pages[0]`` skips the series analysis of ``tifffile.imread``."""
+        try:
+            with tifffile.TiffFile(path) as tif:
+                return _tifffile_as_cv(tif.pages[0].asarray())
+        except FileNotFoundError:
+            raise FrameReadError(f"{self._frame_name(index)} is missing") from None
+        except Exception as exc:
+            # a codec tifffile lacks (CCITT without imagecodecs, as in some camera files)
+            img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+            if img is None:
+                raise FrameReadError(
+                    f"{self._frame_name(index)} cannot be read as an image (tifffile: {exc}; "
+                    "OpenCV neither)"
+                ) from exc
+            return img
 
     def _read_video(self, index: int) -> np.ndarray:
         with self._lock:
@@ -459,6 +545,18 @@ class Recording(FrameSequence):
         )
 
 
+def _tifffile_as_cv(img: np.ndarray) -> np.ndarray:
+    """A page as tifffile gives it (RGB order, bilevel as bool) in OpenCV's conventions (BGR,
+    uint8), so that the grey conversion is the same whichever library decoded the frame."""
+    if img.ndim == 3 and img.shape[2] in (3, 4):
+        return cv2.cvtColor(img, cv2.COLOR_RGBA2BGRA if img.shape[2] == 4 else cv2.COLOR_RGB2BGR)
+    if img.dtype == bool:
+        return img.astype(np.uint8) * 255
+    return img
+
+
 def open_recording(exp) -> Recording:
-    """Open the frames of an :class:`~flume.config.Experiment`, cropped to its ROI."""
-    return Recording(exp.source_path, roi=exp.recording.roi)
+    """Open the frames of an :class:`~flume.config.Experiment`, cropped to its ROI, with its
+    bad-frames policy (``[recording] bad_frames``, ``max_bad_fraction``)."""
+    rec = Recording(exp.source_path, roi=exp.recording.roi)
+    return rec.set_bad_frames(exp.recording.bad_frames, exp.recording.max_bad_fraction)

@@ -196,7 +196,9 @@ def scan_frames(
                 failures.append(str(exc))
             moments.add(frame)
     n_read = 0 if moments is None else moments.n_added
-    if n_read < n:
+    # frames left out by the bad-frames policy are gaps, not a short recording
+    n_bad = len(set(getattr(recording, "bad_frames", {})) & set(indices))
+    if n_read < n - n_bad:
         raise ValueError(
             f"{getattr(recording, 'source', 'recording')}: {n_read} frames read of the {n} planned "
             f"(frames {indices.start}:{indices.stop}:{indices.step}); the recording is shorter "
@@ -270,7 +272,8 @@ def measure_lines(
         log.warning("%s: %s", source, w)
     d_opq = opaque_diameter_px(exp)
     d_s_px = float(exp.d_s_px)
-    probe = [recording[i] for i in idx[:: max(1, n // 24)][:24]]
+    read = getattr(recording, "read_or_skip", recording.__getitem__)
+    probe = [f for f in (read(i) for i in idx[:: max(1, n // 24)][:24]) if f is not None]
     band = estimate_surface_band(probe, grey_level=s.water_grey_level, bead_diameter_px=d_opq)
     column_step = water_column_step(d_s_px)
     scan = scan_frames(

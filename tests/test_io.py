@@ -180,3 +180,91 @@ def test_array_recording_streams_like_a_recording():
         ArrayRecording(lambda i: frames[0])
     with pytest.raises(ValueError, match="expected 2-D uint8"):
         ArrayRecording([np.zeros((4, 4), np.float32)])
+
+
+def test_tiff_folder_decoded_by_tifffile_like_opencv(tmp_path):
+    """Single-page TIFF files go through tifffile (faster than cv2.imread); the frames are the
+    same as OpenCV's grey decode, colour files included, and damage is named."""
+    frames = _frames(5)
+    folder = _write_folder(tmp_path / "t", frames, "tif")
+    colour = np.dstack([frames[0], frames[1], frames[2]])
+    cv2.imwrite(str(tmp_path / "colour.tif"), colour)
+    rec = Recording(folder)
+    for i, f in enumerate(frames):
+        np.testing.assert_array_equal(rec[i], f)
+    grey = Recording(tmp_path / "colour.tif")
+    bgr = cv2.imread(str(tmp_path / "colour.tif"), cv2.IMREAD_UNCHANGED)  # as before
+    np.testing.assert_array_equal(grey[0], cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY))
+    data = (folder / "img_3.tif").read_bytes()
+    (folder / "img_3.tif").write_bytes(data[: len(data) // 3])
+    with pytest.raises(FrameReadError, match=r"frame 3 .*img_3\.tif.* cannot be read"):
+        rec[3]
+    (folder / "img_4.tif").unlink()
+    with pytest.raises(FrameReadError, match=r"frame 4 .*img_4\.tif.* is missing"):
+        rec[4]
+
+
+def test_real_ccitt_frames_fall_back_to_opencv(real_frame_glob):
+    """Some real camera files are CCITT-compressed (a codec tifffile lacks without imagecodecs):
+    they are decoded by OpenCV, identically."""
+    import glob
+
+    rec = Recording(real_frame_glob)
+    for i, path in enumerate(sorted(glob.glob(str(real_frame_glob)))):
+        np.testing.assert_array_equal(rec[i], cv2.imread(path, cv2.IMREAD_GRAYSCALE))
+
+
+def _damaged_folder(tmp_path, n=200, bad=(100,)):
+    frames = _frames(n, shape=(8, 12))
+    folder = tmp_path / "d"
+    folder.mkdir()
+    for i, f in enumerate(frames):
+        cv2.imwrite(str(folder / f"img_{i:04d}.tif"), f)
+    for i in bad:
+        data = (folder / f"img_{i:04d}.tif").read_bytes()
+        (folder / f"img_{i:04d}.tif").write_bytes(data[:20])
+    return folder, frames
+
+
+@pytest.mark.parametrize("prefetch", [0, 4])
+def test_bad_frames_skip_leaves_gaps_and_names_them(tmp_path, prefetch):
+    folder, frames = _damaged_folder(tmp_path)
+    rec = Recording(folder)
+    with pytest.raises(FrameReadError, match=r"frame 100 .*cannot be read"):
+        list(rec.iter_frames(prefetch=prefetch))
+    rec = Recording(folder).set_bad_frames("skip", 0.01)
+    got = dict(rec.iter_frames(prefetch=prefetch))
+    assert sorted(got) == [i for i in range(200) if i != 100]
+    np.testing.assert_array_equal(got[101], frames[101])
+    assert list(rec.bad_frames) == [100] and "img_0100.tif" in rec.bad_frames[100]
+    assert rec.read_or_skip(100) is None and rec.read_or_skip(99) is not None
+
+
+def test_bad_frames_beyond_the_limit_fail_naming_them(tmp_path):
+    folder, _ = _damaged_folder(tmp_path, bad=(10, 50, 120))
+    rec = Recording(folder).set_bad_frames("skip", 0.01)  # 2 of 200 tolerated
+    with pytest.raises(FrameReadError, match=r"3 unreadable frames \(10, 50, 120\) out of 200"):
+        list(rec.iter_frames())
+    with pytest.raises(ValueError, match="bad_frames"):
+        rec.set_bad_frames("ignore")
+
+
+def test_experiment_bad_frames_setting_reaches_the_recording(tmp_path):
+    from flume.config import ConfigError, experiment_from_dict
+    from flume.io import open_recording
+
+    folder, _ = _damaged_folder(tmp_path)
+    d = {
+        "name": "x",
+        "recording": {"source": str(folder), "fps": 100.0, "mm_per_px": 0.1},
+        "flume": {"width_mm": 10.0, "slope": 0.1},
+        "flow": {"water_discharge_l_s": 0.05},
+        "grains": {"d_s_mm": 1.0, "d_l_mm": 2.0, "rho_p": 2500.0},
+        "fluid": {},
+    }
+    d["recording"]["bad_frames"] = "skip"
+    rec = open_recording(experiment_from_dict(d))
+    assert rec.bad_frames_policy == "skip" and rec.max_bad_frames() == 2
+    d["recording"]["bad_frames"] = "drop"
+    with pytest.raises(ConfigError, match="bad_frames"):
+        experiment_from_dict(d)
