@@ -27,8 +27,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from tqdm.auto import tqdm
 
+from flume.progress import progress_bar
 from flume.rundir import atomic_write, write_csv
 
 from .params import SceneParams
@@ -201,9 +201,7 @@ def write_recording(
     )
     sink = _FrameSink(out, fmt, p)
     try:
-        for i in tqdm(
-            range(p.n_frames), desc=f"render {p.name}", disable=not progress, unit="frame"
-        ):
+        for i in progress_bar(range(p.n_frames), p.n_frames, progress, f"render {p.name}"):
             sink.write(i, scene.frame(i))
             rows[i] = scene.water_line_rows(i)
     finally:

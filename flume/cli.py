@@ -19,6 +19,7 @@ from types import ModuleType
 
 from flume import __version__, campaign, pipeline
 from flume.config import describe, load_experiment
+from flume.progress import show_progress_lines
 from flume.rundir import RunDir
 from flume.stages import STAGES
 
@@ -245,6 +246,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     logging.captureWarnings(True)
+    # off a terminal, progress is one log line per 10 % of a step; -q silences it with the bars
+    show_progress_lines(not args.quiet)
+    if args.quiet and hasattr(args, "no_progress"):
+        args.no_progress = True
     if args.func is None:
         parser.print_help()
         return 2

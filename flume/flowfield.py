@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-from tqdm.auto import tqdm
 
 from flume.config import Experiment, VelocitySettings
 from flume.interpolate import GridBinner, RowHistogram
@@ -34,6 +33,7 @@ from flume.opticalflow import (
     to_grey_u8,
     vector_positions,
 )
+from flume.progress import progress_bar
 
 __all__ = [
     "FlowAccumulation",
@@ -356,7 +356,7 @@ def accumulate_vectors(
     n_feat: list[int] = []
     acc_img = np.zeros((h, w), np.float64) if mean_image else None
     n_img = 0
-    bar = tqdm(total=len(plan), desc="velocity", unit="pair") if progress else None
+    bar = progress_bar(None, len(plan), progress, "velocity", unit="pair")
     try:
         for i, frame in itertools.chain([(i0, frame0)], frames):
             img = first if i == i0 else to_grey_u8(frame, name=f"frame {i}")
@@ -390,15 +390,13 @@ def accumulate_vectors(
                     arr[:, 0] += x0
                     arr[:, 1] += y0
                 sums.add_pair(g, arr)
-                if bar is not None:
-                    bar.update(1)
+                bar.update(1)
                 if keep_vectors and len(arr):
                     kept.append(np.column_stack([np.full(len(arr), a), np.full(len(arr), g), arr]))
             for j in [j for j in cache if schedule.last_use[j] <= i]:
                 del cache[j]
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
 
     if skipped and len(skipped) == len(plan):
         raise ValueError(

@@ -49,8 +49,9 @@ from flume.detection import (
     refine_bead,
     refine_beads_batch,
 )
+from flume.progress import progress_bar
 
-__all__ = ["IntruderTracker", "TrackerLimits", "progress_bar", "track_intruder"]
+__all__ = ["IntruderTracker", "TrackerLimits", "track_intruder"]
 
 log = logging.getLogger(__name__)
 
@@ -555,12 +556,3 @@ def _track_batch(trk: IntruderTracker, buf: list[tuple[int, np.ndarray]], rows: 
     for (i, _), res in zip(buf, results):
         if res is not None:
             rows.append({"frame": int(i), **{k: res[k] for k in DETECTION_COLUMNS}})
-
-
-def progress_bar(iterable, total: int, enabled: bool, desc: str):
-    """``iterable`` wrapped in a tqdm bar of ``total`` frames when ``enabled``."""
-    if not enabled:
-        return iterable
-    from tqdm.auto import tqdm  # lazy: tqdm's import costs ~0.1 s, only with a progress bar
-
-    return tqdm(iterable, total=total, desc=desc, unit="frame", mininterval=1.0)

@@ -21,12 +21,12 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from flume._opencv import single_threaded
 from flume.bedline import FrameMoments, bed_search_top, measure_bed_line
 from flume.calibration import Calibration
 from flume.config import LinesSettings
+from flume.progress import progress_bar
 from flume.waterline import (
     SurfaceBand,
     average_water_line,
@@ -170,8 +170,7 @@ def scan_frames(
     """
     n = len(indices)
     it = recording.iter_frames(indices.start, indices.stop, indices.step)
-    if progress:
-        it = tqdm(it, total=n, desc="lines", unit="frame")
+    it = progress_bar(it, n, progress, "lines")
     water: np.ndarray | None = None
     moments: FrameMoments | None = None
     failures: list[str] = []

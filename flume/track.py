@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from flume.detection import DETECTION_COLUMNS, RayGeometry, detect_opaque_beads, estimate_levels
-from flume.intruder_tracker import progress_bar
+from flume.progress import progress_bar
 
 __all__ = ["TRACK_COLUMNS", "detect_all", "to_physical"]
 

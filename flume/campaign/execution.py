@@ -23,7 +23,6 @@ from typing import Any
 
 import cv2
 import pandas as pd
-from tqdm.auto import tqdm
 
 from flume import pipeline, report
 from flume.campaign.aggregate import (
@@ -34,6 +33,7 @@ from flume.campaign.aggregate import (
 )
 from flume.campaign.discovery import discover
 from flume.plots import campaign as plots_campaign
+from flume.progress import progress_bar
 from flume.rundir import read_json, write_csv, write_json
 
 __all__ = ["CampaignResult", "process_campaign"]
@@ -160,18 +160,8 @@ def _run_dask(tasks, scheduler: str, progress: bool) -> dict[str, dict]:
     return results
 
 
-class _NoBar:
-    def update(self, n: int = 1) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
 def _bar(total: int, progress: bool):
-    if not progress:
-        return _NoBar()
-    return tqdm(total=total, desc="recordings", unit="rec")
+    return progress_bar(None, total, progress, "recordings", unit="rec")
 
 
 def process_campaign(
