@@ -65,6 +65,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import pandas as pd
+from scipy.spatial import cKDTree
 
 __all__ = [
     "DETECTION_COLUMNS",
@@ -856,13 +857,22 @@ def _peaks(dist: np.ndarray, min_value: float, min_distance: float) -> np.ndarra
         return cand
     order = np.argsort(-dist[cand[:, 0], cand[:, 1]], kind="stable")
     cand = cand[order]
-    # Plateaus and near-ties give several maxima per disc: suppress by distance (KD-tree free, the
-    # number of candidates is a few hundred at most).
-    kept: list[np.ndarray] = []
-    for c in cand:
-        if all((c[0] - q[0]) ** 2 + (c[1] - q[1]) ** 2 >= min_distance**2 for q in kept):
-            kept.append(c)
-    return np.array(kept)
+    # Plateaus and near-ties give several maxima per disc: suppress by distance, greedily in
+    # that order (a candidate is kept when no kept one is nearer than min_distance). The close
+    # pairs come from a KD-tree: a dense 2D frame has ~700 candidates, and comparing each with
+    # every kept one in Python cost half a second per frame
+    d2_min = min_distance**2
+    pairs = cKDTree(cand).query_pairs(min_distance, output_type="ndarray")
+    if len(pairs):
+        diff = cand[pairs[:, 0]] - cand[pairs[:, 1]]
+        pairs = pairs[(diff * diff).sum(axis=1) < d2_min]
+    neighbours: list[list[int]] = [[] for _ in range(len(cand))]
+    for i, j in pairs.tolist():
+        neighbours[max(i, j)].append(min(i, j))  # the later one is suppressed by the earlier
+    kept = np.zeros(len(cand), dtype=bool)
+    for i, earlier in enumerate(neighbours):
+        kept[i] = not any(kept[j] for j in earlier)
+    return cand[kept]
 
 
 def detect_opaque_beads(
@@ -879,6 +889,7 @@ def detect_opaque_beads(
     size_tolerance: float = 0.2,
     keep_outside: bool = False,
     rays: RayGeometry | None = None,
+    batched: bool = True,
 ) -> pd.DataFrame:
     """Every opaque bead of diameter ``diameter_px`` in a grey frame.
 
@@ -915,6 +926,10 @@ def detect_opaque_beads(
         Keep beads whose fitted centre lies outside the frame (cut by the border).
     rays : RayGeometry, optional
         Precomputed ray geometry (built from ``diameter_px`` when omitted).
+    batched : bool
+        Refine all the candidates of the frame together (:func:`refine_beads_batch`, with
+        :func:`refine_bead` for the beads it leaves: cut by the border, a consensus fit);
+        the centres are those of bead-by-bead refinement (``False``) to float32 round-off.
 
     Returns
     -------
@@ -943,23 +958,25 @@ def detect_opaque_beads(
     mask = (img < levels.threshold).astype(np.uint8)
     dist = cv2.distanceTransform(mask, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     peaks = _peaks(dist, min_peak * R0, min_separation * diameter_px)
+    refine = functools.partial(
+        _refine_many,
+        img,
+        rays=rays,
+        levels=levels,
+        min_visible_fraction=min_visible_fraction,
+        max_transmission=max_transmission,
+        batched=batched,
+    )
     rows = []
-    for r, c in peaks:
-        res = refine_bead(
-            img,
-            float(c),
-            float(r),
-            rays=rays,
-            levels=levels,
-            min_visible_fraction=min_visible_fraction,
-            max_transmission=max_transmission,
-        )
-        # an opaque bead blocks the backlight: its interior must be as dark as the recording's
-        # opaque level allows (dense overlaps of transparent-bead rims are dark, not black)
-        if res is None or res["interior_transmission"] > max_transmission:
-            continue
-        res["score"] = float(dist[r, c]) / R0
-        rows.append(res)
+    if len(peaks):
+        found = refine(peaks[:, 1].astype(float), peaks[:, 0].astype(float), R0, 0.1, 2)
+        for (r, c), res in zip(peaks, found):
+            # an opaque bead blocks the backlight: its interior must be as dark as the
+            # recording's opaque level allows (dense overlaps of transparent-bead rims are dark)
+            if res is None or res["interior_transmission"] > max_transmission:
+                continue
+            res["score"] = float(dist[r, c]) / R0
+            rows.append(res)
     df = pd.DataFrame(rows) if rows else _empty()
     if df.empty:
         return _empty()
@@ -970,22 +987,11 @@ def detect_opaque_beads(
     if len(good) >= 1:
         r_app = float(good["diameter_px"].median()) / 2
         out = []
-        for rec in df.to_dict("records"):
-            res = refine_bead(
-                img,
-                rec["x_px"],
-                rec["y_px"],
-                rays=rays,
-                levels=levels,
-                radius_prior_px=r_app,
-                radius_prior_sigma=0.03,
-                min_visible_fraction=min_visible_fraction,
-                max_transmission=max_transmission,
-                iterations=1,
-            )
+        found = refine(df["x_px"].to_numpy(float), df["y_px"].to_numpy(float), r_app, 0.03, 1)
+        for score, res in zip(df["score"].to_numpy(), found):
             if res is None:
                 continue
-            res["score"] = rec["score"]
+            res["score"] = float(score)
             out.append(res)
         df = pd.DataFrame(out) if out else _empty()
     if df.empty:
@@ -1003,6 +1009,55 @@ def detect_opaque_beads(
         keep &= ~exclude[ri, ci]
     df = df[keep]
     return df[DETECTION_COLUMNS].reset_index(drop=True)
+
+
+def _refine_many(
+    img: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    radius_prior_px: float,
+    radius_prior_sigma: float,
+    iterations: int,
+    *,
+    rays: RayGeometry,
+    levels: Levels,
+    min_visible_fraction: float,
+    max_transmission: float,
+    batched: bool,
+) -> list[dict | None]:
+    """:func:`refine_bead` at every start ``(x, y)`` of one frame: the clean cases in one batch
+    (:func:`refine_beads_batch`, the frame passed once per bead), the others bead by bead.
+
+    Why: bead by bead, a dense 2D frame (~700 candidates) costs ~130 small NumPy calls per fit,
+    about a second per frame; batched, each step is one call over all the candidates' rays."""
+    kw = dict(
+        rays=rays,
+        levels=levels,
+        radius_prior_px=radius_prior_px,
+        radius_prior_sigma=radius_prior_sigma,
+        min_visible_fraction=min_visible_fraction,
+        max_transmission=max_transmission,
+    )
+    n = len(x)
+    out: list[dict | None] = [None] * n
+    # OpenCV's remap takes maps of fewer than 32,767 rows: beads x rays per call below that
+    chunk = max(1, 30_000 // rays.n_rays)
+    for a in range(0, n if batched and n > 1 else 0, chunk):
+        out[a : a + chunk] = refine_beads_batch(
+            [img] * len(x[a : a + chunk]),
+            x[a : a + chunk],
+            y[a : a + chunk],
+            iterations=iterations,
+            keep_transmissive=True,
+            **kw,
+        )
+    for j in range(n):
+        if out[j] is None:
+            out[j] = refine_bead(img, float(x[j]), float(y[j]), iterations=iterations, **kw)
+        else:
+            out[j].pop("start_x")
+            out[j].pop("start_y")
+    return out
 
 
 def _deduplicate(df: pd.DataFrame, min_dist: float) -> pd.DataFrame:
@@ -1039,10 +1094,12 @@ def refine_beads_batch(
     min_visible_fraction: float = 0.6,
     max_transmission: float = 0.2,
     converge_px: float = 0.0,
+    iterations: int = 2,
+    keep_transmissive: bool = False,
 ) -> list[dict | None]:
-    """:func:`refine_bead` (two passes, ``converge_px`` as there) on one bead in each of B
-    frames at once, for the common case only: every ray inside the frame and a plain
-    least-squares fit.
+    """:func:`refine_bead` (``iterations`` passes, ``converge_px`` as there) on B beads at
+    once (one in each of B frames, or several in one frame passed B times), for the common
+    case only: every ray inside the frame and a plain least-squares fit.
 
     Why: a fit on one frame is ~130 NumPy calls on arrays of ~100 rays x 60 samples, each call
     costing about as much as its work; here every step is one call over the rays of the B
@@ -1056,6 +1113,11 @@ def refine_beads_batch(
         Grey frames; ``x, y`` [px] (B,) are the starts in frame coordinates.
     rays, levels, radius_prior_px, radius_prior_sigma, min_visible_fraction, max_transmission
         As in :func:`refine_bead` (one prior for the whole batch).
+    converge_px, iterations
+        As in :func:`refine_bead`.
+    keep_transmissive : bool
+        Return fits whose interior lets through more than ``max_transmission`` too (as
+        :func:`refine_bead` does, ``interior_transmission`` telling), instead of None.
 
     Returns
     -------
@@ -1077,12 +1139,14 @@ def refine_beads_batch(
     m = math.ceil(float(rays.radii[-1])) + 2
     S = 2 * m + 1
     out: list[dict | None] = [None] * B
+    # several beads of one float32 frame: sampled there (the same samples as refine_bead)
+    one_frame = frames[0].dtype == np.float32 and all(f is frames[0] for f in frames)
     todo = np.arange(B)
     final = np.zeros(B, dtype=bool)
     store: dict[str, np.ndarray] = {}
     last_crops = np.empty((B, S, S), dtype=np.float32)
     origin = np.zeros((B, 2))
-    for it in range(2):
+    for it in range(iterations):
         # crops wholly inside the frame (near the border refine_bead handles the cut)
         xi = np.round(x[todo]).astype(int)
         yi = np.round(y[todo]).astype(int)
@@ -1094,7 +1158,16 @@ def refine_beads_batch(
         for j, b in enumerate(todo):
             crops[j] = frames[b][yi[j] - m : yi[j] + m + 1, xi[j] - m : xi[j] + m + 1]
         xa, ya = xi - m, yi - m
-        res = _batch_pass(crops, x[todo] - xa, y[todo] - ya, rays, Rp, r_sigma)
+        res = _batch_pass(
+            crops,
+            x[todo] - xa,
+            y[todo] - ya,
+            rays,
+            Rp,
+            r_sigma,
+            frame=frames[0] if one_frame else None,
+            frame_xy=(x[todo], y[todo]),
+        )
         res["x"] += xa
         res["y"] += ya
         fine = res["fine"]
@@ -1103,7 +1176,7 @@ def refine_beads_batch(
         # the disc wholly inside the crop (the visible fraction reads it there)
         fine &= res["r"] < float(rays.radii[-1]) - 1.0
         # stop after the first pass where it moved the centre by less than converge_px
-        done = fine & ((shift < converge_px) | (it == 1))
+        done = fine & ((shift < converge_px) | (it == iterations - 1))
         res["start_x"], res["start_y"] = x[todo].copy(), y[todo].copy()
         for key, v in res.items():
             if key not in store:
@@ -1131,7 +1204,7 @@ def refine_beads_batch(
         dark + 0.5 * max_transmission * (levels.bright - dark),
     )
     for j, b in enumerate(idx):
-        if interior[j] > max_transmission:
+        if interior[j] > max_transmission and not keep_transmissive:
             continue
         out[b] = _bead_result(
             float(s["x"][j]),
@@ -1163,10 +1236,16 @@ def _masked_median(v: np.ndarray, m: np.ndarray) -> np.ndarray:
     return np.where(c > 0, med, np.nan)
 
 
-def _batch_pass(crops, x, y, rays: RayGeometry, Rp: float, r_sigma: float) -> dict:
+def _batch_pass(
+    crops, x, y, rays: RayGeometry, Rp: float, r_sigma: float, frame=None, frame_xy=None
+) -> dict:
     """One sampling pass of :func:`refine_beads_batch` over B crops: profiles, interior levels,
     edge points (the steps of :func:`_edge_points`, per-ray levels), circle fit. Returns per
-    frame arrays ``x, y, r, sigma, spread, n, n_ok, dark`` and ``fine`` (the fit stands)."""
+    frame arrays ``x, y, r, sigma, spread, n, n_ok, dark`` and ``fine`` (the fit stands).
+
+    With ``frame`` (every bead in that one frame) and ``frame_xy`` (the starts in its
+    coordinates), the rays are sampled in the frame itself, at the float32 positions of
+    :func:`_ray_profiles`: the same samples to the last bit."""
     B, S, _ = crops.shape
     N = rays.n_rays
     tb = rays.tables
@@ -1176,11 +1255,17 @@ def _batch_pass(crops, x, y, rays: RayGeometry, Rp: float, r_sigma: float) -> di
     # The positions carry the whole-crop offsets in float32: ~1e-4 px of rounding at B S ~ 2,000
     # rows, far below the 0.02-0.05 px scatter of the centre, but not the last bit of
     # :func:`_ray_profiles`
-    yoff = (np.arange(B) * S).astype(np.float32)
-    mx = rays.off_x[None] + x.astype(np.float32)[:, None, None]
-    my = (rays.off_y[None] + y.astype(np.float32)[:, None, None]) + yoff[:, None, None]
+    if frame is not None:
+        src = frame
+        mx = rays.off_x[None] + frame_xy[0].astype(np.float32)[:, None, None]
+        my = rays.off_y[None] + frame_xy[1].astype(np.float32)[:, None, None]
+    else:
+        src = crops.reshape(B * S, S)
+        yoff = (np.arange(B) * S).astype(np.float32)
+        mx = rays.off_x[None] + x.astype(np.float32)[:, None, None]
+        my = (rays.off_y[None] + y.astype(np.float32)[:, None, None]) + yoff[:, None, None]
     prof = cv2.remap(
-        crops.reshape(B * S, S),
+        src,
         mx.reshape(B * N, -1),
         my.reshape(B * N, -1),
         cv2.INTER_LINEAR,

@@ -50,12 +50,14 @@ def detect_all(
     max_row: float | None = None,
     min_visible_fraction: float = 0.6,
     progress: bool = True,
+    batched: bool = True,
 ) -> pd.DataFrame:
     """Every opaque bead of diameter ``diameter_px`` in every ``every``-th frame.
 
     The grey levels are estimated once, on the first frame, so that the threshold is the same for
     the whole recording. Returns ``frame`` plus :data:`flume.detection.DETECTION_COLUMNS` in
-    full-frame pixels.
+    full-frame pixels. ``batched``: refine the candidates of a frame together
+    (:func:`flume.detection.detect_opaque_beads`).
     """
     if every < 1:
         raise ValueError(f"every = {every!r}; expected a stride of at least 1 frame")
@@ -77,6 +79,7 @@ def detect_all(
             max_row=crop_max_row,
             min_visible_fraction=min_visible_fraction,
             rays=rays,
+            batched=batched,
         )
         det.insert(0, "frame", int(i))
         parts.append(det)

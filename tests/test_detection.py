@@ -219,3 +219,35 @@ def test_leave_opaque_skips_at_most_two_grey_patches_inside_the_disc():
     k1, has = _leave_opaque(seg, tau=10.0, k_back=16)
     assert k1.tolist() == [20, 20, 14, 5, 17, 0]
     assert has.tolist() == [True, True, True, True, True, False]
+
+
+def test_batched_refinement_gives_the_bead_by_bead_centres(real_dir):
+    """--mode all refines the candidates of a frame together; on a real frame (~300 beads, some
+    cut by the border and left to the scalar fit) every output equals the bead-by-bead one to
+    floating-point round-off."""
+    frame = cv2.imread(str(sorted(real_dir.glob("BaumerBim*.tif"))[3]), cv2.IMREAD_GRAYSCALE)
+    d = 6.0 / 0.2056
+    one = detect_opaque_beads(frame, diameter_px=d, batched=False)
+    many = detect_opaque_beads(frame, diameter_px=d, batched=True)
+    assert len(one) == len(many) > 250
+    for col in ("x_px", "y_px", "sigma_px", "diameter_px", "visible_fraction"):
+        np.testing.assert_allclose(many[col], one[col], rtol=0, atol=1e-9)
+    assert (many["reliable"] == one["reliable"]).all()
+
+
+def test_peak_suppression_is_the_greedy_one(rng):
+    """The KD-tree suppression keeps exactly the candidates of the greedy highest-first rule."""
+    from flume.detection import _peaks
+
+    dist = cv2.GaussianBlur(rng.random((120, 160)).astype(np.float32), (0, 0), 2.0)
+    dist = np.round(dist * 50) / 50  # plateaus and ties, as a distance map has
+    got = _peaks(dist, 0.0, 6.5)
+    k = 7
+    dil = cv2.dilate(dist, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+    cand = np.argwhere(dist >= dil)
+    cand = cand[np.argsort(-dist[cand[:, 0], cand[:, 1]], kind="stable")]
+    kept = []
+    for c in cand:
+        if all((c[0] - q[0]) ** 2 + (c[1] - q[1]) ** 2 >= 6.5**2 for q in kept):
+            kept.append(c)
+    np.testing.assert_array_equal(got, np.array(kept))
