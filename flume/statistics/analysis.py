@@ -8,13 +8,13 @@ depth_mm, ...``; z upward, x downstream). Two time resolutions are used:
 
 :func:`analyse_trajectory` puts together the subjects, each in its module:
 
-* :mod:`flume.trajectory`: the checks of the track, the display-step positions, the position
+* :mod:`flume.statistics.time_series`: the checks of the track, the display-step positions, the position
   noise and the gaps;
-* :mod:`flume.windows`: the display step and the time windows, which scale with the recording
+* :mod:`flume.statistics.windows`: the display step and the time windows, which scale with the recording
   (``position_step_s``, ``initial_window_s``, ``approach_window_s``, ``msd_tau_edges_s``; the
   values used and their ``window_rules`` go to ``summary.json``);
-* :mod:`flume.plateau`: the waiting plateau (hinge fit of z(x)) and tan(alpha);
-* :mod:`flume.msd`: the mean-square displacement and its log-log slopes;
+* :mod:`flume.statistics.plateau`: the waiting plateau (hinge fit of z(x)) and tan(alpha);
+* :mod:`flume.statistics.msd`: the mean-square displacement and its log-log slopes;
 * this module: t_end, the initial state and regime, the rescaled approach, the trust rules and
   the summary.
 
@@ -37,9 +37,9 @@ t_end
     that first frame (one frame interval, more after a gap). See :data:`END_REASONS` for a track
     that does not reach the bed line.
 plateau, tan(alpha)
-    See :mod:`flume.plateau`.
+    See :mod:`flume.statistics.plateau`.
 MSD
-    See :mod:`flume.msd`.
+    See :mod:`flume.statistics.msd`.
 approach
     ``z(t) - z(t_end)`` against ``t - t_end`` over the last ``approach_window_s`` (figure IV.7).
 initial depth and regime
@@ -64,10 +64,11 @@ import numpy as np
 import pandas as pd
 
 from flume.jsonsafe import sanitize_json
-from flume.msd import MSD_MIN_LAGS, msd, msd_slopes
-from flume.plateau import Plateau, RiseFit, fit_rise_slope
-from flume.trajectory import check_trajectory, position_noise_mm, trajectory_gaps
-from flume.windows import (
+from flume.lines.lines_json import Lines
+from flume.statistics.msd import MSD_MIN_LAGS, msd, msd_slopes
+from flume.statistics.plateau import Plateau, RiseFit, fit_rise_slope
+from flume.statistics.time_series import check_trajectory, position_noise_mm, trajectory_gaps
+from flume.statistics.windows import (
     approach_window,
     choose_display_step,
     initial_window,
@@ -146,6 +147,7 @@ class TrajectoryAnalysis:
     msd: pd.DataFrame  # tau_s, msd_mm2, n_independent
     approach: pd.DataFrame  # t_minus_t_end_s, dz_mm
     warnings: list[str] = field(default_factory=list)
+    h_b_mm: float = math.nan  # the bed-line elevation the depths are measured from [mm]
 
 
 # --------------------------------------------------------------------------------------------------
@@ -323,6 +325,7 @@ class _Notes:
     """The warnings and the distrusted estimates of one analysis, in the order they arise."""
 
     warnings: list[str] = field(default_factory=list)
+    h_b_mm: float = math.nan  # the bed-line elevation the depths are measured from [mm]
     low_confidence: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def warn(self, text: str) -> None:
@@ -349,19 +352,16 @@ class _EndAndStep:
     step_s: float  # display step (s)
     positions: pd.DataFrame  # display-step positions up to t_end
     plateau: Plateau
-    n_rise: int  # rise positions needed for tan(alpha) (flume.windows.rise_points_needed)
+    n_rise: (
+        int  # rise positions needed for tan(alpha) (flume.statistics.windows.rise_points_needed)
+    )
     bed_reach_tol_mm: float
     rules: dict[str, str]  # window_rules of position_step_s and bed_reach_tol_mm
 
 
-def _bed_line_mm(lines: dict[str, Any]) -> float:
+def _bed_line_mm(lines: Lines | dict[str, Any]) -> float:
     """h_b (mm) from ``lines.json``, or a ValueError naming the key."""
-    if "h_b_mm" not in lines or lines["h_b_mm"] is None:
-        raise ValueError(f"lines.json has no 'h_b_mm' (keys: {sorted(lines)}); run the lines stage")
-    h_b = float(lines["h_b_mm"])
-    if not math.isfinite(h_b):
-        raise ValueError(f"lines.json: h_b_mm = {lines['h_b_mm']!r}; expected a bed-line elevation")
-    return h_b
+    return (lines if isinstance(lines, Lines) else Lines.from_dict(lines)).h_b_mm
 
 
 def _checked_track(
@@ -575,7 +575,7 @@ def _trusted_rise_fit(
             n_rise,
             f"the rise holds {fit.n_points} display positions at {step_s:.4g} s, fewer than the "
             f"{n_rise} that keep tan(alpha) within {100 * rel_tol:g} % "
-            "(see flume.windows.rise_points_needed)",
+            "(see flume.statistics.windows.rise_points_needed)",
         )
         notes.low_confidence["tan_alpha"]["se"] = fit.tan_alpha_se
         return None
@@ -677,7 +677,7 @@ def _rise_summary(fit: RiseFit | None, reported_fit: RiseFit | None) -> dict[str
 
 def analyse_trajectory(
     intruder_df: pd.DataFrame,
-    lines: dict[str, Any],
+    lines: Lines | dict[str, Any],
     profile_summary: dict[str, Any] | None,
     exp: Experiment,
     *,
@@ -692,8 +692,9 @@ def analyse_trajectory(
     ----------
     intruder_df : DataFrame
         ``intruder.csv`` (frame, t_s, x_mm, z_mm, depth_mm, visible_fraction, ...).
-    lines : dict
-        ``lines.json`` content (``h_b_mm`` needed).
+    lines : Lines or dict
+        ``lines.json`` (:func:`flume.lines.lines_json.read_lines`, or its content; ``h_b_mm``
+        needed).
     profile_summary : dict, optional
         ``summary.json`` of the velocity stage (``inertial_band``, ``velocity_fit``).
     exp : Experiment
@@ -791,7 +792,9 @@ def analyse_trajectory(
     }
     for w in notes.warnings:
         logger.warning("%s: %s", exp.name, w)
-    return TrajectoryAnalysis(sanitize_json(summary), positions, msd_df, approach, notes.warnings)
+    return TrajectoryAnalysis(
+        sanitize_json(summary), positions, msd_df, approach, notes.warnings, h_b_mm=h_b
+    )
 
 
 def _median_step(traj: pd.DataFrame) -> int:
@@ -806,7 +809,7 @@ def _fmt(v: Any) -> str:
 
 def trajectory_summary(
     intruder_df: pd.DataFrame,
-    lines: dict[str, Any],
+    lines: Lines | dict[str, Any],
     profile_summary: dict[str, Any] | None,
     exp: Experiment,
 ) -> dict[str, Any]:
