@@ -100,6 +100,118 @@ def write_csv(path: str | Path, df: pd.DataFrame, *, float_format: str = "%.10g"
     return Path(path)
 
 
+#: table formats of :class:`TableWriter` and :func:`read_table`, by file suffix
+TABLE_SUFFIXES = (".csv", ".parquet")
+
+
+class TableWriter:
+    """A table written in chunks, atomically: rows are appended as they come (an hour of
+    ``--mode all`` tracks is ~10^8 rows, more than memory), the file appears under its name only
+    when :meth:`close` succeeds.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``.csv`` or ``.parquet`` (Parquet needs the optional ``pyarrow``: ``pip install
+        ".[parquet]"``; columnar and compressed, for tables that outgrow CSV).
+    float_format : str
+        CSV float format (as :func:`write_csv`).
+
+    Examples
+    --------
+    >>> with TableWriter(run / "tracks.parquet") as w:   # doctest: +SKIP
+    ...     for chunk in chunks:
+    ...         w.write(chunk)
+    """
+
+    def __init__(self, path: str | Path, *, float_format: str = "%.10g") -> None:
+        self.path = Path(path)
+        self.format = self.path.suffix.lower()
+        if self.format not in TABLE_SUFFIXES:
+            raise ValueError(
+                f"{self.path}: unknown table format {self.format!r}; expected one of "
+                f"{', '.join(TABLE_SUFFIXES)}"
+            )
+        if self.format == ".parquet":
+            _pyarrow(self.path)
+        self.float_format = float_format
+        self.rows = 0
+        self._ctx = atomic_write(self.path, "wb")
+        self._fh = self._ctx.__enter__()
+        self._parquet = None
+        self._columns: list[str] | None = None
+
+    def write(self, df: pd.DataFrame) -> None:
+        """Append the rows of ``df`` (the columns of the first chunk, in their order)."""
+        if self._columns is None:
+            self._columns = list(df.columns)
+        elif list(df.columns) != self._columns:
+            raise ValueError(
+                f"{self.path}: chunk columns {list(df.columns)}; expected {self._columns}"
+            )
+        if self.format == ".csv":
+            text = df.to_csv(index=False, header=self.rows == 0, float_format=self.float_format)
+            self._fh.write(text.encode("utf-8"))
+        else:
+            pa, pq = _pyarrow(self.path)
+            table = pa.Table.from_pandas(df, preserve_index=False)
+            if self._parquet is None:
+                self._parquet = pq.ParquetWriter(self._fh, table.schema)
+            self._parquet.write_table(table)
+        self.rows += len(df)
+
+    def close(self, columns: list[str] | None = None) -> Path:
+        """Finish the file (an empty table with ``columns`` when nothing was written)."""
+        if self.rows == 0 and self._parquet is None:
+            self.write(pd.DataFrame(columns=columns or self._columns or []))
+        if self._parquet is not None:
+            self._parquet.close()
+        self._ctx.__exit__(None, None, None)
+        return self.path
+
+    def abort(self, exc: BaseException) -> None:
+        """Drop the temporary file (nothing appears under ``path``)."""
+        self._ctx.__exit__(type(exc), exc, exc.__traceback__)
+
+    def __enter__(self) -> TableWriter:
+        return self
+
+    def __exit__(self, et, exc, tb) -> None:
+        if exc is None:
+            self.close()
+        else:
+            with contextlib.suppress(BaseException):
+                self.abort(exc)
+
+
+def _pyarrow(path: Path):
+    try:
+        import pyarrow as pa  # lazy: optional dependency, only for Parquet tables
+        import pyarrow.parquet as pq  # lazy: as above
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError(
+            f"{path}: Parquet tables need pyarrow (pip install pyarrow, or the 'parquet' extra); "
+            "or write CSV"
+        ) from exc
+    return pa, pq
+
+
+def read_table(path: str | Path) -> pd.DataFrame:
+    """A table written by :func:`write_csv` or :class:`TableWriter`: ``X.csv`` or, when the
+    CSV is absent, ``X.parquet`` beside it (and the other way round)."""
+    path = Path(path)
+    for p in (path, *(path.with_suffix(s) for s in TABLE_SUFFIXES if s != path.suffix)):
+        if p.exists():
+            if p.suffix == ".parquet":
+                _pyarrow(p)
+                return pd.read_parquet(p)
+            return pd.read_csv(p)
+    raise FileNotFoundError(
+        f"{path} does not exist (nor as {', '.join(TABLE_SUFFIXES)}); run the stage that "
+        "writes it first"
+    )
+
+
 def package_versions() -> dict[str, str]:
     """Versions of Python, this toolkit and the libraries the numbers depend on."""
     out = {"python": platform.python_version()}
@@ -194,10 +306,13 @@ class RunDir:
         return write_csv(self.path / name, df)
 
     def read_csv(self, name: str) -> pd.DataFrame:
-        path = self.path / name
-        if not path.exists():
-            raise FileNotFoundError(f"{path} does not exist; run the stage that writes it first")
-        return pd.read_csv(path)
+        """The table ``name`` (``X.csv``, or ``X.parquet`` when written as Parquet)."""
+        return read_table(self.path / name)
+
+    def table_exists(self, name: str) -> bool:
+        """Whether the table ``name`` exists as CSV or Parquet."""
+        p = self.path / name
+        return any(p.with_suffix(s).exists() for s in TABLE_SUFFIXES)
 
     def update_summary(self, entries: dict[str, Any]) -> dict[str, Any]:
         """Merge ``entries`` into ``summary.json`` (other stages' keys are kept)."""

@@ -106,3 +106,37 @@ def test_read_json_default_require_and_the_one_sanitiser(tmp_path):
     assert run.read_json("v.json") == {**{k: v for k, v in clean.items() if k != 4}, "4": "key"}
     with pytest.raises(TypeError, match="object"):
         sanitize_json({"x": object()})
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_table_writer_chunks_atomic_and_read_back(tmp_path, suffix):
+    """Tracks written in chunks appear only when complete, and read back as CSV or Parquet
+    wherever a table is read (RunDir.read_csv finds tracks.parquet for tracks.csv)."""
+    import pandas as pd
+
+    from flume.rundir import RunDir, TableWriter, read_table
+
+    if suffix == ".parquet":
+        pytest.importorskip("pyarrow")
+    run = RunDir(tmp_path / "run")
+    chunks = [
+        pd.DataFrame({"frame": [i, i], "particle": [0, 1], "x_px": [0.5 * i, 1.25]})
+        for i in range(5)
+    ]
+    w = TableWriter(run / f"tracks{suffix}")
+    for c in chunks[:3]:
+        w.write(c)
+    assert not (run / f"tracks{suffix}").exists()  # nothing under the name before close
+    for c in chunks[3:]:
+        w.write(c)
+    w.close()
+    back = run.read_csv("tracks.csv")
+    pd.testing.assert_frame_equal(back, pd.concat(chunks, ignore_index=True), check_dtype=False)
+    assert run.table_exists("tracks.csv")
+    with pytest.raises(ValueError, match="chunk columns"):
+        with TableWriter(run / f"other{suffix}") as w2:
+            w2.write(chunks[0])
+            w2.write(chunks[0].rename(columns={"x_px": "y_px"}))
+    assert not (run / f"other{suffix}").exists() and not list(run.path.glob(".other*"))
+    with pytest.raises(FileNotFoundError, match=r"nothing\.csv does not exist"):
+        read_table(run / "nothing.csv")

@@ -77,3 +77,60 @@ def test_real_frames_links_follow_every_bead(real_dir):
     assert np.hypot(step["x_px"], step["y_px"]).max() < 17
     # flow right to left: the mean displacement is towards smaller columns
     assert step["x_px"].mean() < 0
+
+
+def _crossing_beads(n_frames=40, n_beads=30, seed=3, drop=0.05):
+    """Beads moving at their own speeds, some missing in some frames (memory bridges them)."""
+    rng = np.random.default_rng(seed)
+    x0 = rng.uniform(0, 400, n_beads)
+    y0 = rng.uniform(0, 200, n_beads)
+    vx = rng.uniform(1, 6, n_beads)
+    rows = []
+    for f in range(n_frames):
+        for b in range(n_beads):
+            if rng.random() < drop:
+                continue
+            rows.append(
+                {"frame": 2 * f, "x_px": x0[b] + vx[b] * f, "y_px": y0[b] + 0.5 * np.sin(f + b)}
+            )
+    return pd.DataFrame(rows)
+
+
+@pytest.mark.parametrize("predict", [True, False])
+def test_streamed_links_equal_in_memory_links(predict):
+    """Frame by frame (link_df_iter) gives the same ids as linking the whole table, with a
+    stride (frames 0, 2, 4, ...), memory and the velocity predictor."""
+    from flume.tracking.linking import link_detections_iter
+
+    det = _crossing_beads()
+    whole = link_detections(det, search_range_px=9.0, memory=3, predict=predict)
+    stream = link_detections_iter(
+        (g for _, g in det.groupby("frame")),
+        search_range_px=9.0,
+        frame_step=2,
+        memory=3,
+        predict=predict,
+    )
+    got = pd.concat(list(stream), ignore_index=True).sort_values(["frame", "particle"])
+    cols = ["frame", "particle", "x_px", "y_px"]
+    pd.testing.assert_frame_equal(got[cols].reset_index(drop=True), whole[cols])
+    assert len(whole) > 1000 and whole["particle"].nunique() >= 30
+
+
+def test_real_frames_streamed_links_equal_in_memory(real_dir):
+    """On the 20 real 2D frames (~300 beads each): the same links, streamed or in memory."""
+    from flume.io import Recording
+    from flume.tracking.every_bead import detect_all, iter_detect_all
+    from flume.tracking.linking import link_detections_iter
+
+    rec = Recording(real_dir / "BaumerBim*.tif", roi=(0, 0, 1280, 320))
+    d = 6.0 / 0.2056
+    frames = list(iter_detect_all(rec, diameter_px=d, stop=6, progress=False))
+    whole = link_detections(
+        detect_all(rec, diameter_px=d, stop=6, progress=False), search_range_px=19.5, memory=5
+    )
+    got = pd.concat(
+        list(link_detections_iter(frames, search_range_px=19.5, memory=5)), ignore_index=True
+    ).sort_values(["frame", "particle"])
+    cols = ["frame", "particle", "x_px", "y_px"]
+    pd.testing.assert_frame_equal(got[cols].reset_index(drop=True), whole[cols])

@@ -186,7 +186,7 @@ def _ptv_check(
     :data:`MIN_PTV_TRACKS` tracks. Heights are recomputed from ``y_px`` with this stage's
     calibration, so both profiles share one z origin. Bins are half an opaque-bead diameter high.
     """
-    if not run_dir.exists("tracks.csv"):
+    if not run_dir.table_exists("tracks.csv"):
         return None
     tracks = run_dir.read_csv("tracks.csv")
     if "particle" not in tracks or tracks["particle"].nunique() < MIN_PTV_TRACKS:

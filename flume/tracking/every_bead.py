@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import functools
 import logging
+from collections.abc import Iterator
 
 import cv2
 import numpy as np
@@ -30,7 +31,7 @@ from flume.tracking.candidates import (
 from flume.tracking.refine import RayGeometry, refine_bead
 from flume.tracking.refine_batch import refine_beads_batch
 
-__all__ = ["TRACK_COLUMNS", "detect_all", "detect_opaque_beads", "to_physical"]
+__all__ = ["TRACK_COLUMNS", "detect_all", "detect_opaque_beads", "iter_detect_all", "to_physical"]
 
 log = logging.getLogger(__name__)
 
@@ -257,7 +258,7 @@ def _empty() -> pd.DataFrame:
     )
 
 
-def detect_all(
+def iter_detect_all(
     recording,
     *,
     diameter_px: float,
@@ -268,14 +269,12 @@ def detect_all(
     min_visible_fraction: float = 0.6,
     progress: bool = True,
     batched: bool = True,
-) -> pd.DataFrame:
-    """Every opaque bead of diameter ``diameter_px`` in every ``every``-th frame.
-
-    The grey levels are estimated once, on the first frame, so that the threshold is the same for
-    the whole recording. Returns ``frame`` plus :data:`flume.tracking.candidates.DETECTION_COLUMNS` in
-    full-frame pixels.
-    ``batched``: refine the candidates of a frame together (:func:`detect_opaque_beads`).
-    """
+) -> Iterator[pd.DataFrame]:
+    """:func:`detect_all` as a stream: one table per frame read (``frame`` plus
+    :data:`flume.tracking.candidates.DETECTION_COLUMNS` in full-frame pixels), in frame order,
+    so that an hour of detections never needs to be held (``--mode all`` links them as they come,
+    :func:`flume.tracking.linking.link_detections_iter`). Frames left out by the bad-frames
+    policy yield nothing."""
     if every < 1:
         raise ValueError(f"every = {every!r}; expected a stride of at least 1 frame")
     x_off, y_off = recording.roi_offset
@@ -283,7 +282,7 @@ def detect_all(
     rays = RayGeometry.for_radius(0.5 * diameter_px)
     idx = recording.indices(start, stop, every)
     levels = None
-    parts = []
+    cols = ["frame", *DETECTION_COLUMNS]
     for i, frame in progress_bar(
         recording.iter_frames(start, stop, every), len(idx), progress, "detect"
     ):
@@ -299,14 +298,29 @@ def detect_all(
             batched=batched,
         )
         det.insert(0, "frame", int(i))
-        parts.append(det)
+        det = det[cols]
+        det["x_px"] = det["x_px"].astype(float) + x_off
+        det["y_px"] = det["y_px"].astype(float) + y_off
+        det["frame"] = det["frame"].astype(np.int64)
+        det["reliable"] = det["reliable"].astype(bool)
+        yield det
+
+
+def detect_all(recording, *, diameter_px: float, **kwargs) -> pd.DataFrame:
+    """Every opaque bead of diameter ``diameter_px`` in every ``every``-th frame.
+
+    The grey levels are estimated once, on the first frame, so that the threshold is the same for
+    the whole recording. Returns ``frame`` plus :data:`flume.tracking.candidates.DETECTION_COLUMNS`
+    in full-frame pixels. Keyword arguments: those of :func:`iter_detect_all` (``every``,
+    ``start``, ``stop``, ``max_row`` [px], ``min_visible_fraction``, ``progress``, ``batched``:
+    refine the candidates of a frame together, :func:`detect_opaque_beads`).
+    """
+    parts = list(iter_detect_all(recording, diameter_px=diameter_px, **kwargs))
     cols = ["frame", *DETECTION_COLUMNS]
     df = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=cols)
-    df = df[cols]
-    df["x_px"] = df["x_px"].astype(float) + x_off
-    df["y_px"] = df["y_px"].astype(float) + y_off
     df["frame"] = df["frame"].astype(np.int64)
     df["reliable"] = df["reliable"].astype(bool)
+    idx = recording.indices(kwargs.get("start", 0), kwargs.get("stop"), kwargs.get("every", 1))
     df.attrs.update(frames_searched=len(idx))
     return df
 

@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Iterable, Iterator
 
 import numpy as np
 import pandas as pd
 
-__all__ = ["link_detections", "search_range_for", "select_intruder"]
+__all__ = ["link_detections", "link_detections_iter", "search_range_for", "select_intruder"]
 
 log = logging.getLogger(__name__)
 
@@ -126,6 +127,81 @@ def link_detections(
     linked = linked.drop(columns="_t").sort_values(["frame", "particle"]).reset_index(drop=True)
     linked["particle"] = linked["particle"].astype(np.int64)
     return linked
+
+
+def link_detections_iter(
+    frames: Iterable[pd.DataFrame],
+    *,
+    search_range_px: float,
+    frame_step: int = 1,
+    memory: int = 0,
+    predict: bool = True,
+    adaptive_stop: float | None = None,
+) -> Iterator[pd.DataFrame]:
+    """:func:`link_detections` frame by frame (``trackpy`` ``link_df_iter``), for recordings
+    whose detections do not fit in memory: trackpy keeps only the beads of the last ``memory``
+    frames, and each linked frame is handed on as soon as it is linked.
+
+    Parameters
+    ----------
+    frames : iterable of DataFrame
+        One table per frame, frames increasing by multiples of ``frame_step``
+        (:func:`flume.tracking.every_bead.iter_detect_all`); a frame left out (bad-frames
+        policy) is a frame where every bead is missing.
+    search_range_px, memory, predict, adaptive_stop
+        As in :func:`link_detections`.
+    frame_step : int
+        The stride of the frames [frames]: ``memory`` counts strides, as in
+        :func:`link_detections`.
+
+    Yields
+    ------
+    DataFrame
+        Each frame's table sorted by particle, with an integer ``particle`` column: the same
+        ids as :func:`link_detections` gives on the whole table.
+    """
+    import trackpy  # lazy: trackpy's import costs ~1 s, only for linking
+
+    if not math.isfinite(search_range_px) or search_range_px <= 0:
+        raise ValueError(
+            f"search_range_px = {search_range_px!r}; expected a positive distance in px"
+        )
+    if frame_step < 1:
+        raise ValueError(f"frame_step = {frame_step!r}; expected a stride of at least 1 frame")
+    kw = dict(
+        memory=int(memory),
+        pos_columns=["x_px", "y_px"],
+        t_column="_t",
+        adaptive_stop=adaptive_stop if adaptive_stop is not None else search_range_px / 4,
+        adaptive_step=0.9,
+    )
+    first: list[int] = []
+
+    def relabelled() -> Iterator[pd.DataFrame]:
+        for df in frames:
+            if df.empty:
+                continue  # trackpy's stream takes no empty frame; the gap is a missed frame
+            missing = [c for c in ("frame", "x_px", "y_px") if c not in df]
+            if missing:
+                raise ValueError(f"detections lack column(s) {missing}; expected frame, x_px, y_px")
+            out = df.reset_index(drop=True).copy()
+            out["frame"] = out["frame"].astype(np.int64)
+            if not first:
+                first.append(int(out["frame"].iloc[0]))
+            out["_t"] = ((out["frame"] - first[0]) // frame_step).astype(np.int64)
+            yield out
+
+    trackpy.quiet()
+    if predict:
+        linked = trackpy.predict.NearestVelocityPredict().link_df_iter(
+            relabelled(), search_range_px, **kw
+        )
+    else:
+        linked = trackpy.link_df_iter(relabelled(), search_range_px, **kw)
+    for df in linked:
+        df = df.drop(columns="_t").sort_values("particle").reset_index(drop=True)
+        df["particle"] = df["particle"].astype(np.int64)
+        yield df
 
 
 def select_intruder(
