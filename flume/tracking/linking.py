@@ -111,13 +111,7 @@ def link_detections(
     step = np.gcd.reduce(np.diff(frames)) if len(frames) > 1 else 1
     step = int(step) if step > 0 else 1
     out["_t"] = ((out["frame"] - frames[0]) // step).astype(np.int64)
-    kw = dict(
-        memory=int(memory),
-        pos_columns=["x_px", "y_px"],
-        t_column="_t",
-        adaptive_stop=adaptive_stop if adaptive_stop is not None else search_range_px / 4,
-        adaptive_step=0.9,
-    )
+    kw = _trackpy_options(search_range_px, memory, adaptive_stop)
     trackpy.quiet()
     if predict:
         pred = trackpy.predict.NearestVelocityPredict()
@@ -168,13 +162,7 @@ def link_detections_iter(
         )
     if frame_step < 1:
         raise ValueError(f"frame_step = {frame_step!r}; expected a stride of at least 1 frame")
-    kw = dict(
-        memory=int(memory),
-        pos_columns=["x_px", "y_px"],
-        t_column="_t",
-        adaptive_stop=adaptive_stop if adaptive_stop is not None else search_range_px / 4,
-        adaptive_step=0.9,
-    )
+    kw = _trackpy_options(search_range_px, memory, adaptive_stop)
     first: list[int] = []
 
     def relabelled() -> Iterator[pd.DataFrame]:
@@ -202,6 +190,17 @@ def link_detections_iter(
         df = df.drop(columns="_t").sort_values("particle").reset_index(drop=True)
         df["particle"] = df["particle"].astype(np.int64)
         yield df
+
+
+def _trackpy_options(search_range_px: float, memory: int, adaptive_stop: float | None) -> dict:
+    """The trackpy keywords both linkers pass (positions in px, strides relabelled in ``_t``)."""
+    return dict(
+        memory=int(memory),
+        pos_columns=["x_px", "y_px"],
+        t_column="_t",
+        adaptive_stop=adaptive_stop if adaptive_stop is not None else search_range_px / 4,
+        adaptive_step=0.9,
+    )
 
 
 def select_intruder(
