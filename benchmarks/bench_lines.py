@@ -1,18 +1,21 @@
 """Benchmark of the lines stage: 1,000 frames of 1024 x 500 against a raw read of the same frames.
 
-Renders a few distinct synthetic frames (preset Sh2W2r2.5), writes them cyclically as 1,000 PNG
-files in a temporary folder, then times, in the same process:
+Renders a few distinct synthetic frames (preset Sh2W2r2.5), writes them cyclically as 1,000
+uncompressed TIFF files (the cameras' format) in a temporary folder, then times, in the same
+process:
 
-- raw read: ``Recording.iter_frames`` over every frame (decoding only);
-- ``flume.lines.measure.detect_lines`` with ``n_frames=1000`` (water line per frame, mean/variance images,
-  bed line);
+- bare read: the fastest bare library loop over the same files (``benchmarks/bare_read.py``:
+  tifffile or ``cv2.imread``), the baseline;
+- reader: ``Recording.iter_frames`` over every frame (decoding only);
+- ``flume.lines.measure.detect_lines`` with ``n_frames=1000`` (water line per frame,
+  mean/variance images, bed line);
 
-and prints both times, frames/s and their ratio. Run: ``python benchmarks/bench_lines.py [N_FRAMES]``.
+and prints the times, frames/s and the ratios to the bare read (target lines / bare <= 1.2).
+Run: ``python benchmarks/bench_lines.py [N_FRAMES]``.
 
-The comparison is like for like: both go through the same ``Recording`` of the same PNG files
-(already in the page cache, written just before) with the same ``iter_frames`` read-ahead thread
-(default ``prefetch``), so the ratio is the cost of the stage over decoding alone. The stage also
-reads its 24-frame probe (``estimate_surface_band``) once more, about 2 % of the frames. On a
+The files are in the page cache (written just before); the stage reads them through the
+``iter_frames`` read-ahead thread (default ``prefetch``), so the ratio is the cost of the stage
+over the fastest decoding of the same files. The stage also reads its 24-frame probe (``estimate_surface_band``) once more, about 2 % of the frames. On a
 machine with two cores the ratio can only approach 1 if the per-frame processing runs in the
 caller's thread while the read-ahead thread decodes; ``processing only`` (frames in memory)
 shows that part alone.
@@ -29,9 +32,12 @@ import cv2
 import tomllib
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # bare_read
 
 
 def main(n_frames: int = 1000, n_distinct: int = 24) -> None:
+    from bare_read import bare_read, fastest
+
     import data_synthetic as ds
     from data_synthetic.writer import experiment_toml
     from flume.config import experiment_from_dict
@@ -45,8 +51,15 @@ def main(n_frames: int = 1000, n_distinct: int = 24) -> None:
         folder = Path(tmp) / "frames"
         folder.mkdir()
         for i in range(n_frames):
-            cv2.imwrite(str(folder / f"frame_{i:05d}.png"), distinct[i % n_distinct])
+            cv2.imwrite(
+                str(folder / f"frame_{i:05d}.tif"),
+                distinct[i % n_distinct],
+                [cv2.IMWRITE_TIFF_COMPRESSION, 1],
+            )
         exp = experiment_from_dict(tomllib.loads(experiment_toml(p, str(folder))))
+        rates = bare_read(sorted(folder.glob("*.tif")))
+        bare_name, bare_fps = fastest(rates)
+        t_bare = n_frames / bare_fps
         rec = Recording(folder)
         t0 = time.perf_counter()
         for _ in rec.iter_frames():
@@ -64,11 +77,17 @@ def main(n_frames: int = 1000, n_distinct: int = 24) -> None:
     print(
         f"processing only (frames in memory): {t_mem:6.2f} s ({1e3 * t_mem / n_frames:.2f} ms/frame)"
     )
-    for what, t in (("raw read:    ", t_read), ("detect_lines:", t_lines)):
+    print(f"bare loops (frames/s): {', '.join(f'{k} {v:.0f}' for k, v in rates.items())}")
+    for what, t in (
+        (f"bare read ({bare_name}):", t_bare),
+        ("reader:", t_read),
+        ("detect_lines:", t_lines),
+    ):
         print(
-            f"{what}  {t:6.2f} s ({1e3 * t / n_frames:.2f} ms/frame, {n_frames / t:.0f} frames/s)"
+            f"{what:<28} {t:6.2f} s ({1e3 * t / n_frames:.2f} ms/frame, {n_frames / t:.0f} frames/s)"
         )
-    print(f"ratio lines / raw read: {t_lines / t_read:.2f}")
+    print(f"ratio reader / bare read: {t_read / t_bare:.2f}")
+    print(f"ratio lines / bare read: {t_lines / t_bare:.2f} (target <= 1.2)")
     print(f"h_w = {res['h_w_mm']:.3f} mm (truth {p.h_w_mm} mm)")
 
 

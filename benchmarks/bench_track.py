@@ -6,17 +6,20 @@ recording of ``--frames`` frames (default 3,000) of 1024 x 500 is rendered once 
 synthetic cache folder (``data_synthetic.cache_dir()``) as a folder of uncompressed single-page
 TIFF files, like the real recordings, then, in the same process:
 
-1. raw read: ``Recording.iter_frames`` over every frame, nothing else;
-2. tracking: :func:`flume.tracking.intruder.track_intruder` over the same frames (same reader,
-   same prefetch);
+1. bare read: the fastest bare library loop over the same files (``benchmarks/bare_read.py``:
+   tifffile, ``cv2.imread``), the baseline every ratio divides by;
+2. reader: ``Recording.iter_frames`` over every frame, nothing else;
+3. tracking: :func:`flume.tracking.intruder.track_intruder` over the first ``n / 2`` frames and
+   over all ``n``; the marginal rate ``(n - n/2) / (t(n) - t(n/2))`` leaves out the start-up.
 
-and prints frames/s of both, their ratio (target >= 0.5, and >= 1,000 frames/s), the process CPU
-time per frame of both (the machine may be shared: wall-clock rates then depend on the other
-load), how many frames took the fast path / a window search / a full-frame search, and the
-centre error against the truth on fully visible frames. Accuracy per preset:
-``benchmarks/bench_track_accuracy.py``.
+It prints frames/s of each, ``reader/bare`` and ``marginal/bare`` (target >= 0.6), the process
+CPU time per frame (the machine may be shared: wall-clock rates then depend on the other load),
+how many frames took the fast path / a window search / a full-frame search, and the centre error
+against the truth on fully visible frames. With ``--fixed``, the wall time of a ``python -m flume
+track`` run on 200 frames beyond interpreter start-up and those frames' marginal cost (target
+< 1.5 s), with and without figures. Accuracy per preset: ``benchmarks/bench_track_accuracy.py``.
 
-Run: ``python benchmarks/bench_track.py [--frames N] [--presets NAME ...]``.
+Run: ``python benchmarks/bench_track.py [--frames N] [--presets NAME ...] [--fixed]``.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # bare_read
 
 
 def ensure_recording(
@@ -72,23 +76,37 @@ def _render_key(p) -> str:
     return hashlib.sha1((json.dumps(p.to_dict(), sort_keys=True) + src).encode()).hexdigest()[:10]
 
 
-def bench(preset_name: str, n_frames: int) -> dict:
-    from flume.io import Recording
+def _track_time(rec, d_px: float, stop: int) -> tuple[float, float, object]:
     from flume.tracking.intruder import track_intruder
 
+    t0, c0 = time.perf_counter(), time.process_time()
+    det = track_intruder(rec, diameter_px=d_px, stop=stop, progress=False)
+    return time.perf_counter() - t0, time.process_time() - c0, det
+
+
+def bench(preset_name: str, n_frames: int) -> dict:
+    from bare_read import bare_read, fastest
+
+    from flume.io import Recording
+
     folder, truth, d_px = ensure_recording(preset_name, n_frames)
+    files = sorted(folder.glob("*.tif"))[:n_frames]
     rec = Recording(folder)
-    n = len(rec)
-    # warm the page cache once so that both passes read from memory, not from the disk
+    n = min(len(rec), n_frames)
+    # warm the page cache once so that every pass reads from memory, not from the disk
     for _ in rec.iter_frames(0, n):
         pass
-    t0, c0 = time.perf_counter(), time.process_time()
+    bare = bare_read(files)
+    bare_name, bare_fps = fastest(bare)
+    t0 = time.perf_counter()
     for _ in rec.iter_frames(0, n):
         pass
-    t_read, c_read = time.perf_counter() - t0, time.process_time() - c0
-    t0, c0 = time.perf_counter(), time.process_time()
-    det = track_intruder(rec, diameter_px=d_px, progress=False)
-    t_track, c_track = time.perf_counter() - t0, time.process_time() - c0
+    t_read = time.perf_counter() - t0
+    # the marginal cost: a run of n frames minus a run of n / 2 (the start-up, the first
+    # full-frame search and the thread start are in both)
+    t_half, _, _ = _track_time(rec, d_px, n // 2)
+    t_track, c_track, det = _track_time(rec, d_px, n)
+    marginal_fps = (n - n // 2) / max(t_track - t_half, 1e-9)
     m = truth.merge(det, on="frame", how="left", suffixes=("_t", ""))
     err = np.hypot(m["x_px"] - m["x_px_t"], m["y_px"] - m["y_px_t"])
     free = (m["visible_fraction_t"] > 0.999).to_numpy()
@@ -97,10 +115,14 @@ def bench(preset_name: str, n_frames: int) -> dict:
     return {
         "preset": preset_name,
         "frames": n,
-        "read_fps": round(n / t_read),
+        "bare_fps": round(bare_fps),
+        "bare_loop": bare_name,
+        "cv2_fps": round(bare["cv2.imread"]),
+        "reader_fps": round(n / t_read),
+        "reader/bare": round(n / t_read / bare_fps, 2),
         "track_fps": round(n / t_track),
-        "ratio": round(t_read / t_track, 2),
-        "read_cpu_ms": round(1e3 * c_read / n, 3),
+        "marginal_fps": round(marginal_fps),
+        "marginal/bare": round(marginal_fps / bare_fps, 2),
         "track_cpu_ms": round(1e3 * c_track / n, 3),
         "fast/window/full": "/".join(str(v) for v in det.attrs["searches"].values()),
         "found_free": f"{int((free & found).sum())}/{int(free.sum())}",
@@ -109,15 +131,74 @@ def bench(preset_name: str, n_frames: int) -> dict:
     }
 
 
+def fixed_cost(preset_name: str, n_frames: int, marginal_fps: float, figures: bool) -> dict:
+    """Wall time of ``python -m flume track`` on the first frames of the bench recording
+    beyond interpreter start-up and the frames' marginal cost: imports, set-up, figures."""
+    import shutil
+    import subprocess
+    import tempfile
+
+    import tomllib
+
+    from data_synthetic import preset
+    from data_synthetic.writer import experiment_toml
+
+    folder, _, _ = ensure_recording(preset_name, n_frames)
+    p = preset(preset_name, n_frames=n_frames, seed=0)
+    root = Path(__file__).resolve().parents[1]
+    n_short = 200
+    with tempfile.TemporaryDirectory() as tmp:
+        short = Path(tmp) / "frames"
+        short.mkdir()
+        for f in sorted(folder.glob("*.tif"))[:n_short]:
+            shutil.copy(f, short / f.name)
+        toml = Path(tmp) / "exp.toml"
+        toml.write_text(experiment_toml(p, str(short)))
+        tomllib.loads(toml.read_text())
+        run = Path(tmp) / "run"
+        cmd = [sys.executable, "-m", "flume", "-q"]
+        subprocess.run([*cmd, "lines", str(toml), "--out", str(run)], cwd=root, check=True)
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "pass"], check=True)
+        t_python = time.perf_counter() - t0
+        extra = [] if figures else ["--no-figures"]
+        t0 = time.perf_counter()
+        subprocess.run(
+            [*cmd, "track", str(toml), "--out", str(run), "--mode", "intruder", *extra],
+            cwd=root,
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
+        t_run = time.perf_counter() - t0
+    fixed = t_run - t_python - n_short / marginal_fps
+    return {
+        "figures": figures,
+        "run_s": round(t_run, 2),
+        "python_s": round(t_python, 2),
+        "frames": n_short,
+        "fixed_s": round(fixed, 2),
+    }
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=3000)
     ap.add_argument("--presets", nargs="+", default=["Sh1W1r2.5", "Sh2W2r2.5", "sweep0"])
+    ap.add_argument("--fixed", action="store_true", help="also time a `flume track` run")
     args = ap.parse_args(argv)
     rows = [bench(name, args.frames) for name in args.presets]
-    pd.set_option("display.width", 200)
+    pd.set_option("display.width", 250)
+    pd.set_option("display.max_columns", 30)
     print(pd.DataFrame(rows).to_string(index=False))
-    print("targets: track_fps >= 1000 and ratio (tracking / raw read rate) >= 0.5")
+    print(
+        "bare_fps: the fastest bare loop over the same files (benchmarks/bare_read.py); "
+        "marginal_fps: (n - n/2) frames over (t(n) - t(n/2)); target marginal/bare >= 0.6"
+    )
+    if args.fixed:
+        r = rows[-1]
+        for figures in (True, False):
+            fc = fixed_cost(r["preset"], args.frames, r["marginal_fps"], figures)
+            print("fixed cost of `flume track` beyond python start-up:", fc, "(target < 1.5 s)")
     return 0
 
 
