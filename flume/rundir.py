@@ -19,11 +19,12 @@ from collections.abc import Iterable
 from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from flume.jsonsafe import sanitize_json
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = [
     "OutputExistsError",
@@ -163,6 +164,8 @@ class TableWriter:
     def close(self, columns: list[str] | None = None) -> Path:
         """Finish the file (an empty table with ``columns`` when nothing was written)."""
         if self.rows == 0 and self._parquet is None:
+            import pandas as pd  # lazy: pandas (0.5 s to import) only when a table is written
+
             self.write(pd.DataFrame(columns=columns or self._columns or []))
         if self._parquet is not None:
             self._parquet.close()
@@ -199,6 +202,8 @@ def _pyarrow(path: Path):
 def read_table(path: str | Path) -> pd.DataFrame:
     """A table written by :func:`write_csv` or :class:`TableWriter`: ``X.csv`` or, when the
     CSV is absent, ``X.parquet`` beside it (and the other way round)."""
+    import pandas as pd  # lazy: pandas (0.5 s to import) only when a table is read
+
     path = Path(path)
     for p in (path, *(path.with_suffix(s) for s in TABLE_SUFFIXES if s != path.suffix)):
         if p.exists():
