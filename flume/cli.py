@@ -260,6 +260,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             if args.quiet:
                 warnings.simplefilter("ignore")
             return int(args.func(args) or 0)
+    except pipeline.StageInterrupted as exc:
+        print(f"interrupted: {exc.args[0]}", file=sys.stderr)
+        return 128 + exc.signum
     except KeyboardInterrupt:
         print(
             "interrupted; finished outputs are kept, unfinished ones were not written",

@@ -13,8 +13,11 @@ stages all succeeded is marked ``"finished": true`` last, which is what campaign
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
+import signal
+import threading
 import time
 from collections.abc import Iterable
 from pathlib import Path
@@ -24,9 +27,19 @@ from flume.config import Experiment, load_experiment
 from flume.rundir import OutputExistsError, RunDir
 from flume.stages import STAGES, needs_of
 
-__all__ = ["DEMO_PRESET", "demo", "format_demo", "process", "resolve", "run_stage"]
+__all__ = [
+    "DEMO_PRESET",
+    "StageInterrupted",
+    "demo",
+    "format_demo",
+    "process",
+    "resolve",
+    "run_stage",
+]
 
 log = logging.getLogger(__name__)
+#: what the user should see of a run unless -q (kept stages): the progress log
+progress_log = logging.getLogger("flume.progress")
 
 #: the synthetic configuration the demo renders (thesis Table IV.1, high Shields number)
 DEMO_PRESET = "Sh2W2r2.5"
@@ -108,6 +121,81 @@ def run_stage(
     return STAGES[name].run(exp, run_dir, force=force, progress=progress, **options)
 
 
+class StageInterrupted(KeyboardInterrupt):
+    """SIGTERM or SIGINT during :func:`process`: the current stage was ended (it wrote nothing,
+    every output being atomic); the message says what is finished and how to resume."""
+
+    def __init__(self, message: str, signum: int) -> None:
+        super().__init__(message)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _interruptible(state: dict[str, Any]):
+    """SIGTERM (a batch system's wall time) and SIGINT raise :class:`StageInterrupted` in the
+    main thread, so the stage under way ends through its ``finally`` clauses and atomic writers
+    (no half file); the previous handlers come back afterwards. Outside the main thread (a
+    campaign's worker thread) signals stay as they are."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise StageInterrupted(signal.Signals(signum).name, signum)
+
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for sig, h in previous.items():
+            signal.signal(sig, h)
+
+
+def _differences(recorded: Any, current: Any, where: str = "") -> list[str]:
+    """The settings that differ between two experiment dicts, as ``key: old -> new``."""
+    if isinstance(recorded, dict) and isinstance(current, dict):
+        out: list[str] = []
+        for k in sorted(set(recorded) | set(current)):
+            key = f"{where}.{k}" if where else str(k)
+            out += _differences(recorded.get(k), current.get(k), key)
+        return out
+    return [] if recorded == current else [f"{where}: {recorded!r} -> {current!r}"]
+
+
+def _finished_stages(run: RunDir, exp: Experiment, force: bool) -> dict[str, str]:
+    """The stages of an unfinished run that a new ``process`` keeps: outputs present, recorded in
+    ``settings.json`` by the same experiment settings, and every stage they need kept too.
+    Returns ``{stage: finished_at}``.
+
+    Raises
+    ------
+    OutputExistsError
+        If finished stages were run with other settings (each difference named) and ``force``
+        is not set.
+    """
+    if force:
+        return {}
+    settings = run.read_json("settings.json", default={})
+    recorded = settings.get("stages", {}) if isinstance(settings, dict) else {}
+    finished = {n: recorded[n] for n in resolve(STAGES) if n in recorded and _done(run, n)}
+    if not finished:
+        return {}
+    # JSON round trip: the recorded settings are what json made of exp.to_dict()
+    current = json.loads(json.dumps(exp.to_dict(), default=str))
+    diff = _differences(settings.get("experiment"), current)
+    if diff:
+        raise OutputExistsError(
+            f"{run.path}: the finished stage(s) {', '.join(finished)} were run with other "
+            f"settings ({'; '.join(diff[:8])}{'; ...' if len(diff) > 8 else ''}); use --force to "
+            "process the recording again with the new ones, or choose another --out folder"
+        )
+    keep: dict[str, str] = {}
+    for name in resolve(STAGES):
+        if name in finished and all(n in keep for n in needs_of(name)):
+            keep[name] = str(finished[name].get("finished_at", "?"))
+    return keep
+
+
 def process(
     experiment: str | Path | Experiment,
     out_dir: str | Path,
@@ -115,7 +203,12 @@ def process(
     force: bool = False,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Run every stage on one recording.
+    """Run every stage on one recording, resuming an unfinished run.
+
+    A run directory that an interruption left unfinished is resumed: each stage whose outputs
+    are there and whose recorded settings (``settings.json``) are those of ``experiment`` is
+    kept, and said so; the others run. SIGTERM or SIGINT ends the current stage cleanly
+    (:class:`StageInterrupted`, with what is finished and how to resume).
 
     Parameters
     ----------
@@ -124,7 +217,7 @@ def process(
     out_dir : path
         The run directory.
     force : bool
-        Overwrite results that exist already.
+        Overwrite results that exist already (every stage runs again).
     progress : bool
         Show progress bars.
 
@@ -136,41 +229,77 @@ def process(
     Raises
     ------
     OutputExistsError
-        If the run directory holds a finished run and ``force`` is False.
+        If the run directory holds a finished run, or finished stages run with other settings,
+        and ``force`` is False.
+    StageInterrupted
+        On SIGTERM or SIGINT.
     """
     exp = experiment if isinstance(experiment, Experiment) else load_experiment(experiment)
     run = RunDir(out_dir)
+    prior: dict[str, Any] = {}
     if not force and run.exists("summary.json"):
         prior = run.read_json("summary.json")
         if prior.get("finished"):
             raise OutputExistsError(
                 f"{run.path} holds a finished run of {exp.name}; use --force to process it again"
             )
+    keep = _finished_stages(run, exp, force)
     run.record_stage("process", {"force": force}, exp)
     if force and run.exists("summary.json"):
         run.write_json("summary.json", {})
     errors: dict[str, str] = {}
-    warnings_: dict[str, str] = {}
-    seconds: dict[str, float] = {}
+    warnings_: dict[str, str] = {
+        k: v for k, v in prior.get("stage_warnings", {}).items() if k in keep
+    }
+    seconds: dict[str, float] = {
+        k: v for k, v in prior.get("stage_seconds", {}).items() if k in keep
+    }
     done: set[str] = set()
-    for name in resolve(STAGES):
-        missing = [n for n in needs_of(name) if n not in done]
-        if missing:
-            errors[name] = f"skipped: needs {', '.join(missing)}"
-            continue
-        t0 = time.perf_counter()
-        try:
-            result = STAGES[name].run(exp, run, force=force, progress=progress)
-        except OutputExistsError:
-            raise
-        except (ValueError, OSError, RuntimeError) as exc:
-            log.error("%s: stage %s failed: %s", exp.name, name, exc)
-            errors[name] = str(exc)
-            continue
-        seconds[name] = round(time.perf_counter() - t0, 3)
-        if isinstance(result, dict) and result.get("status") == "partial":
-            warnings_[name] = str(result.get("message", "partial result"))
+    for name, when in keep.items():
+        progress_log.info("%s: %s kept (finished %s with the same settings)", exp.name, name, when)
         done.add(name)
+    state: dict[str, Any] = {}
+    try:
+        with _interruptible(state):
+            for name in resolve(STAGES):
+                if name in keep:
+                    continue
+                missing = [n for n in needs_of(name) if n not in done]
+                if missing:
+                    errors[name] = f"skipped: needs {', '.join(missing)}"
+                    continue
+                state["stage"] = name
+                t0 = time.perf_counter()
+                try:
+                    # a stage not recorded as finished may have left some outputs when it was
+                    # interrupted: they are this run's own, rewritten
+                    result = STAGES[name].run(
+                        exp, run, force=force or bool(keep), progress=progress
+                    )
+                except OutputExistsError:
+                    raise
+                except (ValueError, OSError, RuntimeError) as exc:
+                    log.error("%s: stage %s failed: %s", exp.name, name, exc)
+                    errors[name] = str(exc)
+                    continue
+                seconds[name] = round(time.perf_counter() - t0, 3)
+                if isinstance(result, dict) and result.get("status") == "partial":
+                    warnings_[name] = str(result.get("message", "partial result"))
+                done.add(name)
+            state.pop("stage", None)
+    except StageInterrupted as exc:
+        stage = state.get("stage", "?")
+        finished = [n for n in resolve(STAGES) if n in done]
+        # what the finished stages said, for the resumed run's summary
+        run.update_summary(
+            {"stage_seconds": seconds, "stage_warnings": warnings_, "finished": False}
+        )
+        raise StageInterrupted(
+            f"{exp.name}: {exc.args[0]} during the {stage} stage; it was stopped and wrote "
+            f"nothing. Finished: {', '.join(finished) or 'none'}. Run the same command again "
+            "to resume from there",
+            exc.signum,
+        ) from None
     entries = {
         "name": exp.name,
         "stage_seconds": seconds,

@@ -1,0 +1,117 @@
+"""Resumable runs: SIGTERM during a stage ends it cleanly, the same command resumes, the result is
+that of an uninterrupted run; a run with other settings is refused, naming them."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import signal
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _compare_runs():
+    spec = importlib.util.spec_from_file_location(
+        "compare_runs", ROOT / "benchmarks" / "compare_runs.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def short_recording(tmp_path_factory):
+    """48 frames of the demo configuration, with the demo's statistics settings."""
+    import data_synthetic
+    from flume.pipeline import DEMO_PRESET
+
+    root = tmp_path_factory.mktemp("resume")
+    p = data_synthetic.preset(DEMO_PRESET, n_frames=48, seed=3)
+    toml = data_synthetic.write_recording(p, root / "rec", fmt="png", progress=False)
+    with open(toml, "a", encoding="utf-8") as fh:
+        fh.write(
+            "\n[processing.stats]\n"
+            f"position_step_s = {5.0 / p.fps!r}\n"
+            f"initial_window_s = {10.0 / p.fps!r}\n"
+            "approach_window_s = 1.0\n"
+        )
+    return root, Path(toml)
+
+
+@pytest.mark.slow
+def test_sigterm_during_velocity_then_the_same_command_resumes(short_recording, monkeypatch):
+    from flume import pipeline
+    from flume.io import FrameSequence
+    from flume.stages import STAGES
+
+    root, toml = short_recording
+    reference = root / "reference"
+    pipeline.process(toml, reference, progress=False)
+
+    # SIGTERM (a batch system's wall time) a few frames into the velocity stage
+    in_velocity = {"on": False}
+    original_run = STAGES["velocity"].run
+    original_iter = FrameSequence.iter_frames
+
+    def velocity_run(*args, **kwargs):
+        in_velocity["on"] = True
+        try:
+            return original_run(*args, **kwargs)
+        finally:
+            in_velocity["on"] = False
+
+    def iter_frames(self, *args, **kwargs):
+        for k, item in enumerate(original_iter(self, *args, **kwargs)):
+            if in_velocity["on"] and k == 5:
+                os.kill(os.getpid(), signal.SIGTERM)
+            yield item
+
+    monkeypatch.setattr(STAGES["velocity"], "run", velocity_run)
+    monkeypatch.setattr(FrameSequence, "iter_frames", iter_frames)
+    run = root / "run"
+    with pytest.raises(pipeline.StageInterrupted) as info:
+        pipeline.process(toml, run, progress=False)
+    message = info.value.args[0]
+    assert "SIGTERM during the velocity stage" in message
+    assert "Finished: lines, track" in message and "again to resume" in message
+    assert info.value.signum == signal.SIGTERM
+    assert not (run / "velocity_profile.csv").exists()
+    assert not list(run.glob(".*.part"))  # no half file
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handler is given back
+    monkeypatch.undo()
+
+    kept = {f: (run / f).stat().st_mtime_ns for f in ("lines.json", "tracks.csv", "intruder.csv")}
+    calls = []
+    for name in ("lines", "track"):
+        monkeypatch.setattr(STAGES[name], "run", lambda *a, _n=name, **k: calls.append(_n) or {})
+    pipeline.process(toml, run, progress=False)  # the same command again
+    assert calls == []  # lines and track not recomputed
+    assert {f: (run / f).stat().st_mtime_ns for f in kept} == kept
+    assert _compare_runs().main([str(reference), str(run)]) == 0
+
+
+def test_other_settings_are_refused_naming_them(tmp_path, write_experiment):
+    from flume import pipeline
+    from flume.config import load_experiment
+    from flume.rundir import OutputExistsError, RunDir
+
+    exp = load_experiment(write_experiment())
+    run = RunDir(tmp_path / "run")
+    run.write_json("lines.json", {"h_w_mm": 11.0})
+    other = load_experiment(write_experiment(extra="[processing.lines]\nn_frames = 77\n"))
+    run.record_stage("lines", {}, other)
+    with pytest.raises(
+        OutputExistsError,
+        match=r"lines were run with other settings.*"
+        r"processing\.lines\.n_frames: 77 -> \d+.*--force",
+    ):
+        pipeline.process(exp, run.path, progress=False)
+    # the same settings: the finished stage is kept
+    run.record_stage("lines", {}, exp)
+    assert pipeline._finished_stages(run, exp, force=False) == {
+        "lines": run.read_json("settings.json")["stages"]["lines"]["finished_at"]
+    }
+    assert pipeline._finished_stages(run, exp, force=True) == {}
