@@ -48,6 +48,24 @@ def add_stage_arguments(parser: argparse.ArgumentParser, *, out_required: bool =
     parser.add_argument(
         "--no-progress", action="store_true", help="do not show progress bars (tqdm)"
     )
+    parser.add_argument(
+        "--bad-frames",
+        choices=("fail", "skip"),
+        default=None,
+        help="an unreadable frame stops the run (fail) or is left out as a gap (skip; more than "
+        "[recording] max_bad_fraction of the frames still fails); default: [recording] bad_frames",
+    )
+
+
+def _experiment(args: argparse.Namespace):
+    """The experiment file of the command, with the command line's ``--bad-frames``."""
+    exp = load_experiment(args.experiment)
+    if getattr(args, "bad_frames", None):
+        import dataclasses  # lazy: only with --bad-frames
+
+        rec = dataclasses.replace(exp.recording, bad_frames=args.bad_frames)
+        exp = dataclasses.replace(exp, recording=rec)
+    return exp
 
 
 def _settings_command(args: argparse.Namespace) -> int:
@@ -64,7 +82,7 @@ def _settings_command(args: argparse.Namespace) -> int:
 
 def _stage_command(stage: ModuleType, args: argparse.Namespace) -> int:
     """Run one stage (and its missing prerequisites), print its summary; 1 on a partial result."""
-    exp = load_experiment(args.experiment)
+    exp = _experiment(args)
     run_dir = RunDir(args.out)
     result = pipeline.run_stage(
         exp,
@@ -80,7 +98,7 @@ def _stage_command(stage: ModuleType, args: argparse.Namespace) -> int:
 
 def _process_command(args: argparse.Namespace) -> int:
     summary = pipeline.process(
-        args.experiment, args.out, force=args.force, progress=not args.no_progress
+        _experiment(args), args.out, force=args.force, progress=not args.no_progress
     )
     for stage, err in summary.get("stage_errors", {}).items():
         print(f"{stage}: {err}")

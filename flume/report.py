@@ -189,6 +189,13 @@ def write_run_report(run_dir: RunDir | str | Path) -> Path:
             f"<li><b>{html.escape(k)}</b>: {html.escape(str(v))}</li>" for k, v in errors.items()
         )
         parts.append(f"<h2 class='bad'>Stage errors</h2><ul>{items}</ul>")
+    bad = s.get("bad_frames") or {}
+    if bad.get("count"):
+        listed = ", ".join(str(f) for f in bad.get("frames", [])[:50])
+        parts.append(
+            f"<p class='bad'>{int(bad['count'])} unreadable frame(s) left out as gaps "
+            f"(bad_frames = skip, at most {bad.get('max')}): {html.escape(listed)}</p>"
+        )
     parts.append("<h2>Trajectory statistics</h2>")
     parts.append(_kv_table([(lab, s.get(k), u) for k, lab, u in RUN_KEYS if k in s]))
     if s.get("msd"):

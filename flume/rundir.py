@@ -319,6 +319,29 @@ class RunDir:
         p = self.path / name
         return any(p.with_suffix(s).exists() for s in TABLE_SUFFIXES)
 
+    def record_bad_frames(self, stage: str, recording: Any) -> None:
+        """With the ``"skip"`` bad-frames policy, the frames ``recording`` left out as gaps
+        (:attr:`flume.io.FrameSequence.bad_frames`), merged over the stages into ``bad_frames``
+        of ``settings.json`` and ``summary.json``: ``policy``, ``frames`` (sorted indices),
+        ``count``, ``max`` (the limit) and ``reasons`` (index -> why, in ``settings.json``).
+        Nothing is written under the ``"fail"`` policy (a bad frame stopped the stage)."""
+        if getattr(recording, "bad_frames_policy", "fail") != "skip":
+            return
+        with _LOCK:
+            current = self._load("settings.json").get("bad_frames") or {}
+            reasons = {int(k): v for k, v in (current.get("reasons") or {}).items()}
+            reasons.update({int(k): v for k, v in recording.bad_frames.items()})
+            stages = sorted(set(current.get("stages", [])) | {stage})
+            entry = {
+                "policy": "skip",
+                "frames": sorted(reasons),
+                "count": len(reasons),
+                "max": int(recording.max_bad_frames()),
+                "stages": stages,
+            }
+        self._merge("settings.json", {"bad_frames": entry | {"reasons": reasons}})
+        self._merge("summary.json", {"bad_frames": entry})
+
     def update_summary(self, entries: dict[str, Any]) -> dict[str, Any]:
         """Merge ``entries`` into ``summary.json`` (other stages' keys are kept)."""
         return self._merge("summary.json", entries)

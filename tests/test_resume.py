@@ -1,5 +1,6 @@
-"""Resumable runs: SIGTERM during a stage ends it cleanly, the same command resumes, the result is
-that of an uninterrupted run; a run with other settings is refused, naming them."""
+"""Long unattended runs: SIGTERM during a stage ends it cleanly, the same command resumes, the
+result is that of an uninterrupted run; a run with other settings is refused, naming them; an
+unreadable frame is a gap with ``bad_frames = "skip"``."""
 
 from __future__ import annotations
 
@@ -41,15 +42,26 @@ def short_recording(tmp_path_factory):
     return root, Path(toml)
 
 
+@pytest.fixture(scope="module")
+def reference_run(short_recording):
+    """The uninterrupted ``process`` of the short recording."""
+    from flume import pipeline
+
+    root, toml = short_recording
+    pipeline.process(toml, root / "reference", progress=False)
+    return root / "reference"
+
+
 @pytest.mark.slow
-def test_sigterm_during_velocity_then_the_same_command_resumes(short_recording, monkeypatch):
+def test_sigterm_during_velocity_then_the_same_command_resumes(
+    short_recording, reference_run, monkeypatch
+):
     from flume import pipeline
     from flume.io import FrameSequence
     from flume.stages import STAGES
 
     root, toml = short_recording
-    reference = root / "reference"
-    pipeline.process(toml, reference, progress=False)
+    reference = reference_run
 
     # SIGTERM (a batch system's wall time) a few frames into the velocity stage
     in_velocity = {"on": False}
@@ -115,3 +127,45 @@ def test_other_settings_are_refused_naming_them(tmp_path, write_experiment):
         "lines": run.read_json("settings.json")["stages"]["lines"]["finished_at"]
     }
     assert pipeline._finished_stages(run, exp, force=True) == {}
+
+
+@pytest.mark.slow
+def test_one_truncated_frame_skipped_as_a_gap(short_recording, reference_run):
+    """A copy of the recording with frame 20 truncated: with the default policy the run fails
+    naming the frame; with ``bad_frames = "skip"`` it gives the intact run's trajectory and
+    u(z) within the noise of one frame, and names the frame in settings, summary and report."""
+    import shutil
+
+    import numpy as np
+    import pandas as pd
+
+    from flume import pipeline
+
+    root, toml = short_recording
+    bad = root / "damaged"
+    shutil.copytree(toml.parent, bad)
+    frame = sorted((bad / "frames").iterdir())[20]
+    frame.write_bytes(frame.read_bytes()[:100])
+    summary = pipeline.process(bad / toml.name, root / "fail", progress=False)
+    assert not summary["finished"] and frame.name in summary["stage_errors"]["lines"]
+    text = (bad / toml.name).read_text()
+    (bad / toml.name).write_text(
+        text.replace("[recording]\n", '[recording]\nbad_frames = "skip"\n')
+    )
+    summary = pipeline.process(bad / toml.name, root / "skip", progress=False)
+    assert summary["finished"], summary["stage_errors"]
+    assert summary["bad_frames"]["frames"] == [20] and summary["bad_frames"]["count"] == 1
+    settings = pd.read_json(root / "skip" / "settings.json", typ="series")
+    assert "20" in settings["bad_frames"]["reasons"] and frame.name in str(settings["bad_frames"])
+    assert "unreadable frame(s) left out" in (root / "skip" / "report.html").read_text()
+    ref = pd.read_csv(reference_run / "intruder.csv")
+    got = pd.read_csv(root / "skip" / "intruder.csv")
+    assert 20 not in set(got["frame"]) and len(got) >= len(ref) - 1  # bridged, not lost
+    both = ref.merge(got, on="frame", suffixes=("", "_skip"))
+    assert np.abs(both["z_mm"] - both["z_mm_skip"]).max() < 0.05
+    u_ref = pd.read_csv(reference_run / "velocity_profile.csv")
+    u_bad = pd.read_csv(root / "skip" / "velocity_profile.csv")
+    assert len(u_ref) == len(u_bad)
+    # two of the ~47 pairs per gap left out: u(z) within a few per cent of its surface value
+    u_scale = float(u_ref["u_m_s"].abs().max())
+    assert np.nanmax(np.abs(u_ref["u_m_s"] - u_bad["u_m_s"])) < 0.05 * u_scale

@@ -97,6 +97,7 @@ def run(
     }
     with open_recording(exp) as rec:
         m = measure_lines(rec, exp, replace(s, **opts), progress=progress)
+        run_dir.record_bad_frames("lines", rec)
     result = m.lines
     run_dir.write_json(LINES_FILE, result)
     plot_lines_overlay(m.mean_image, result, run_dir.figures_dir / "lines_overlay", exp=exp)

@@ -101,6 +101,7 @@ def run(
         res = measure_tracks(
             rec, exp, bed_row_px=bed_row, mode=mode, every=every, progress=progress
         )
+        run_dir.record_bad_frames("track", rec)
     run_dir.write_csv("tracks.csv", res.tracks)
     run_dir.write_csv("intruder.csv", res.intruder)
     _figures(run_dir, res.tracks, res.intruder, res.sample_frames, exp, res.status)

@@ -112,6 +112,7 @@ def run(
         m = measure_profile(
             exp, rec, bed_row_px=bed_row_px, settings=s, tracks=tracks, progress=progress
         )
+        run_dir.record_bad_frames("velocity", rec)
     acc, fit, der = m.accumulation, m.fit, m.derived
     run_dir.write_csv("velocity_profile.csv", der[PROFILE_COLUMNS])
     summary = {
