@@ -49,6 +49,9 @@ def add_stage_arguments(parser: argparse.ArgumentParser, *, out_required: bool =
         "--no-progress", action="store_true", help="do not show progress bars (tqdm)"
     )
     parser.add_argument(
+        "--no-figures", action="store_true", help="write the tables only, no figure"
+    )
+    parser.add_argument(
         "--bad-frames",
         choices=("fail", "skip"),
         default=None,
@@ -90,6 +93,7 @@ def _stage_command(stage: ModuleType, args: argparse.Namespace) -> int:
         stage.NAME,
         force=args.force,
         progress=not args.no_progress,
+        figures=not args.no_figures,
         **stage.options_from_args(args),
     )
     print(stage.console_summary(result, run_dir))
@@ -98,7 +102,11 @@ def _stage_command(stage: ModuleType, args: argparse.Namespace) -> int:
 
 def _process_command(args: argparse.Namespace) -> int:
     summary = pipeline.process(
-        _experiment(args), args.out, force=args.force, progress=not args.no_progress
+        _experiment(args),
+        args.out,
+        force=args.force,
+        progress=not args.no_progress,
+        figures=not args.no_figures,
     )
     for stage, err in summary.get("stage_errors", {}).items():
         print(f"{stage}: {err}")

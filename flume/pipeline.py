@@ -91,6 +91,7 @@ def run_stage(
     *,
     force: bool = False,
     progress: bool = True,
+    figures: bool = True,
     **options: Any,
 ) -> dict[str, Any]:
     """Run the stage ``name``, after the prerequisites whose outputs are missing in ``run_dir``.
@@ -106,6 +107,8 @@ def run_stage(
         and never overwrite).
     progress : bool
         Show progress bars.
+    figures : bool
+        Draw the stages' figures (False: ``--no-figures``, the tables only).
     **options
         Keyword arguments of the stage's ``run()``.
 
@@ -117,8 +120,15 @@ def run_stage(
     for pre in resolve(needs_of(name, options)):
         if not _done(run_dir, pre):
             log.info("%s: running the %s stage first (%s needs it)", exp.name, pre, name)
-            STAGES[pre].run(exp, run_dir, progress=progress)
-    return STAGES[name].run(exp, run_dir, force=force, progress=progress, **options)
+            STAGES[pre].run(exp, run_dir, progress=progress, **_figure_option(pre, figures))
+    return STAGES[name].run(
+        exp, run_dir, force=force, progress=progress, **_figure_option(name, figures), **options
+    )
+
+
+def _figure_option(name: str, figures: bool) -> dict[str, bool]:
+    """``figures=False`` for the stages that draw (numbers draws nothing)."""
+    return {} if figures or name == "numbers" else {"figures": False}
 
 
 class StageInterrupted(KeyboardInterrupt):
@@ -202,6 +212,7 @@ def process(
     *,
     force: bool = False,
     progress: bool = True,
+    figures: bool = True,
 ) -> dict[str, Any]:
     """Run every stage on one recording, resuming an unfinished run.
 
@@ -220,6 +231,8 @@ def process(
         Overwrite results that exist already (every stage runs again).
     progress : bool
         Show progress bars.
+    figures : bool
+        Draw the stages' figures (False: ``--no-figures``).
 
     Returns
     -------
@@ -274,7 +287,11 @@ def process(
                     # a stage not recorded as finished may have left some outputs when it was
                     # interrupted: they are this run's own, rewritten
                     result = STAGES[name].run(
-                        exp, run, force=force or bool(keep), progress=progress
+                        exp,
+                        run,
+                        force=force or bool(keep),
+                        progress=progress,
+                        **_figure_option(name, figures),
                     )
                 except OutputExistsError:
                     raise

@@ -67,6 +67,7 @@ def run(
     *,
     force: bool = False,
     progress: bool = True,
+    figures: bool = True,
     n_frames: int | None = None,
     water_grey_level: float | None = None,
     bed_grey_level: float | None = None,
@@ -100,7 +101,8 @@ def run(
         run_dir.record_bad_frames("lines", rec)
     result = m.lines
     run_dir.write_json(LINES_FILE, result)
-    plot_lines_overlay(m.mean_image, result, run_dir.figures_dir / "lines_overlay", exp=exp)
+    if figures:
+        plot_lines_overlay(m.mean_image, result, run_dir.figures_dir / "lines_overlay", exp=exp)
     run_dir.record_stage("lines", opts, exp)
     log.info(
         "lines: water row %.1f, bed row %.1f, h_w = %.2f mm",

@@ -65,6 +65,7 @@ def run(
     every: int | None = None,
     force: bool = False,
     progress: bool = True,
+    figures: bool = True,
 ) -> dict[str, Any]:
     """The ``track`` stage: write ``tracks.csv``, ``intruder.csv`` and the figures into ``run_dir``.
 
@@ -104,7 +105,8 @@ def run(
         run_dir.record_bad_frames("track", rec)
     run_dir.write_csv("tracks.csv", res.tracks)
     run_dir.write_csv("intruder.csv", res.intruder)
-    _figures(run_dir, res.tracks, res.intruder, res.sample_frames, exp, res.status)
+    if figures:
+        _figures(run_dir, res.tracks, res.intruder, res.sample_frames, exp, res.status)
     run_dir.record_stage("track", res.options, exp)
     return res.summary
 

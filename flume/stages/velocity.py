@@ -60,6 +60,7 @@ def run(
     gaps: Sequence[int] | None = None,
     force: bool = False,
     progress: bool = True,
+    figures: bool = True,
     bed_row_px: float | None = None,
 ) -> dict[str, Any]:
     """The ``velocity`` stage: writes ``velocity_profile.csv``, the fit and the inertial band in
@@ -124,19 +125,24 @@ def run(
         run_dir.write_csv("ptv_profile.csv", m.ptv)
         summary["ptv_check"] = m.ptv_check
     run_dir.update_summary(summary)
-    plot_profile(
-        der, fit=fit, per_gap=m.per_gap, ptv=m.ptv, save_to=run_dir.figures_dir / "velocity_profile"
-    )
-    plot_roi_profile(
-        acc.mean_image,
-        der,
-        m.calibration,
-        roi_offset=acc.roi_offset,
-        bed_row_px=bed_row_px,
-        water_row_px=water_row,
-        fit=fit,
-        save_to=run_dir.figures_dir / "velocity_roi",
-    )
+    if figures:
+        plot_profile(
+            der,
+            fit=fit,
+            per_gap=m.per_gap,
+            ptv=m.ptv,
+            save_to=run_dir.figures_dir / "velocity_profile",
+        )
+        plot_roi_profile(
+            acc.mean_image,
+            der,
+            m.calibration,
+            roi_offset=acc.roi_offset,
+            bed_row_px=bed_row_px,
+            water_row_px=water_row,
+            fit=fit,
+            save_to=run_dir.figures_dir / "velocity_roi",
+        )
     options = {
         "pairs": s.pairs,
         "min_pairs_gap": s.min_pairs_gap,

@@ -1,0 +1,263 @@
+"""Benchmark of a long recording: every stage's rate, marginal and fixed costs, peak memory, and
+the projected wall time of one hour of frames at 260 frames/s.
+
+The 2,000 dense TIFF frames of ``bench_track.py`` (preset Sh2W2r2.5, 1024 x 500, rendered once
+into the synthetic cache) are cycled from disk (frame i is file i mod 2,000, decoded every time)
+into recordings of ``N / 2`` and ``N`` frames (default N = 20,000). Each length runs in a fresh
+interpreter, so that its peak memory (``ru_maxrss``) is its own, through the stage entry points
+with the settings of ``flume process``:
+
+- lines: :func:`flume.lines.measure.measure_lines` (it samples ``[processing.lines] n_frames``
+  frames spread over the recording);
+- track: :func:`flume.tracking.measure.measure_tracks`, intruder mode, every frame (at each
+  cycle the intruder jumps back and is searched again: a few full-frame searches per cycle);
+- velocity: :func:`flume.velocity.profile.measure_profile` (its planned pairs per gap);
+- stats: :func:`flume.statistics.analysis.analyse_trajectory`.
+
+The baseline, in the same interpreter: the fastest bare library loop over the same files
+(``benchmarks/bare_read.py``). Printed per stage: seconds at both lengths, frames/s (frames the
+stage reads), ratio to the bare read rate, the marginal cost per 1,000 frames
+``(t(N) - t(N/2)) / (N/2) * 1000``, the fixed cost ``t(N/2) - N/2 * marginal``, peak memory at
+both lengths, and the projection ``fixed + 936,000 * marginal`` for one hour at 260 frames/s. The
+machine may be shared: wall-clock numbers then carry the other load.
+
+With ``--mode-all M``: ``--mode all`` streamed (detect, link frame by frame, tracks written in
+chunks) on ``M / 2`` and ``M`` frames cycled from 12 rendered frames of the 2D bimodal preset,
+peak memory of each (flat in the number of frames when the stream holds no table).
+
+Run: ``python benchmarks/bench_long.py [--frames 20000] [--mode-all 200] [--markdown]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # run from a checkout
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # bare_read, bench_track
+
+HOUR_FRAMES = 3600 * 260
+PRESET = "Sh2W2r2.5"
+SOURCE_FRAMES = 2000
+
+
+def _peak_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _experiment(p, folder: Path):
+    import tomllib
+
+    from data_synthetic.writer import experiment_toml
+    from flume.config import experiment_from_dict
+
+    return experiment_from_dict(tomllib.loads(experiment_toml(p, str(folder))))
+
+
+def run_stages(n_frames: int) -> dict:
+    """Every stage on ``n_frames`` cycled frames, in this interpreter."""
+    from bare_read import bare_read, fastest
+    from bench_track import ensure_recording
+
+    from data_synthetic import preset
+    from flume.io import FrameSequence, Recording
+    from flume.lines.lines_json import Lines
+    from flume.lines.measure import measure_lines
+    from flume.statistics.analysis import analyse_trajectory
+    from flume.tracking.measure import measure_tracks
+    from flume.velocity.profile import measure_profile
+
+    folder, _, _ = ensure_recording(PRESET, SOURCE_FRAMES)
+    files = sorted(folder.glob("*.tif"))
+    exp = _experiment(preset(PRESET, n_frames=SOURCE_FRAMES, seed=0), folder)
+
+    class Cycled(FrameSequence):
+        """The files decoded again at every cycle: the read cost of a long recording."""
+
+        kind = "images"
+
+        def __init__(self, rec: Recording, n: int) -> None:
+            self.rec, self._n = rec, n
+            self.roi, self.roi_offset = rec.roi, rec.roi_offset
+            self.frame_shape, self.source = rec.frame_shape, f"{rec.source} (cycled)"
+
+        def __len__(self) -> int:
+            return self._n
+
+        def read(self, index: int):
+            return self.rec.read(int(index) % len(self.rec))
+
+    base = Recording(folder)
+    rec = Cycled(base, n_frames)
+    for _ in base.iter_frames():  # page cache warm
+        pass
+    rates = bare_read(files[: min(n_frames, SOURCE_FRAMES)])
+    bare_name, bare_fps = fastest(rates)
+    out: dict = {"frames": n_frames, "bare_fps": bare_fps, "bare_loop": bare_name, "stages": {}}
+
+    def stage(name: str, frames_read: int, fn):
+        t0 = time.perf_counter()
+        res = fn()
+        dt = time.perf_counter() - t0
+        out["stages"][name] = {"s": dt, "frames_read": frames_read, "peak_mb": _peak_mb()}
+        return res
+
+    settings = exp.processing
+    n_lines = min(n_frames, settings.lines.n_frames)
+    lm = stage("lines", n_lines, lambda: measure_lines(rec, exp, progress=False))
+    bed_row = lm.lines["bed_line"]["row_mean"]
+    tr = stage(
+        "track",
+        n_frames,
+        lambda: measure_tracks(rec, exp, bed_row_px=bed_row, mode="intruder", progress=False),
+    )
+    pm = stage("velocity", 0, lambda: measure_profile(exp, rec, bed_row_px=bed_row, progress=False))
+    # the velocity stage reads pairs of frames: its count is the pairs it measured
+    out["stages"]["velocity"]["frames_read"] = int(sum(pm.accumulation.n_pairs.values()))
+    stage(
+        "stats",
+        0,
+        lambda: analyse_trajectory(
+            tr.intruder,
+            Lines.from_dict(lm.lines),
+            {"velocity_fit": pm.fit.to_dict(), "inertial_band": pm.inertial_band},
+            exp,
+            profile=pm.derived,
+            first_frame=0,
+            last_frame=n_frames - 1,
+        ),
+    )
+    out["peak_mb"] = _peak_mb()
+    out["searches"] = tr.options.get("searches")
+    return out
+
+
+def run_mode_all(n_frames: int) -> dict:
+    """``--mode all`` streamed on ``n_frames`` frames cycled from 12 rendered bimodal2d frames."""
+    import data_synthetic
+    from flume.io import ArrayRecording
+    from flume.rundir import TableWriter
+    from flume.tracking.every_bead import iter_detect_all
+    from flume.tracking.linking import link_detections_iter, search_range_for
+
+    p = data_synthetic.preset("bimodal2d", n_frames=12, seed=0)
+    scene = data_synthetic.Scene(p)
+    distinct = [scene.frame(i) for i in range(12)]
+    rec = ArrayRecording(lambda i: distinct[i % 12], n_frames)
+    d = p.d_l_px if hasattr(p, "d_l_px") else p.d_l_mm / p.mm_per_px
+    search = search_range_for(fps=p.fps, mm_per_px=p.mm_per_px, every=1, d_s_mm=p.d_s_mm)
+    import tempfile
+
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        rows = 0
+        with TableWriter(Path(tmp) / "tracks.csv") as w:
+            buf = []
+            for df in link_detections_iter(
+                iter_detect_all(rec, diameter_px=d, progress=False),
+                search_range_px=search,
+                memory=5,
+                predict=search > 0.5 * d,
+            ):
+                buf.append(df)
+                if len(buf) == 50:  # a chunk of frames per write
+                    import pandas as pd
+
+                    w.write(pd.concat(buf, ignore_index=True))
+                    buf = []
+            if buf:
+                import pandas as pd
+
+                w.write(pd.concat(buf, ignore_index=True))
+            rows = w.rows
+    dt = time.perf_counter() - t0
+    return {"frames": n_frames, "rows": rows, "s": dt, "fps": n_frames / dt, "peak_mb": _peak_mb()}
+
+
+def _child(kind: str, n: int) -> dict:
+    res = subprocess.run(
+        [sys.executable, __file__, "--child", kind, str(n)],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def report(short: dict, long: dict) -> list[str]:
+    """The table of the two lengths, marginal and fixed costs, and the one-hour projection."""
+    n1, n2 = short["frames"], long["frames"]
+    bare = long["bare_fps"]
+    lines = [
+        f"frames: {n1} and {n2} (cycled from {SOURCE_FRAMES} dense TIFF files, {PRESET}); "
+        f"bare read ({long['bare_loop']}): {bare:.0f} frames/s",
+        "",
+        "| stage | s at N/2 | s at N | frames (velocity: pairs) read at N | per s | / bare read | "
+        "marginal s per 1,000 frames | fixed s | projected s, 1 h at 260 fps |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    total_fixed = total_marg = 0.0
+    for name, s2 in long["stages"].items():
+        s1 = short["stages"][name]
+        marg = max(0.0, (s2["s"] - s1["s"]) / (n2 - n1))  # s per frame of the recording
+        fixed = max(0.0, s1["s"] - n1 * marg)
+        proj = fixed + HOUR_FRAMES * marg
+        total_fixed += fixed
+        total_marg += marg
+        rate = s2["frames_read"] / s2["s"] if s2["frames_read"] else float("nan")
+        lines.append(
+            f"| {name} | {s1['s']:.1f} | {s2['s']:.1f} | {s2['frames_read']} | "
+            f"{rate:.0f} | {rate / bare:.2f} | {1e3 * marg:.3f} | {fixed:.1f} | {proj:.0f} |"
+        )
+    proj = total_fixed + HOUR_FRAMES * total_marg
+    lines += [
+        "",
+        f"peak memory: {short['peak_mb']:.0f} MB at {n1} frames, {long['peak_mb']:.0f} MB at "
+        f"{n2} frames",
+        f"one hour at 260 frames/s ({HOUR_FRAMES:,} frames): {proj / 60:.1f} min of stages "
+        f"({total_fixed:.0f} s fixed + {HOUR_FRAMES * total_marg:.0f} s in proportion to the "
+        f"frames); reading them alone at the bare rate: {HOUR_FRAMES / bare / 60:.1f} min",
+        f"intruder searches at N (fast/window/full): {long.get('searches')}",
+    ]
+    return lines
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=20000)
+    ap.add_argument("--mode-all", type=int, default=0, metavar="M")
+    ap.add_argument("--no-stages", action="store_true", help="only the --mode-all part")
+    ap.add_argument("--child", nargs=2, metavar=("KIND", "N"), help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    if a.child:
+        kind, n = a.child[0], int(a.child[1])
+        res = run_stages(n) if kind == "stages" else run_mode_all(n)
+        print(json.dumps(res, default=float))
+        return 0
+    if not a.no_stages:
+        short = _child("stages", a.frames // 2)
+        long = _child("stages", a.frames)
+        print("\n".join(report(short, long)))
+    if a.mode_all:
+        small, big = _child("all", a.mode_all // 2), _child("all", a.mode_all)
+        print(
+            f"--mode all streamed (bimodal2d, 12 distinct frames cycled): "
+            f"{small['frames']} frames {small['fps']:.2f} frames/s, peak {small['peak_mb']:.0f} MB,"
+            f" {small['rows']} rows; {big['frames']} frames {big['fps']:.2f} frames/s, peak "
+            f"{big['peak_mb']:.0f} MB, {big['rows']} rows"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    np.seterr(all="ignore")
+    raise SystemExit(main())
