@@ -21,6 +21,7 @@ def plot_overlay(
     roi_offset: tuple[int, int] = (0, 0),
     intruder: pd.DataFrame | None = None,
     title: str = "",
+    crop_px: float | None = None,
 ) -> list[Path]:
     """A frame with its detections drawn: fitted circles (green reliable, red unreliable), the
     intruder in blue, particle ids.
@@ -33,11 +34,36 @@ def plot_overlay(
         ``x_px, y_px, diameter_px`` (full-frame px), optional ``reliable`` and ``particle``.
     roi_offset : (int, int)
         (x0, y0) of the ROI, subtracted to draw full-frame coordinates on the cropped frame.
+    crop_px : float, optional
+        Draw only the square of half side ``crop_px`` [px] around the intruder (when it is in
+        the frame): what the report needs to judge the fit, at a fraction of the size and time
+        of the whole frame.
     """
     H, W = frame.shape
-    fig, ax = new_figure(figsize=(min(14.0, 2 + W / 90), min(9.0, 1 + H / 90)))
-    ax.imshow(frame, cmap="gray", vmin=0, vmax=255, interpolation="nearest")
     x0, y0 = roi_offset
+    xa, ya, xb, yb = 0, 0, W, H
+    if crop_px is not None and intruder is not None and len(intruder):
+        cx, cy = float(intruder["x_px"].iloc[0]) - x0, float(intruder["y_px"].iloc[0]) - y0
+        xa, xb = max(0, int(cx - crop_px)), min(W, int(cx + crop_px) + 1)
+        ya, yb = max(0, int(cy - crop_px)), min(H, int(cy + crop_px) + 1)
+        near = detections[
+            (detections["x_px"] - x0).between(xa - crop_px, xb + crop_px)
+            & (detections["y_px"] - y0).between(ya - crop_px, yb + crop_px)
+        ]
+        detections = near
+    w, h = xb - xa, yb - ya
+    # a crop is drawn near its own resolution (the 200 dpi of the figures), the whole frame
+    # at most 14 x 9 in
+    per_in = 90 if (w, h) == (W, H) else 150
+    fig, ax = new_figure(figsize=(min(14.0, 2 + w / per_in), min(9.0, 1 + h / per_in)))
+    ax.imshow(
+        frame[ya:yb, xa:xb],
+        cmap="gray",
+        vmin=0,
+        vmax=255,
+        interpolation="nearest",
+        extent=(xa - 0.5, xb - 0.5, yb - 0.5, ya - 0.5),
+    )
     lw = 0.6
     for r in detections.itertuples():
         rel = getattr(r, "reliable", True)
@@ -65,8 +91,8 @@ def plot_overlay(
                     lw=1.2,
                 )
             )
-    ax.set_xlim(-0.5, W - 0.5)
-    ax.set_ylim(H - 0.5, -0.5)
+    ax.set_xlim(xa - 0.5, xb - 0.5)
+    ax.set_ylim(yb - 0.5, ya - 0.5)
     ax.set_xlabel("column [px] (ROI)")
     ax.set_ylabel("row [px] (ROI)")
     n_bad = int((~detections["reliable"].astype(bool)).sum()) if "reliable" in detections else 0

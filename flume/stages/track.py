@@ -126,6 +126,8 @@ def _figures(run_dir, tracks, intruder, sample_frames, exp, status) -> None:
             roi_offset=exp.recording.roi[:2] if exp.recording.roi else (0, 0),
             intruder=intruder[intruder["frame"] == f],
             title=f"{exp.name}: frame {f}",
+            # one intruder: a crop of four diameters around it (--mode all: the whole frame)
+            crop_px=4.0 * exp.d_l_px if tracks["particle"].nunique() <= 1 else None,
         )
     if len(intruder):
         plot_trajectory(
