@@ -23,7 +23,11 @@ neither as missed nor, when detected, as false; detections matched to them are i
 Real frames (``--real DIR``, default the shared BeadTracking folder): prints detections per frame,
 number of tracks and tracks spanning every frame (no truth there: the counts are for eyeballing).
 
-Run: ``python benchmarks/bench_track_all.py [--frames 20] [--seeds 0 1 2] [--no-real]``.
+Speed (``--speed``): frames/s of the detection on the 20 real frames, candidates refined in one
+batch per frame and bead by bead, against ``trackpy.locate`` on the same frames, and the
+largest centre difference between the two refinements.
+
+Run: ``python benchmarks/bench_track_all.py [--frames 20] [--seeds 0 1 2] [--no-real] [--speed]``.
 """
 
 from __future__ import annotations
@@ -246,6 +250,53 @@ def run_real(folder: Path, max_speed=None) -> dict:
     }
 
 
+def speed_real(folder: Path, n_frames: int = 20) -> dict:
+    """frames/s of ``--mode all`` detection on the real frames, the candidates of a frame
+    refined in one batch and bead by bead, against ``trackpy.locate`` (its default engine,
+    diameter the nearest odd number of pixels) on the same frames in the same process; and the
+    largest centre difference between the two refinements."""
+    import cv2
+    import trackpy
+
+    from flume.io import ArrayRecording
+    from flume.tracking.every_bead import detect_all
+
+    files = sorted(folder.glob("BaumerBim*.tif"))[:n_frames]
+    frames = np.stack([cv2.imread(str(f), cv2.IMREAD_GRAYSCALE) for f in files])
+    d = 6.0 / 0.2056
+    base = cv2.imread(str(folder / "sequence_base_mask.tif"), cv2.IMREAD_GRAYSCALE)
+    base_top = int(np.argmax((base > 0).any(axis=1))) if base is not None else None
+    out: dict = {"frames": len(frames)}
+    dets = {}
+    for batched in (True, False):
+        t0 = time.perf_counter()
+        dets[batched] = detect_all(
+            ArrayRecording(frames),
+            diameter_px=d,
+            max_row=base_top,
+            progress=False,
+            batched=batched,
+        )
+        out["batched_fps" if batched else "bead_by_bead_fps"] = len(frames) / (
+            time.perf_counter() - t0
+        )
+    trackpy.quiet()
+    diam = round(d) | 1
+    t0 = time.perf_counter()
+    for f in frames:
+        trackpy.locate(255 - f, diam, engine="python")
+    out["trackpy_locate_fps"] = len(frames) / (time.perf_counter() - t0)
+    a, b = dets[True], dets[False]
+    out["same_rows"] = len(a) == len(b)
+    if len(a) == len(b):
+        out["max_centre_diff_px"] = float(
+            np.hypot(a["x_px"] - b["x_px"], a["y_px"] - b["y_px"]).max()
+        )
+    out["batched/trackpy"] = out["batched_fps"] / out["trackpy_locate_fps"]
+    out["batched/bead_by_bead"] = out["batched_fps"] / out["bead_by_bead_fps"]
+    return {k: round(v, 3) if isinstance(v, float) else v for k, v in out.items()}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--frames", type=int, default=20)
@@ -253,7 +304,11 @@ def main(argv=None) -> int:
     ap.add_argument("--max-speed", type=float, default=None, help="m/s (default: one d_s/frame)")
     ap.add_argument("--real", type=Path, default=REAL_DIR)
     ap.add_argument("--no-real", action="store_true")
+    ap.add_argument("--speed", action="store_true", help="only the real-frame speed comparison")
     a = ap.parse_args(argv)
+    if a.speed:
+        print("real frames, --mode all detection:", speed_real(a.real))
+        return 0
     pd.set_option("display.width", 250)
     pd.set_option("display.max_columns", 40)
     df = run_synthetic(a.seeds, a.frames, a.max_speed)
