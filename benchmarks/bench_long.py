@@ -9,7 +9,7 @@ with the settings of ``flume process``:
 
 - lines: :func:`flume.lines.measure.measure_lines` (it samples ``[processing.lines] n_frames``
   frames spread over the recording);
-- track: :func:`flume.tracking.measure.measure_tracks`, intruder mode, every frame (at each
+- track: :func:`flume.tracking.tracks.measure_tracks`, intruder mode, every frame (at each
   cycle the intruder jumps back and is searched again: a few full-frame searches per cycle);
 - velocity: :func:`flume.velocity.profile.measure_profile` (its planned pairs per gap);
 - stats: :func:`flume.statistics.analysis.analyse_trajectory`.
@@ -69,10 +69,10 @@ def run_stages(n_frames: int) -> dict:
 
     from data_synthetic import preset
     from flume.io import FrameSequence, Recording
-    from flume.lines.lines_json import Lines
     from flume.lines.measure import measure_lines
+    from flume.lines_json import Lines
     from flume.statistics.analysis import analyse_trajectory
-    from flume.tracking.measure import measure_tracks
+    from flume.tracking.tracks import measure_tracks
     from flume.velocity.profile import measure_profile
 
     folder, _, _ = ensure_recording(PRESET, SOURCE_FRAMES)
@@ -92,7 +92,7 @@ def run_stages(n_frames: int) -> dict:
         def __len__(self) -> int:
             return self._n
 
-        def read(self, index: int):
+        def _read_frame(self, index: int):
             return self.rec.read(int(index) % len(self.rec))
 
     base = Recording(folder)

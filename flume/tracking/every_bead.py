@@ -15,11 +15,13 @@ from __future__ import annotations
 import functools
 import logging
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 import pandas as pd
 
+from flume.config import TrackSettings
 from flume.progress import progress_bar
 from flume.tracking.candidates import (
     DETECTION_COLUMNS,
@@ -30,6 +32,12 @@ from flume.tracking.candidates import (
 )
 from flume.tracking.refine import RayGeometry, refine_bead
 from flume.tracking.refine_batch import refine_beads_batch
+
+if TYPE_CHECKING:
+    from flume.io import FrameSequence
+
+#: the defaults of the keyword arguments below, stated once in :class:`flume.config.TrackSettings`
+_TRACK = TrackSettings()
 
 __all__ = ["TRACK_COLUMNS", "detect_all", "detect_opaque_beads", "iter_detect_all", "to_physical"]
 
@@ -60,9 +68,9 @@ def detect_opaque_beads(
     max_row: float | None = None,
     min_peak: float = 0.55,
     min_separation: float = 0.6,
-    max_transmission: float = 0.2,
-    min_visible_fraction: float = 0.6,
-    size_tolerance: float = 0.2,
+    max_transmission: float = _TRACK.max_transmission,
+    min_visible_fraction: float = _TRACK.min_visible_fraction,
+    size_tolerance: float = _TRACK.size_tolerance,
     keep_outside: bool = False,
     rays: RayGeometry | None = None,
     batched: bool = True,
@@ -259,14 +267,14 @@ def _empty() -> pd.DataFrame:
 
 
 def iter_detect_all(
-    recording,
+    recording: FrameSequence,
     *,
     diameter_px: float,
-    every: int = 1,
+    every: int = _TRACK.every,
     start: int = 0,
     stop: int | None = None,
     max_row: float | None = None,
-    min_visible_fraction: float = 0.6,
+    min_visible_fraction: float = _TRACK.min_visible_fraction,
     progress: bool = True,
     batched: bool = True,
 ) -> Iterator[pd.DataFrame]:
@@ -306,7 +314,7 @@ def iter_detect_all(
         yield det
 
 
-def detect_all(recording, *, diameter_px: float, **kwargs) -> pd.DataFrame:
+def detect_all(recording: FrameSequence, *, diameter_px: float, **kwargs) -> pd.DataFrame:
     """Every opaque bead of diameter ``diameter_px`` in every ``every``-th frame.
 
     The grey levels are estimated once, on the first frame, so that the threshold is the same for
@@ -320,7 +328,9 @@ def detect_all(recording, *, diameter_px: float, **kwargs) -> pd.DataFrame:
     df = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=cols)
     df["frame"] = df["frame"].astype(np.int64)
     df["reliable"] = df["reliable"].astype(bool)
-    idx = recording.indices(kwargs.get("start", 0), kwargs.get("stop"), kwargs.get("every", 1))
+    idx = recording.indices(
+        kwargs.get("start", 0), kwargs.get("stop"), kwargs.get("every", _TRACK.every)
+    )
     df.attrs.update(frames_searched=len(idx))
     return df
 
