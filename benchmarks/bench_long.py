@@ -18,8 +18,10 @@ The baseline, in the same interpreter: the fastest bare library loop over the sa
 (``benchmarks/bare_read.py``). Printed per stage: seconds at both lengths, frames/s (frames the
 stage reads), ratio to the bare read rate, the marginal cost per 1,000 frames
 ``(t(N) - t(N/2)) / (N/2) * 1000``, the fixed cost ``t(N/2) - N/2 * marginal``, peak memory at
-both lengths, and the projection ``fixed + 936,000 * marginal`` for one hour at 260 frames/s. The
-machine may be shared: wall-clock numbers then carry the other load.
+both lengths, and the projection ``fixed + 936,000 * marginal`` for one hour at 260 frames/s. A
+stage that reads a sample of the recording (lines: ``n_frames`` frames, velocity: ``pairs`` per
+gap) costs at N what it costs for an hour once N is past its sample size: its projection is its
+time at N. The machine may be shared: wall-clock numbers then carry the other load.
 
 With ``--mode-all M``: ``--mode all`` streamed (detect, link frame by frame, tracks written in
 chunks) on ``M / 2`` and ``M`` frames cycled from 12 rendered frames of the 2D bimodal preset,
@@ -137,6 +139,8 @@ def run_stages(n_frames: int) -> dict:
     )
     out["peak_mb"] = _peak_mb()
     out["searches"] = tr.options.get("searches")
+    # stages that read a sample of the recording: constant beyond their sample size
+    out["caps"] = {"lines": settings.lines.n_frames, "velocity": settings.velocity.pairs or 0}
     return out
 
 
@@ -206,10 +210,16 @@ def report(short: dict, long: dict) -> list[str]:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     total_fixed = total_marg = 0.0
+    caps = long.get("caps", {})
     for name, s2 in long["stages"].items():
         s1 = short["stages"][name]
-        marg = max(0.0, (s2["s"] - s1["s"]) / (n2 - n1))  # s per frame of the recording
-        fixed = max(0.0, s1["s"] - n1 * marg)
+        if caps.get(name) and n2 >= caps[name]:
+            # a sampled stage (lines: n_frames frames, velocity: pairs per gap) reads as much
+            # at N as at any longer length: its cost at N is its cost for an hour
+            marg, fixed = 0.0, s2["s"]
+        else:
+            marg = max(0.0, (s2["s"] - s1["s"]) / (n2 - n1))  # s per frame of the recording
+            fixed = max(0.0, s1["s"] - n1 * marg)
         proj = fixed + HOUR_FRAMES * marg
         total_fixed += fixed
         total_marg += marg
@@ -236,6 +246,8 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=20000)
     ap.add_argument("--mode-all", type=int, default=0, metavar="M")
     ap.add_argument("--no-stages", action="store_true", help="only the --mode-all part")
+    ap.add_argument("--save", help="write the measurements of both lengths to this JSON file")
+    ap.add_argument("--load", help="print the report of a --save file (nothing is run)")
     ap.add_argument("--child", nargs=2, metavar=("KIND", "N"), help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child:
@@ -243,9 +255,14 @@ def main(argv=None) -> int:
         res = run_stages(n) if kind == "stages" else run_mode_all(n)
         print(json.dumps(res, default=float))
         return 0
-    if not a.no_stages:
+    if a.load:
+        short, long = json.loads(Path(a.load).read_text())
+        print("\n".join(report(short, long)))
+    elif not a.no_stages:
         short = _child("stages", a.frames // 2)
         long = _child("stages", a.frames)
+        if a.save:
+            Path(a.save).write_text(json.dumps([short, long], default=float))
         print("\n".join(report(short, long)))
     if a.mode_all:
         small, big = _child("all", a.mode_all // 2), _child("all", a.mode_all)
