@@ -6,7 +6,9 @@ per 10 % instead, with its rate and the time left::
 
     INFO flume.progress: track: 40 % (800/2000 frames), 1,130 frames/s, 0:00:01 left
 
-A step shorter than :data:`QUIET_FOR_S` logs only its last line. The lines go to the logger
+Only a long step (projected to last :data:`LONG_STEP_S` or more) logs its 10 % marks; a shorter
+one logs its last line only, so a whole ``flume process`` or ``flume demo`` logs a few dozen
+lines at most. The lines go to the logger
 ``flume.progress`` at INFO; :func:`show_progress_lines` lets them through when the rest of the
 log is at WARNING (the command line's default), and ``-q`` leaves them out with the bars.
 """
@@ -26,6 +28,8 @@ log = logging.getLogger("flume.progress")
 
 #: a step that ends within this time [s] logs no intermediate line (only its final one)
 QUIET_FOR_S = 2.0
+#: a step projected (from its rate so far) to last less than this [s] logs only its final line
+LONG_STEP_S = 60.0
 
 
 def on_terminal(stream: TextIO | None = None) -> bool:
@@ -93,7 +97,8 @@ class LogProgress:
         self.n += n
         if self.n >= self._next and self.n < self.total:
             self._next = (self.n // self._step + 1) * self._step
-            if time.perf_counter() - self._t0 >= QUIET_FOR_S:
+            elapsed = time.perf_counter() - self._t0
+            if elapsed >= QUIET_FOR_S and elapsed * self.total / self.n >= LONG_STEP_S:
                 self._emit()
 
     def _emit(self) -> None:

@@ -11,6 +11,7 @@ from flume import progress as prog
 def fast_clock(monkeypatch):
     """Every step counts as long (no quiet start), so the 10 % lines are all logged."""
     monkeypatch.setattr(prog, "QUIET_FOR_S", 0.0)
+    monkeypatch.setattr(prog, "LONG_STEP_S", 0.0)
 
 
 def test_log_lines_every_ten_percent(caplog, fast_clock):
@@ -56,3 +57,13 @@ def test_quiet_silences_the_lines(caplog, fast_clock):
         assert not [r for r in caplog.records if r.name == "flume.progress"]
     finally:
         prog.show_progress_lines(True)
+
+
+def test_a_step_projected_short_logs_its_end_only(caplog, monkeypatch):
+    """Past the quiet start, a step whose rate says it ends within LONG_STEP_S logs no mark."""
+    monkeypatch.setattr(prog, "QUIET_FOR_S", 0.0)
+    prog.show_progress_lines(True)
+    with caplog.at_level(logging.INFO, logger="flume.progress"):
+        list(prog.progress_bar(range(1000), 1000, True, "lines", terminal=False))
+    lines = [r.getMessage() for r in caplog.records if r.name == "flume.progress"]
+    assert len(lines) == 1 and "done in" in lines[0]
