@@ -80,6 +80,9 @@ class LogProgress:
         self.n = 0
         self._step = max(1, round(every * self.total)) if self.total else 1
         self._next = self._step
+        # the marks 10 %, 20 %, ... 90 %: a 100 % mark short of the total (rounded steps) is not
+        # one, the final line says it
+        self._marks = max(1, round(1.0 / every)) - 1
         self._t0 = time.perf_counter()
         self._closed = False
         self.lines = 0  # lines logged (for tests)
@@ -95,7 +98,7 @@ class LogProgress:
     def update(self, n: int = 1) -> None:
         """Count ``n`` more items; log a line each time a 10 % mark is passed."""
         self.n += n
-        if self.n >= self._next and self.n < self.total:
+        if self.n >= self._next and self.n < self.total and self.n // self._step <= self._marks:
             self._next = (self.n // self._step + 1) * self._step
             elapsed = time.perf_counter() - self._t0
             if elapsed >= QUIET_FOR_S and elapsed * self.total / self.n >= LONG_STEP_S:

@@ -25,6 +25,18 @@ def test_log_lines_every_ten_percent(caplog, fast_clock):
     assert "left" in lines[0] and "done in" in lines[-1]
 
 
+def test_rounded_steps_give_nine_marks_and_the_end(caplog, fast_clock):
+    """883 pairs in steps of 88: the 10th step (880) is not a mark; 9 marks and the end."""
+    prog.show_progress_lines(True)
+    with caplog.at_level(logging.INFO, logger="flume.progress"):
+        bar = prog.progress_bar(None, 883, True, "velocity", unit="pair", terminal=False)
+        for _ in range(883):
+            bar.update(1)
+        bar.close()
+    lines = [r.getMessage() for r in caplog.records if r.name == "flume.progress"]
+    assert len(lines) == 10 and lines[-2].startswith("velocity: 90 %") and "done" in lines[-1]
+
+
 def test_short_step_logs_only_its_end(caplog):
     prog.show_progress_lines(True)
     with caplog.at_level(logging.INFO, logger="flume.progress"):
