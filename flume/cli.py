@@ -9,6 +9,7 @@ callable from Python.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import json
 import logging
@@ -64,8 +65,6 @@ def _experiment(args: argparse.Namespace):
     """The experiment file of the command, with the command line's ``--bad-frames``."""
     exp = load_experiment(args.experiment)
     if getattr(args, "bad_frames", None):
-        import dataclasses  # lazy: only with --bad-frames
-
         rec = dataclasses.replace(exp.recording, bad_frames=args.bad_frames)
         exp = dataclasses.replace(exp, recording=rec)
     return exp
