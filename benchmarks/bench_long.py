@@ -206,10 +206,12 @@ def report(short: dict, long: dict) -> list[str]:
         f"bare read ({long['bare_loop']}): {bare:.0f} frames/s",
         "",
         "| stage | s at N/2 | s at N | frames (velocity: pairs) read at N | per s | / bare read | "
-        "marginal s per 1,000 frames | fixed s | projected s, 1 h at 260 fps |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "marginal s per 1,000 frames | fixed s | projected s, 1 h at 260 fps | "
+        "projected s at the whole-run rate |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    total_fixed = total_marg = 0.0
+    total_fixed = total_marg = total_rate = 0.0
+    noisy = []
     caps = long.get("caps", {})
     for name, s2 in long["stages"].items():
         s1 = short["stages"][name]
@@ -217,16 +219,23 @@ def report(short: dict, long: dict) -> list[str]:
             # a sampled stage (lines: n_frames frames, velocity: pairs per gap) reads as much
             # at N as at any longer length: its cost at N is its cost for an hour
             marg, fixed = 0.0, s2["s"]
+            by_rate = s2["s"]
         else:
+            if s2["s"] < s1["s"]:
+                noisy.append(name)  # the other load changed between the two runs
             marg = max(0.0, (s2["s"] - s1["s"]) / (n2 - n1))  # s per frame of the recording
             fixed = max(0.0, s1["s"] - n1 * marg)
+            # the upper bound: every second of the run at N in proportion to the frames
+            by_rate = s2["s"] * HOUR_FRAMES / n2
+        total_rate += by_rate
         proj = fixed + HOUR_FRAMES * marg
         total_fixed += fixed
         total_marg += marg
         rate = s2["frames_read"] / s2["s"] if s2["frames_read"] else float("nan")
         lines.append(
             f"| {name} | {s1['s']:.1f} | {s2['s']:.1f} | {s2['frames_read']} | "
-            f"{rate:.0f} | {rate / bare:.2f} | {1e3 * marg:.3f} | {fixed:.1f} | {proj:.0f} |"
+            f"{rate:.0f} | {rate / bare:.2f} | {1e3 * marg:.3f} | {fixed:.1f} | {proj:.0f} | "
+            f"{by_rate:.0f} |"
         )
     proj = total_fixed + HOUR_FRAMES * total_marg
     lines += [
@@ -235,7 +244,14 @@ def report(short: dict, long: dict) -> list[str]:
         f"{n2} frames",
         f"one hour at 260 frames/s ({HOUR_FRAMES:,} frames): {proj / 60:.1f} min of stages "
         f"({total_fixed:.0f} s fixed + {HOUR_FRAMES * total_marg:.0f} s in proportion to the "
-        f"frames); reading them alone at the bare rate: {HOUR_FRAMES / bare / 60:.1f} min",
+        f"frames); {total_rate / 60:.1f} min with every growing stage at its whole-run rate at "
+        f"N (the upper bound); reading the frames alone at the bare rate: "
+        f"{HOUR_FRAMES / bare / 60:.1f} min",
+        *(
+            [f"noisy: {', '.join(noisy)} took less time at N than at N/2 (other load)"]
+            if noisy
+            else []
+        ),
         f"intruder searches at N (fast/window/full): {long.get('searches')}",
     ]
     return lines
