@@ -15,10 +15,10 @@ Run: ``python benchmarks/bench_lines.py [N_FRAMES]``.
 
 The files are in the page cache (written just before); the stage reads them through the
 ``iter_frames`` read-ahead thread (default ``prefetch``), so the ratio is the cost of the stage
-over the fastest decoding of the same files. The stage also reads its 24-frame probe (``estimate_surface_band``) once more, about 2 % of the frames. On a
-machine with two cores the ratio can only approach 1 if the per-frame processing runs in the
-caller's thread while the read-ahead thread decodes; ``processing only`` (frames in memory)
-shows that part alone.
+over the fastest decoding of the same files. The stage also reads its 24-frame probe
+(``estimate_surface_band``) once more, about 2 % of the frames. On a machine with two cores the
+ratio can only approach 1 if the per-frame processing runs in the caller's thread while the
+read-ahead thread decodes; ``processing only`` (frames in memory) shows that part alone.
 """
 
 from __future__ import annotations
