@@ -9,6 +9,7 @@ callable from Python.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import json
 import logging
@@ -19,6 +20,7 @@ from types import ModuleType
 
 from flume import __version__, pipeline
 from flume.config import describe, load_experiment
+from flume.progress import show_progress_lines
 from flume.rundir import RunDir
 from flume.stages import STAGES
 
@@ -47,6 +49,25 @@ def add_stage_arguments(parser: argparse.ArgumentParser, *, out_required: bool =
     parser.add_argument(
         "--no-progress", action="store_true", help="do not show progress bars (tqdm)"
     )
+    parser.add_argument(
+        "--no-figures", action="store_true", help="write the tables only, no figure"
+    )
+    parser.add_argument(
+        "--bad-frames",
+        choices=("fail", "skip"),
+        default=None,
+        help="an unreadable frame stops the run (fail) or is left out as a gap (skip; more than "
+        "[recording] max_bad_fraction of the frames still fails); default: [recording] bad_frames",
+    )
+
+
+def _experiment(args: argparse.Namespace):
+    """The experiment file of the command, with the command line's ``--bad-frames``."""
+    exp = load_experiment(args.experiment)
+    if getattr(args, "bad_frames", None):
+        rec = dataclasses.replace(exp.recording, bad_frames=args.bad_frames)
+        exp = dataclasses.replace(exp, recording=rec)
+    return exp
 
 
 def _settings_command(args: argparse.Namespace) -> int:
@@ -63,7 +84,7 @@ def _settings_command(args: argparse.Namespace) -> int:
 
 def _stage_command(stage: ModuleType, args: argparse.Namespace) -> int:
     """Run one stage (and its missing prerequisites), print its summary; 1 on a partial result."""
-    exp = load_experiment(args.experiment)
+    exp = _experiment(args)
     run_dir = RunDir(args.out)
     result = pipeline.run_stage(
         exp,
@@ -71,6 +92,7 @@ def _stage_command(stage: ModuleType, args: argparse.Namespace) -> int:
         stage.NAME,
         force=args.force,
         progress=not args.no_progress,
+        figures=not args.no_figures,
         **stage.options_from_args(args),
     )
     print(stage.console_summary(result, run_dir))
@@ -79,7 +101,11 @@ def _stage_command(stage: ModuleType, args: argparse.Namespace) -> int:
 
 def _process_command(args: argparse.Namespace) -> int:
     summary = pipeline.process(
-        args.experiment, args.out, force=args.force, progress=not args.no_progress
+        _experiment(args),
+        args.out,
+        force=args.force,
+        progress=not args.no_progress,
+        figures=not args.no_figures,
     )
     for stage, err in summary.get("stage_errors", {}).items():
         print(f"{stage}: {err}")
@@ -247,6 +273,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     logging.captureWarnings(True)
+    # off a terminal, progress is one log line per 10 % of a step; -q silences it with the bars
+    show_progress_lines(not args.quiet)
+    if args.quiet and hasattr(args, "no_progress"):
+        args.no_progress = True
     if args.func is None:
         parser.print_help()
         return 2
@@ -255,6 +285,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             if args.quiet:
                 warnings.simplefilter("ignore")
             return int(args.func(args) or 0)
+    except pipeline.StageInterrupted as exc:
+        print(f"interrupted: {exc.args[0]}", file=sys.stderr)
+        return 128 + exc.signum
     except KeyboardInterrupt:
         print(
             "interrupted; finished outputs are kept, unfinished ones were not written",

@@ -65,6 +65,7 @@ def run(
     every: int | None = None,
     force: bool = False,
     progress: bool = True,
+    figures: bool = True,
 ) -> dict[str, Any]:
     """The ``track`` stage: write ``tracks.csv``, ``intruder.csv`` and the figures into ``run_dir``.
 
@@ -101,9 +102,11 @@ def run(
         res = measure_tracks(
             rec, exp, bed_row_px=bed_row, mode=mode, every=every, progress=progress
         )
+        run_dir.record_bad_frames("track", rec)
     run_dir.write_csv("tracks.csv", res.tracks)
     run_dir.write_csv("intruder.csv", res.intruder)
-    _figures(run_dir, res.tracks, res.intruder, res.sample_frames, exp, res.status)
+    if figures:
+        _figures(run_dir, res.tracks, res.intruder, res.sample_frames, exp, res.status)
     run_dir.record_stage("track", res.options, exp)
     return res.summary
 
@@ -123,6 +126,8 @@ def _figures(run_dir, tracks, intruder, sample_frames, exp, status) -> None:
             roi_offset=exp.recording.roi[:2] if exp.recording.roi else (0, 0),
             intruder=intruder[intruder["frame"] == f],
             title=f"{exp.name}: frame {f}",
+            # one intruder: a crop of four diameters around it (--mode all: the whole frame)
+            crop_px=4.0 * exp.d_l_px if tracks["particle"].nunique() <= 1 else None,
         )
     if len(intruder):
         plot_trajectory(

@@ -60,6 +60,7 @@ def run(
     gaps: Sequence[int] | None = None,
     force: bool = False,
     progress: bool = True,
+    figures: bool = True,
     bed_row_px: float | None = None,
 ) -> dict[str, Any]:
     """The ``velocity`` stage: writes ``velocity_profile.csv``, the fit and the inertial band in
@@ -107,11 +108,12 @@ def run(
     if bed_row_px is None:
         lines = read_lines(run_dir.require(LINES_FILE, "lines"))
         bed_row_px, water_row = lines.bed_row_px, lines.water_row_px
-    tracks = run_dir.read_csv("tracks.csv") if run_dir.exists("tracks.csv") else None
+    tracks = run_dir.read_csv("tracks.csv") if run_dir.table_exists("tracks.csv") else None
     with open_recording(exp) as rec:
         m = measure_profile(
             exp, rec, bed_row_px=bed_row_px, settings=s, tracks=tracks, progress=progress
         )
+        run_dir.record_bad_frames("velocity", rec)
     acc, fit, der = m.accumulation, m.fit, m.derived
     run_dir.write_csv("velocity_profile.csv", der[PROFILE_COLUMNS])
     summary = {
@@ -123,19 +125,24 @@ def run(
         run_dir.write_csv("ptv_profile.csv", m.ptv)
         summary["ptv_check"] = m.ptv_check
     run_dir.update_summary(summary)
-    plot_profile(
-        der, fit=fit, per_gap=m.per_gap, ptv=m.ptv, save_to=run_dir.figures_dir / "velocity_profile"
-    )
-    plot_roi_profile(
-        acc.mean_image,
-        der,
-        m.calibration,
-        roi_offset=acc.roi_offset,
-        bed_row_px=bed_row_px,
-        water_row_px=water_row,
-        fit=fit,
-        save_to=run_dir.figures_dir / "velocity_roi",
-    )
+    if figures:
+        plot_profile(
+            der,
+            fit=fit,
+            per_gap=m.per_gap,
+            ptv=m.ptv,
+            save_to=run_dir.figures_dir / "velocity_profile",
+        )
+        plot_roi_profile(
+            acc.mean_image,
+            der,
+            m.calibration,
+            roi_offset=acc.roi_offset,
+            bed_row_px=bed_row_px,
+            water_row_px=water_row,
+            fit=fit,
+            save_to=run_dir.figures_dir / "velocity_roi",
+        )
     options = {
         "pairs": s.pairs,
         "min_pairs_gap": s.min_pairs_gap,

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy.spatial import cKDTree
 
 __all__ = ["DETECTION_COLUMNS", "Levels", "disc_peaks", "estimate_levels", "find_disc_cores"]
 
@@ -154,10 +155,19 @@ def disc_peaks(dist: np.ndarray, min_value: float, min_distance: float) -> np.nd
         return cand
     order = np.argsort(-dist[cand[:, 0], cand[:, 1]], kind="stable")
     cand = cand[order]
-    # Plateaus and near-ties give several maxima per disc: suppress by distance (KD-tree free, the
-    # number of candidates is a few hundred at most).
-    kept: list[np.ndarray] = []
-    for c in cand:
-        if all((c[0] - q[0]) ** 2 + (c[1] - q[1]) ** 2 >= min_distance**2 for q in kept):
-            kept.append(c)
-    return np.array(kept)
+    # Plateaus and near-ties give several maxima per disc: suppress by distance, greedily in
+    # that order (a candidate is kept when no kept one is nearer than min_distance). The close
+    # pairs come from a KD-tree: a dense 2D frame has ~700 candidates, and comparing each with
+    # every kept one in Python cost half a second per frame
+    d2_min = min_distance**2
+    pairs = cKDTree(cand).query_pairs(min_distance, output_type="ndarray")
+    if len(pairs):
+        diff = cand[pairs[:, 0]] - cand[pairs[:, 1]]
+        pairs = pairs[(diff * diff).sum(axis=1) < d2_min]
+    neighbours: list[list[int]] = [[] for _ in range(len(cand))]
+    for i, j in pairs.tolist():
+        neighbours[max(i, j)].append(min(i, j))  # the later one is suppressed by the earlier
+    kept = np.zeros(len(cand), dtype=bool)
+    for i, earlier in enumerate(neighbours):
+        kept[i] = not any(kept[j] for j in earlier)
+    return cand[kept]

@@ -12,7 +12,9 @@ stage itself (run directory, figures, sub-command) is :mod:`flume.stages.track`.
 
 from __future__ import annotations
 
+import functools
 import logging
+from collections.abc import Iterator
 from typing import TYPE_CHECKING
 
 import cv2
@@ -20,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from flume.config import TrackSettings
+from flume.progress import progress_bar
 from flume.tracking.candidates import (
     DETECTION_COLUMNS,
     Levels,
@@ -27,8 +30,8 @@ from flume.tracking.candidates import (
     disc_peaks,
     estimate_levels,
 )
-from flume.tracking.intruder import progress_bar
 from flume.tracking.refine import RayGeometry, refine_bead
+from flume.tracking.refine_batch import refine_beads_batch
 
 if TYPE_CHECKING:
     from flume.io import FrameSequence
@@ -36,7 +39,7 @@ if TYPE_CHECKING:
 #: the defaults of the keyword arguments below, stated once in :class:`flume.config.TrackSettings`
 _TRACK = TrackSettings()
 
-__all__ = ["TRACK_COLUMNS", "detect_all", "detect_opaque_beads", "to_physical"]
+__all__ = ["TRACK_COLUMNS", "detect_all", "detect_opaque_beads", "iter_detect_all", "to_physical"]
 
 log = logging.getLogger(__name__)
 
@@ -70,6 +73,7 @@ def detect_opaque_beads(
     size_tolerance: float = _TRACK.size_tolerance,
     keep_outside: bool = False,
     rays: RayGeometry | None = None,
+    batched: bool = True,
 ) -> pd.DataFrame:
     """Every opaque bead of diameter ``diameter_px`` in a grey frame.
 
@@ -106,6 +110,10 @@ def detect_opaque_beads(
         Keep beads whose fitted centre lies outside the frame (cut by the border).
     rays : RayGeometry, optional
         Precomputed ray geometry (built from ``diameter_px`` when omitted).
+    batched : bool
+        Refine all the candidates of the frame together (:func:`refine_beads_batch`, with
+        :func:`refine_bead` for the beads it leaves: cut by the border, a consensus fit);
+        the centres are those of bead-by-bead refinement (``False``) to float32 round-off.
 
     Returns
     -------
@@ -134,23 +142,25 @@ def detect_opaque_beads(
     mask = (img < levels.threshold).astype(np.uint8)
     dist = cv2.distanceTransform(mask, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     peaks = disc_peaks(dist, min_peak * R0, min_separation * diameter_px)
+    refine = functools.partial(
+        _refine_many,
+        img,
+        rays=rays,
+        levels=levels,
+        min_visible_fraction=min_visible_fraction,
+        max_transmission=max_transmission,
+        batched=batched,
+    )
     rows = []
-    for r, c in peaks:
-        res = refine_bead(
-            img,
-            float(c),
-            float(r),
-            rays=rays,
-            levels=levels,
-            min_visible_fraction=min_visible_fraction,
-            max_transmission=max_transmission,
-        )
-        # an opaque bead blocks the backlight: its interior must be as dark as the recording's
-        # opaque level allows (dense overlaps of transparent-bead rims are dark, not black)
-        if res is None or res["interior_transmission"] > max_transmission:
-            continue
-        res["score"] = float(dist[r, c]) / R0
-        rows.append(res)
+    if len(peaks):
+        found = refine(peaks[:, 1].astype(float), peaks[:, 0].astype(float), R0, 0.1, 2)
+        for (r, c), res in zip(peaks, found):
+            # an opaque bead blocks the backlight: its interior must be as dark as the
+            # recording's opaque level allows (dense overlaps of transparent-bead rims are dark)
+            if res is None or res["interior_transmission"] > max_transmission:
+                continue
+            res["score"] = float(dist[r, c]) / R0
+            rows.append(res)
     df = pd.DataFrame(rows) if rows else _empty()
     if df.empty:
         return _empty()
@@ -161,22 +171,11 @@ def detect_opaque_beads(
     if len(good) >= 1:
         r_app = float(good["diameter_px"].median()) / 2
         out = []
-        for rec in df.to_dict("records"):
-            res = refine_bead(
-                img,
-                rec["x_px"],
-                rec["y_px"],
-                rays=rays,
-                levels=levels,
-                radius_prior_px=r_app,
-                radius_prior_sigma=0.03,
-                min_visible_fraction=min_visible_fraction,
-                max_transmission=max_transmission,
-                iterations=1,
-            )
+        found = refine(df["x_px"].to_numpy(float), df["y_px"].to_numpy(float), r_app, 0.03, 1)
+        for score, res in zip(df["score"].to_numpy(), found):
             if res is None:
                 continue
-            res["score"] = rec["score"]
+            res["score"] = float(score)
             out.append(res)
         df = pd.DataFrame(out) if out else _empty()
     if df.empty:
@@ -194,6 +193,55 @@ def detect_opaque_beads(
         keep &= ~exclude[ri, ci]
     df = df[keep]
     return df[DETECTION_COLUMNS].reset_index(drop=True)
+
+
+def _refine_many(
+    img: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    radius_prior_px: float,
+    radius_prior_sigma: float,
+    iterations: int,
+    *,
+    rays: RayGeometry,
+    levels: Levels,
+    min_visible_fraction: float,
+    max_transmission: float,
+    batched: bool,
+) -> list[dict | None]:
+    """:func:`refine_bead` at every start ``(x, y)`` of one frame: the clean cases in one batch
+    (:func:`refine_beads_batch`, the frame passed once per bead), the others bead by bead.
+
+    Why: bead by bead, a dense 2D frame (~700 candidates) costs ~130 small NumPy calls per fit,
+    about a second per frame; batched, each step is one call over all the candidates' rays."""
+    kw = dict(
+        rays=rays,
+        levels=levels,
+        radius_prior_px=radius_prior_px,
+        radius_prior_sigma=radius_prior_sigma,
+        min_visible_fraction=min_visible_fraction,
+        max_transmission=max_transmission,
+    )
+    n = len(x)
+    out: list[dict | None] = [None] * n
+    # OpenCV's remap takes maps of fewer than 32,767 rows: beads x rays per call below that
+    chunk = max(1, 30_000 // rays.n_rays)
+    for a in range(0, n if batched and n > 1 else 0, chunk):
+        out[a : a + chunk] = refine_beads_batch(
+            [img] * len(x[a : a + chunk]),
+            x[a : a + chunk],
+            y[a : a + chunk],
+            iterations=iterations,
+            keep_transmissive=True,
+            **kw,
+        )
+    for j in range(n):
+        if out[j] is None:
+            out[j] = refine_bead(img, float(x[j]), float(y[j]), iterations=iterations, **kw)
+        else:
+            out[j].pop("start_x")
+            out[j].pop("start_y")
+    return out
 
 
 def _deduplicate(df: pd.DataFrame, min_dist: float) -> pd.DataFrame:
@@ -218,7 +266,7 @@ def _empty() -> pd.DataFrame:
     )
 
 
-def detect_all(
+def iter_detect_all(
     recording: FrameSequence,
     *,
     diameter_px: float,
@@ -228,13 +276,13 @@ def detect_all(
     max_row: float | None = None,
     min_visible_fraction: float = _TRACK.min_visible_fraction,
     progress: bool = True,
-) -> pd.DataFrame:
-    """Every opaque bead of diameter ``diameter_px`` in every ``every``-th frame.
-
-    The grey levels are estimated once, on the first frame, so that the threshold is the same for
-    the whole recording. Returns ``frame`` plus :data:`flume.tracking.candidates.DETECTION_COLUMNS` in
-    full-frame pixels.
-    """
+    batched: bool = True,
+) -> Iterator[pd.DataFrame]:
+    """:func:`detect_all` as a stream: one table per frame read (``frame`` plus
+    :data:`flume.tracking.candidates.DETECTION_COLUMNS` in full-frame pixels), in frame order,
+    so that an hour of detections never needs to be held (``--mode all`` links them as they come,
+    :func:`flume.tracking.linking.link_detections_iter`). Frames left out by the bad-frames
+    policy yield nothing."""
     if every < 1:
         raise ValueError(f"every = {every!r}; expected a stride of at least 1 frame")
     x_off, y_off = recording.roi_offset
@@ -242,7 +290,7 @@ def detect_all(
     rays = RayGeometry.for_radius(0.5 * diameter_px)
     idx = recording.indices(start, stop, every)
     levels = None
-    parts = []
+    cols = ["frame", *DETECTION_COLUMNS]
     for i, frame in progress_bar(
         recording.iter_frames(start, stop, every), len(idx), progress, "detect"
     ):
@@ -255,16 +303,34 @@ def detect_all(
             max_row=crop_max_row,
             min_visible_fraction=min_visible_fraction,
             rays=rays,
+            batched=batched,
         )
         det.insert(0, "frame", int(i))
-        parts.append(det)
+        det = det[cols]
+        det["x_px"] = det["x_px"].astype(float) + x_off
+        det["y_px"] = det["y_px"].astype(float) + y_off
+        det["frame"] = det["frame"].astype(np.int64)
+        det["reliable"] = det["reliable"].astype(bool)
+        yield det
+
+
+def detect_all(recording: FrameSequence, *, diameter_px: float, **kwargs) -> pd.DataFrame:
+    """Every opaque bead of diameter ``diameter_px`` in every ``every``-th frame.
+
+    The grey levels are estimated once, on the first frame, so that the threshold is the same for
+    the whole recording. Returns ``frame`` plus :data:`flume.tracking.candidates.DETECTION_COLUMNS`
+    in full-frame pixels. Keyword arguments: those of :func:`iter_detect_all` (``every``,
+    ``start``, ``stop``, ``max_row`` [px], ``min_visible_fraction``, ``progress``, ``batched``:
+    refine the candidates of a frame together, :func:`detect_opaque_beads`).
+    """
+    parts = list(iter_detect_all(recording, diameter_px=diameter_px, **kwargs))
     cols = ["frame", *DETECTION_COLUMNS]
     df = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=cols)
-    df = df[cols]
-    df["x_px"] = df["x_px"].astype(float) + x_off
-    df["y_px"] = df["y_px"].astype(float) + y_off
     df["frame"] = df["frame"].astype(np.int64)
     df["reliable"] = df["reliable"].astype(bool)
+    idx = recording.indices(
+        kwargs.get("start", 0), kwargs.get("stop"), kwargs.get("every", _TRACK.every)
+    )
     df.attrs.update(frames_searched=len(idx))
     return df
 

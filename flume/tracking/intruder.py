@@ -41,6 +41,7 @@ import pandas as pd
 
 from flume._opencv import single_threaded
 from flume.config import TrackSettings
+from flume.progress import progress_bar
 from flume.tracking.candidates import DETECTION_COLUMNS, Levels, estimate_levels, find_disc_cores
 from flume.tracking.refine import RayGeometry, refine_bead
 from flume.tracking.refine_batch import refine_beads_batch
@@ -51,7 +52,7 @@ if TYPE_CHECKING:
 #: the defaults of the keyword arguments below, stated once in :class:`flume.config.TrackSettings`
 _TRACK = TrackSettings()
 
-__all__ = ["IntruderTracker", "TrackerLimits", "progress_bar", "track_intruder"]
+__all__ = ["IntruderTracker", "TrackerLimits", "track_intruder"]
 
 log = logging.getLogger(__name__)
 
@@ -191,6 +192,14 @@ class IntruderTracker:
             return None
         self.lost_for = 0
         return res
+
+    def skip(self) -> None:
+        """A stride whose frame could not be read (a gap of the bad-frames policy): counted as
+        one where the intruder was not found, so the next frame is searched around the
+        prediction over the gap, as after a missed detection."""
+        self.t += 1
+        if self.lost_for is not None:
+            self.lost_for += 1
 
     def step_batch(self, frames: list[np.ndarray]) -> list[dict | None]:
         """:meth:`step` on several consecutive (strided) frames, the fast path fitted on all of
@@ -502,7 +511,18 @@ def track_intruder(
     with single_threaded():
         frames = recording.iter_frames(start, stop, every)
         buf: list[tuple[int, np.ndarray]] = []
+        expected = idx.start
         for item in progress_bar(frames, len(idx), progress, "track"):
+            # a frame left out by the bad-frames policy: the strides before it are fitted,
+            # then the tracker steps over the gap as over a missed detection
+            missing = (item[0] - expected) // every
+            expected = item[0] + every
+            if missing > 0:
+                if buf:
+                    _track_batch(trk, buf, rows)
+                    buf = []
+                for _ in range(missing):
+                    trk.skip()
             # frames are fitted ``batch`` at a time (the fast path's NumPy calls shared by all
             # of them); only this many frames are held, never the recording
             buf.append(item)
@@ -537,12 +557,3 @@ def _track_batch(trk: IntruderTracker, buf: list[tuple[int, np.ndarray]], rows: 
     for (i, _), res in zip(buf, results):
         if res is not None:
             rows.append({"frame": int(i), **{k: res[k] for k in DETECTION_COLUMNS}})
-
-
-def progress_bar(iterable, total: int, enabled: bool, desc: str):
-    """``iterable`` wrapped in a tqdm bar of ``total`` frames when ``enabled``."""
-    if not enabled:
-        return iterable
-    from tqdm.auto import tqdm  # lazy: tqdm's import costs ~0.1 s, only with a progress bar
-
-    return tqdm(iterable, total=total, desc=desc, unit="frame", mininterval=1.0)

@@ -42,10 +42,12 @@ def refine_beads_batch(
     min_visible_fraction: float = _TRACK.min_visible_fraction,
     max_transmission: float = _TRACK.max_transmission,
     converge_px: float = 0.0,
+    iterations: int = 2,
+    keep_transmissive: bool = False,
 ) -> list[dict | None]:
-    """:func:`refine_bead` (two passes, ``converge_px`` as there) on one bead in each of B
-    frames at once, for the common case only: every ray inside the frame and a plain
-    least-squares fit.
+    """:func:`refine_bead` (``iterations`` passes, ``converge_px`` as there) on B beads at
+    once (one in each of B frames, or several in one frame passed B times), for the common
+    case only: every ray inside the frame and a plain least-squares fit.
 
     Why: a fit on one frame is ~130 NumPy calls on arrays of ~100 rays x 60 samples, each call
     costing about as much as its work; here every step is one call over the rays of the B
@@ -59,6 +61,11 @@ def refine_beads_batch(
         Grey frames; ``x, y`` [px] (B,) are the starts in frame coordinates.
     rays, levels, radius_prior_px, radius_prior_sigma, min_visible_fraction, max_transmission
         As in :func:`refine_bead` (one prior for the whole batch).
+    converge_px, iterations
+        As in :func:`refine_bead`.
+    keep_transmissive : bool
+        Return fits whose interior lets through more than ``max_transmission`` too (as
+        :func:`refine_bead` does, ``interior_transmission`` telling), instead of None.
 
     Returns
     -------
@@ -80,12 +87,14 @@ def refine_beads_batch(
     m = math.ceil(float(rays.radii[-1])) + 2
     S = 2 * m + 1
     out: list[dict | None] = [None] * B
+    # several beads of one float32 frame: sampled there (the same samples as refine_bead)
+    one_frame = frames[0].dtype == np.float32 and all(f is frames[0] for f in frames)
     todo = np.arange(B)
     final = np.zeros(B, dtype=bool)
     store: dict[str, np.ndarray] = {}
     last_crops = np.empty((B, S, S), dtype=np.float32)
     origin = np.zeros((B, 2))
-    for it in range(2):
+    for it in range(iterations):
         # crops wholly inside the frame (near the border refine_bead handles the cut)
         xi = np.round(x[todo]).astype(int)
         yi = np.round(y[todo]).astype(int)
@@ -97,7 +106,16 @@ def refine_beads_batch(
         for j, b in enumerate(todo):
             crops[j] = frames[b][yi[j] - m : yi[j] + m + 1, xi[j] - m : xi[j] + m + 1]
         xa, ya = xi - m, yi - m
-        res = _batch_pass(crops, x[todo] - xa, y[todo] - ya, rays, Rp, r_sigma)
+        res = _batch_pass(
+            crops,
+            x[todo] - xa,
+            y[todo] - ya,
+            rays,
+            Rp,
+            r_sigma,
+            frame=frames[0] if one_frame else None,
+            frame_xy=(x[todo], y[todo]),
+        )
         res["x"] += xa
         res["y"] += ya
         fine = res["fine"]
@@ -106,7 +124,7 @@ def refine_beads_batch(
         # the disc wholly inside the crop (the visible fraction reads it there)
         fine &= res["r"] < float(rays.radii[-1]) - 1.0
         # stop after the first pass where it moved the centre by less than converge_px
-        done = fine & ((shift < converge_px) | (it == 1))
+        done = fine & ((shift < converge_px) | (it == iterations - 1))
         res["start_x"], res["start_y"] = x[todo].copy(), y[todo].copy()
         for key, v in res.items():
             if key not in store:
@@ -134,7 +152,7 @@ def refine_beads_batch(
         dark + 0.5 * max_transmission * (levels.bright - dark),
     )
     for j, b in enumerate(idx):
-        if interior[j] > max_transmission:
+        if interior[j] > max_transmission and not keep_transmissive:
             continue
         out[b] = _bead_result(
             float(s["x"][j]),
@@ -166,10 +184,16 @@ def _masked_median(v: np.ndarray, m: np.ndarray) -> np.ndarray:
     return np.where(c > 0, med, np.nan)
 
 
-def _batch_pass(crops, x, y, rays: RayGeometry, Rp: float, r_sigma: float) -> dict:
+def _batch_pass(
+    crops, x, y, rays: RayGeometry, Rp: float, r_sigma: float, frame=None, frame_xy=None
+) -> dict:
     """One sampling pass of :func:`refine_beads_batch` over B crops: profiles, interior levels,
     edge points (the steps of :func:`_edge_points`, per-ray levels), circle fit. Returns per
-    frame arrays ``x, y, r, sigma, spread, n, n_ok, dark`` and ``fine`` (the fit stands)."""
+    frame arrays ``x, y, r, sigma, spread, n, n_ok, dark`` and ``fine`` (the fit stands).
+
+    With ``frame`` (every bead in that one frame) and ``frame_xy`` (the starts in its
+    coordinates), the rays are sampled in the frame itself, at the float32 positions of
+    :func:`_ray_profiles`: the same samples to the last bit."""
     B, S, _ = crops.shape
     N = rays.n_rays
     tb = rays.tables
@@ -179,11 +203,17 @@ def _batch_pass(crops, x, y, rays: RayGeometry, Rp: float, r_sigma: float) -> di
     # The positions carry the whole-crop offsets in float32: ~1e-4 px of rounding at B S ~ 2,000
     # rows, far below the 0.02-0.05 px scatter of the centre, but not the last bit of
     # :func:`_ray_profiles`
-    yoff = (np.arange(B) * S).astype(np.float32)
-    mx = rays.off_x[None] + x.astype(np.float32)[:, None, None]
-    my = (rays.off_y[None] + y.astype(np.float32)[:, None, None]) + yoff[:, None, None]
+    if frame is not None:
+        src = frame
+        mx = rays.off_x[None] + frame_xy[0].astype(np.float32)[:, None, None]
+        my = rays.off_y[None] + frame_xy[1].astype(np.float32)[:, None, None]
+    else:
+        src = crops.reshape(B * S, S)
+        yoff = (np.arange(B) * S).astype(np.float32)
+        mx = rays.off_x[None] + x.astype(np.float32)[:, None, None]
+        my = (rays.off_y[None] + y.astype(np.float32)[:, None, None]) + yoff[:, None, None]
     prof = cv2.remap(
-        crops.reshape(B * S, S),
+        src,
         mx.reshape(B * N, -1),
         my.reshape(B * N, -1),
         cv2.INTER_LINEAR,

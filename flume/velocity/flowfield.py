@@ -23,9 +23,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
-from tqdm.auto import tqdm
 
 from flume.config import Experiment, VelocitySettings
+from flume.progress import progress_bar
 from flume.velocity.interpolate import GridBinner, RowHistogram
 from flume.velocity.opticalflow import (
     FlowParams,
@@ -360,7 +360,7 @@ def accumulate_vectors(
     n_feat: list[int] = []
     acc_img = np.zeros((h, w), np.float64) if mean_image else None
     n_img = 0
-    bar = tqdm(total=len(plan), desc="velocity", unit="pair") if progress else None
+    bar = progress_bar(None, len(plan), progress, "velocity", unit="pair")
     try:
         for i, frame in itertools.chain([(i0, frame0)], frames):
             img = first if i == i0 else to_grey_u8(frame, name=f"frame {i}")
@@ -376,6 +376,8 @@ def accumulate_vectors(
             cache[i] = (img, pts, at)
             for a in schedule.pairs_ending.get(i, ()):
                 g = i - a
+                if a not in cache:  # frame a was left out (bad-frames policy): no pair
+                    continue
                 img0, pts0, at0 = cache[a]
                 if pts0 is None or len(pts0) < 3:
                     skipped.append((a, i))
@@ -392,15 +394,13 @@ def accumulate_vectors(
                     arr[:, 0] += x0
                     arr[:, 1] += y0
                 sums.add_pair(g, arr)
-                if bar is not None:
-                    bar.update(1)
+                bar.update(1)
                 if keep_vectors and len(arr):
                     kept.append(np.column_stack([np.full(len(arr), a), np.full(len(arr), g), arr]))
             for j in [j for j in cache if schedule.last_use[j] <= i]:
                 del cache[j]
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
 
     if skipped and len(skipped) == len(plan):
         raise ValueError(
@@ -437,8 +437,11 @@ def _read_frames(recording, needed: list[int]) -> Iterable[tuple[int, np.ndarray
     if contiguous and hasattr(recording, "iter_frames"):
         yield from recording.iter_frames(needed[0], needed[-1] + 1)
     else:
+        read = getattr(recording, "read_or_skip", recording.__getitem__)
         for i in needed:
-            yield i, recording[i]
+            frame = read(i)
+            if frame is not None:  # None: left out by the bad-frames policy
+                yield i, frame
 
 
 def _hist_median(hist: np.ndarray, edges: np.ndarray) -> float:
