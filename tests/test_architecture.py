@@ -342,3 +342,23 @@ def test_module_names_say_what_they_hold():
         or len([m for m in mods if m.startswith("flume.plots.")]) > 1
     }
     assert not bad, f"modules sharing a name: {bad}"
+
+
+def test_public_names_stay_what_they_are_once_every_submodule_is_imported():
+    """A lazy package's function named like its submodule turns into that module once the
+    submodule is imported (Python sets the attribute), so ``from pkg import name`` would change
+    meaning with import order."""
+    import importlib
+    import types
+
+    for name in MODULES:
+        if not name.endswith("__main__"):  # running it would start the command line
+            importlib.import_module(name)
+    turned = [
+        f"{name}.{n}"
+        for name, path in MODULES.items()
+        if path.name == "__init__.py"
+        for n in getattr(sys.modules[name], "__all__", ())
+        if isinstance(getattr(sys.modules[name], n), types.ModuleType)
+    ]
+    assert not turned, f"public names that became submodules: {turned}"

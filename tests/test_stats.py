@@ -14,7 +14,7 @@ from flume.config import ConfigError, experiment_from_dict
 from flume.rundir import OutputExistsError, RunDir
 from flume.stages import stats as stats_stage
 from flume.statistics import analysis as S
-from flume.statistics import msd as M
+from flume.statistics import mean_square as M
 from flume.statistics import time_series as T
 from flume.statistics import windows as W
 

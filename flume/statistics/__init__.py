@@ -4,7 +4,7 @@
   positions, position noise, gaps);
 - :mod:`flume.statistics.windows`: the display step and the time windows;
 - :mod:`flume.statistics.plateau`: the waiting plateau, the start of the rise, tan(alpha);
-- :mod:`flume.statistics.msd`: the vertical mean-square displacement and its slopes;
+- :mod:`flume.statistics.mean_square`: the vertical mean-square displacement and its slopes;
 - :mod:`flume.statistics.analysis`: t_end, initial state and regime, approach, trust rules,
   ``analyse_trajectory``.
 """
@@ -22,7 +22,7 @@ __getattr__, __dir__, __all__ = attach(
         "choose_display_step": "windows",
         "find_plateau": "plateau",
         "fit_rise_slope": "plateau",
-        "msd": "msd",
-        "msd_slopes": "msd",
+        "msd": "mean_square",
+        "msd_slopes": "mean_square",
     },
 )

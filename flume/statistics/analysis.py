@@ -14,7 +14,7 @@ depth_mm, ...``; z upward, x downstream). Two time resolutions are used:
   (``position_step_s``, ``initial_window_s``, ``approach_window_s``, ``msd_tau_edges_s``; the
   values used and their ``window_rules`` go to ``summary.json``);
 * :mod:`flume.statistics.plateau`: the waiting plateau (hinge fit of z(x)) and tan(alpha);
-* :mod:`flume.statistics.msd`: the mean-square displacement and its log-log slopes;
+* :mod:`flume.statistics.mean_square`: the mean-square displacement and its log-log slopes;
 * this module: t_end, the initial state and regime, the rescaled approach, the trust rules and
   the summary.
 
@@ -39,7 +39,7 @@ t_end
 plateau, tan(alpha)
     See :mod:`flume.statistics.plateau`.
 MSD
-    See :mod:`flume.statistics.msd`.
+    See :mod:`flume.statistics.mean_square`.
 approach
     ``z(t) - z(t_end)`` against ``t - t_end`` over the last ``approach_window_s`` (figure IV.7).
 initial depth and regime
@@ -66,7 +66,7 @@ import pandas as pd
 from flume.jsonsafe import sanitize_json
 from flume.lines_json import Lines
 from flume.statistics.ascent_end import END_REASONS, TEnd, rescaled_approach, t_end
-from flume.statistics.msd import MSD_MIN_LAGS, msd, msd_slopes
+from flume.statistics.mean_square import MSD_MIN_LAGS, msd, msd_slopes
 from flume.statistics.plateau import Plateau, RiseFit, fit_rise_slope
 from flume.statistics.time_series import check_trajectory, position_noise_mm, trajectory_gaps
 from flume.statistics.windows import (

@@ -38,7 +38,7 @@ Display step (``position_step_s``, :func:`choose_display_step`)
     ``min(60 s, span)``.
 ``msd_tau_edges_s`` (:func:`msd_tau_edges`)
     Decades from the display step to the longest lag with enough independent displacements
-    (:func:`flume.statistics.msd.auto_msd_tau_edges`).
+    (:func:`flume.statistics.mean_square.auto_msd_tau_edges`).
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ from typing import TYPE_CHECKING
 
 import pandas as pd
 
-from flume.statistics.msd import auto_msd_tau_edges
+from flume.statistics.mean_square import auto_msd_tau_edges
 from flume.statistics.plateau import Plateau, find_plateau
 from flume.statistics.time_series import display_positions
 
