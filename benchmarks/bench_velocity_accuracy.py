@@ -6,7 +6,7 @@
 
 Each preset (every Table IV.1 configuration, ``occluded``, ``bimodal2d`` and the nuisance sweep)
 is rendered in memory without its intruder; the same frames go to the velocity stage's
-measurement (:func:`flume.profile.measure_profile`, with the true bed line, so the bed-line
+measurement (:func:`flume.velocity.profile.measure_profile`, with the true bed line, so the bed-line
 detection measured in ``bench_lines.py`` does not enter) and to OpyFlow run as in the thesis'
 appendix B (``benchmarks/opyflow_baseline.py``: consecutive pairs, its filters, VTK's Gaussian
 interpolation, the row mean B.3). Rendering is not timed.
@@ -25,7 +25,7 @@ Only rows where both methods give a value (and the project's row is ``reliable``
 
 The real frames (``--real DIR``, default the shared BeadTracking folder, 22 frames of a
 one-bead-wide flume) are compared with the particle tracking of their opaque beads (the pipeline's
-``track --mode all``, binned by :func:`flume.ptv.ptv_profile`): both profiles are interpolated at
+``track --mode all``, binned by :func:`flume.velocity.ptv.ptv_profile`): both profiles are interpolated at
 the PTV bin heights.
 """
 
@@ -88,7 +88,7 @@ def scores(u: np.ndarray, truth: np.ndarray, depth_ds: np.ndarray) -> dict[str, 
 def opyflow_on(frames, exp, s, *, sigma_px: float, y_offset: int = 0):
     from opyflow_baseline import opyflow_profile
 
-    from flume.flowfield import flow_params
+    from flume.velocity.flowfield import flow_params
 
     fp = flow_params(exp, s)
     return opyflow_profile(
@@ -113,7 +113,7 @@ def one_preset(name: str, seed: int, n_frames: int) -> tuple[dict, pd.DataFrame]
     from data_synthetic.writer import experiment_toml
     from flume.config import load_experiment
     from flume.io import ArrayRecording
-    from flume.profile import kernel_sigma_px, measure_profile
+    from flume.velocity.profile import kernel_sigma_px, measure_profile
 
     p = preset(name, n_frames=n_frames, seed=seed, intruder=False)
     scene = Scene(p)
@@ -159,8 +159,8 @@ def one_real(folder: Path) -> dict:
     from flume.config import load_experiment
     from flume.io import ArrayRecording, open_recording
     from flume.pipeline import run_stage
-    from flume.profile import kernel_sigma_px, measure_profile
-    from flume.ptv import ptv_profile, track_steps
+    from flume.velocity.profile import kernel_sigma_px, measure_profile
+    from flume.velocity.ptv import ptv_profile, track_steps
     from flume.rundir import RunDir
 
     with tempfile.TemporaryDirectory() as tmp:

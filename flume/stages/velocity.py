@@ -1,8 +1,8 @@
 """The ``velocity`` stage: the granular velocity profile of a recording -> ``velocity_profile.csv``,
 ``ptv_profile.csv`` (with many tracked beads), the fit and inertial band in ``summary.json``, figures.
 
-The measurement is :func:`flume.profile.measure_profile` (the method: :mod:`flume.flowfield`, then
-:mod:`flume.profile`); the bed line comes from ``lines.json`` (the ``lines`` stage).
+The measurement is :func:`flume.velocity.profile.measure_profile` (the method: :mod:`flume.velocity.flowfield`, then
+:mod:`flume.velocity.profile`); the bed line comes from ``lines.json`` (the ``lines`` stage).
 """
 
 from __future__ import annotations
@@ -18,11 +18,12 @@ import pandas as pd
 
 from flume.calibration import Calibration
 from flume.config import Experiment
-from flume.flowfield import flow_params
 from flume.io import open_recording
-from flume.lines import LINES_FILE
+from flume.lines.lines_json import LINES_FILE, read_lines
 from flume.plots.profile import plot_profile, plot_roi_profile
-from flume.profile import (
+from flume.rundir import RunDir
+from flume.velocity.flowfield import flow_params
+from flume.velocity.profile import (
     PROFILE_COLUMNS,
     derived_profiles,
     fit_rows,
@@ -30,8 +31,7 @@ from flume.profile import (
     kernel_sigma_px,
     measure_profile,
 )
-from flume.ptv import check_flow_profile
-from flume.rundir import RunDir
+from flume.velocity.ptv import check_flow_profile
 
 NAME = "velocity"
 NEEDS: tuple[str, ...] = ("lines",)
@@ -67,21 +67,6 @@ def _parse_gaps(text: str) -> list[int]:
     if not gaps or min(gaps) < 1:
         raise argparse.ArgumentTypeError(f"--gaps {text!r}: expected gaps >= 1 frame")
     return gaps
-
-
-def _bed_and_water_rows(run_dir: RunDir) -> tuple[float, float | None]:
-    """Mean bed-line and water-line rows (full frame) from lines.json (the ``lines`` stage)."""
-    run_dir.require(LINES_FILE, "lines")
-    data = run_dir.read_json(LINES_FILE)
-    try:
-        bed = float(data["bed_line"]["row_mean"])
-    except (KeyError, TypeError) as exc:
-        raise ValueError(
-            f"{run_dir / LINES_FILE}: no bed_line.row_mean; expected the output of the lines stage"
-        ) from exc
-    water = data.get("water_line") or {}
-    w = water.get("row_mean")
-    return bed, None if w is None else float(w)
 
 
 def run(
@@ -125,7 +110,8 @@ def run(
         s = replace(s, gaps=[int(g) for g in gaps])
     water_row = None
     if bed_row_px is None:
-        bed_row_px, water_row = _bed_and_water_rows(run_dir)
+        lines = read_lines(run_dir.require(LINES_FILE, "lines"))
+        bed_row_px, water_row = lines.bed_row_px, lines.water_row_px
     with open_recording(exp) as rec:
         m = measure_profile(exp, rec, bed_row_px=bed_row_px, settings=s, progress=progress)
     acc, cal, prof, fit = m.accumulation, m.calibration, m.profile, m.fit
