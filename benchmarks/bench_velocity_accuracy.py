@@ -159,9 +159,9 @@ def one_real(folder: Path) -> dict:
     from flume.config import load_experiment
     from flume.io import ArrayRecording, open_recording
     from flume.pipeline import run_stage
+    from flume.rundir import RunDir
     from flume.velocity.profile import kernel_sigma_px, measure_profile
     from flume.velocity.ptv import ptv_profile, track_steps
-    from flume.rundir import RunDir
 
     with tempfile.TemporaryDirectory() as tmp:
         toml = Path(tmp) / "real.toml"
