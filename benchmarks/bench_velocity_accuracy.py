@@ -45,6 +45,7 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from opyflow_baseline import OpyflowResult, opyflow_profile
 
 REAL_DIR = Path(__file__).resolve().parents[2] / "shared" / "real" / "beadtracking-2d-flume"
 if not REAL_DIR.exists():
@@ -85,8 +86,15 @@ def scores(u: np.ndarray, truth: np.ndarray, depth_ds: np.ndarray) -> dict[str, 
     return {"med3": med3, "band": float(worst)}
 
 
+#: set by --no-opyflow: the project alone (quick checks)
+SKIP_OPYFLOW = False
+
+
 def opyflow_on(frames, exp, s, *, sigma_px: float, y_offset: int = 0):
-    from opyflow_baseline import opyflow_profile
+    if SKIP_OPYFLOW:
+        h = frames[0].shape[0]
+        y = np.arange(0, h, s.grid_step_px) + y_offset
+        return OpyflowResult(y, np.full(len(y), np.nan), 0, len(frames) - 1, np.nan)
 
     from flume.velocity.flowfield import flow_params
 
@@ -123,7 +131,7 @@ def one_preset(name: str, seed: int, n_frames: int) -> tuple[dict, pd.DataFrame]
         exp = load_experiment(Path(tmp) / "experiment.toml")
     frames = [scene.frame(i) for i in range(p.n_frames)]
     rec = ArrayRecording(frames)
-    s = dataclasses.replace(exp.processing.velocity, pairs=0)
+    s = _settings(exp)
     bed = truth_bed_row(scene)
     t0 = time.perf_counter()
     m = measure_profile(exp, rec, bed_row_px=bed, settings=s)
@@ -136,7 +144,7 @@ def one_preset(name: str, seed: int, n_frames: int) -> tuple[dict, pd.DataFrame]
     u_pro = np.where(prof["reliable"], prof["u_m_s"], np.nan)
     truth = scene.truth_material_profile(scene._z_mm(y))["u_m_s"].to_numpy()
     depth_ds = (y - bed) / p.d_s_px
-    both = np.isfinite(u_pro) & np.isfinite(u_opy)
+    both = np.isfinite(u_pro) & (np.isfinite(u_opy) | SKIP_OPYFLOW)
     row = {"case": name, "seed": seed}
     for label, u in (("project", u_pro), ("opyflow", u_opy)):
         row |= {
@@ -147,6 +155,15 @@ def one_preset(name: str, seed: int, n_frames: int) -> tuple[dict, pd.DataFrame]
         {"depth_ds": depth_ds, "project": u_pro / truth - 1, "opyflow": u_opy / truth - 1}
     )
     return row, bands
+
+
+#: velocity settings set on the command line
+OVERRIDES: dict = {}
+
+
+def _settings(exp):
+    over = {k: v for k, v in OVERRIDES.items() if v is not None}
+    return dataclasses.replace(exp.processing.velocity, pairs=0, **over)
 
 
 def truth_bed_row(scene) -> float:
@@ -175,7 +192,7 @@ def one_real(folder: Path) -> dict:
     frames = [rec[i] for i in range(len(rec))]
     mem = ArrayRecording(frames)
     mem.roi_offset = rec.roi_offset
-    s = dataclasses.replace(exp.processing.velocity, pairs=0)
+    s = _settings(exp)
     t0 = time.perf_counter()
     m = measure_profile(exp, mem, bed_row_px=lines["bed_line"]["row_mean"], settings=s)
     t_project = time.perf_counter() - t0
@@ -193,7 +210,7 @@ def one_real(folder: Path) -> dict:
     order = np.argsort(zo)
     u_opy = np.interp(z, zo[order], cal.u_m_s(opy.u_px_frame)[order], left=np.nan, right=np.nan)
     depth_ds = (cal.h_b_mm - z) / exp.grains.d_s_mm
-    both = np.isfinite(u_pro) & np.isfinite(u_opy)
+    both = np.isfinite(u_pro) & (np.isfinite(u_opy) | SKIP_OPYFLOW)
     truth = ptv["u_m_s"].to_numpy()
     row = {"case": "real (PTV)", "seed": 0}
     for label, u in (("project", u_pro), ("opyflow", u_opy)):
@@ -215,7 +232,15 @@ def main(argv=None) -> int:
     ap.add_argument("--real", type=Path, default=REAL_DIR)
     ap.add_argument("--no-real", action="store_true")
     ap.add_argument("--bands", action="store_true", help="print the 0.25 d_s band errors")
+    ap.add_argument("--no-opyflow", action="store_true", help="the project alone (quick check)")
+    ap.add_argument("--trim", type=float, help="processing.velocity.row_trim")
+    ap.add_argument(
+        "--vector-position", choices=["feature", "window-centroid"], help="processing.velocity"
+    )
     a = ap.parse_args(argv)
+    global SKIP_OPYFLOW, OVERRIDES
+    SKIP_OPYFLOW = a.no_opyflow
+    OVERRIDES = {"row_trim": a.trim, "vector_position": a.vector_position}
     logging.basicConfig(level=logging.ERROR)
     rows = []
     for n in a.presets:

@@ -300,6 +300,14 @@ class VelocitySettings:
     max_gap: int | None = _opt(
         None, "largest frame gap of multi-gap flow (None: from the length)", "frames", 1
     )
+    row_trim: float = _opt(
+        0.25,
+        "share of a row's grid cells cut at each end of the trimmed mean that gives its velocity "
+        "(0.25: the interquartile mean)",
+        "1",
+        0.0,
+        0.49,
+    )
     min_vectors_row: int = _opt(20, "vectors a profile row needs to be usable", "1", 1)
     mu_s: float = _opt(
         0.35, "mu(I) static friction coefficient (Maurin et al. 2016)", "1", 0.0, 5.0

@@ -22,6 +22,7 @@ from flume.velocity.profile import (
     fit_velocity_profile,
     inertial_band,
     merge_gaps,
+    trimmed_row_mean,
     velocity_profile,
 )
 
@@ -166,6 +167,9 @@ def test_derived_profiles_analytic():
         "gap_frames",
         "reliable",
         "in_fit",
+        "u_sem_m_s",
+        "n_pairs",
+        "n_columns",
     }
 
 
@@ -327,3 +331,25 @@ def test_real_frames_stage_end_to_end(tmp_path, real_frame_glob):
     assert u[0] > 2 * u[1] > 4 * u[2] > 8 * u[3] > 0
     assert (run.figures_dir / "velocity_roi.png").exists()
     assert main(["velocity", str(toml), "--out", str(out), "--no-progress"]) == 2
+
+
+def test_trimmed_row_mean_is_area_weighted_and_robust():
+    rng = np.random.default_rng(3)
+    # a row crossing two grain layers: 70 % of its area at 1.0 px/frame, 30 % at 2.0
+    row = np.r_[np.full(70, 1.0), np.full(30, 2.0)]
+    field = np.vstack([row, row.copy(), np.full(100, np.nan)])
+    field[1, :3] = 40.0  # three cells holding a mismatched vector
+    field[0] += rng.normal(0, 1e-3, 100)
+    mean, _, n = trimmed_row_mean(field, trim=0.0)
+    assert mean[0] == pytest.approx(1.3, abs=1e-3)  # the area mean, not the median (1.0)
+    assert np.isnan(mean[2]) and n.tolist() == [100, 100, 0]
+    robust, _, _ = trimmed_row_mean(field, trim=0.25)
+    # the cells cut at each end are symmetric: the mismatches leave the estimate near 1.3
+    assert abs(robust[1] - robust[0]) < 0.25
+    assert mean[1] > 2.4  # the plain mean is dragged by the three mismatches
+    _, se1, _ = trimmed_row_mean(field[:1], trim=0.0, correlation_cells=1.0)
+    _, se10, _ = trimmed_row_mean(field[:1], trim=0.0, correlation_cells=10.0)
+    assert se10[0] == pytest.approx(se1[0] * np.sqrt(10), rel=1e-9)
+    assert se1[0] == pytest.approx(np.std(row, ddof=1) / 10, rel=0.05)
+    with pytest.raises(ValueError, match="trim"):
+        trimmed_row_mean(field, trim=0.5)

@@ -27,6 +27,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 import pandas as pd
+from scipy import stats
+from scipy.stats import mstats
 
 from flume import rheology
 from flume.calibration import Calibration
@@ -47,6 +49,7 @@ __all__ = [
     "kernel_sigma_px",
     "measure_profile",
     "merge_gaps",
+    "trimmed_row_mean",
     "velocity_profile",
 ]
 
@@ -68,7 +71,13 @@ PROFILE_COLUMNS = [
     "eta_pa_s",
     "reliable",
     "in_fit",
+    "u_sem_m_s",
+    "n_pairs",
+    "n_columns",
 ]
+
+#: per-row columns behind the value, carried from the chosen gap (velocity_profile.csv)
+_ROW_EXTRA = ["u_sem_m_s", "n_pairs", "n_columns"]
 
 #: inertial numbers bounding the quasi-static to liquid transition band (thesis figure IV.5)
 BAND_LEVELS = (0.01, 0.001)
@@ -92,16 +101,73 @@ def kernel_sigma_px(exp: Experiment, settings: VelocitySettings | None = None) -
 # --------------------------------------------------------------------------------------------------
 
 
+def trimmed_row_mean(
+    field: np.ndarray, *, trim: float = 0.25, correlation_cells: float = 1.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per row, the trimmed mean of the finite cells of an interpolated field, its standard error
+    and the number of cells behind it.
+
+    The cells of a regular grid stand for equal areas, so a mean over them weights each part of a
+    row by its area, as the image and the material velocity do. With few pairs, the deep rows are
+    skewed across the columns (a few cells still hold one mismatched vector): the ``trim`` share
+    of the cells at each end is left out (:func:`scipy.stats.trim_mean`). The standard error is
+    the Winsorized one (:func:`scipy.stats.mstats.trimmed_stde`), with the cells counted as
+    ``n / correlation_cells`` independent values (one grain spans several columns).
+
+    Parameters
+    ----------
+    field : (ny, nx) ndarray
+        Interpolated values, NaN where no vector is in reach.
+    trim : float
+        Share of the cells cut at each end (0 <= trim < 0.5).
+    correlation_cells : float
+        Columns over which the cells are correlated (>= 1).
+
+    Returns
+    -------
+    mean, stderr, n_cells : (ny,) ndarray
+        NaN mean where a row has no finite cell, NaN stderr with fewer than 3.
+    """
+    if not 0.0 <= trim < 0.5:
+        raise ValueError(f"trim = {trim!r}; expected a share of cells in [0, 0.5)")
+    f = np.asarray(field, dtype=float)
+    ny = f.shape[0]
+    mean = np.full(ny, np.nan)
+    se = np.full(ny, np.nan)
+    n = np.isfinite(f).sum(axis=1)
+    n_eff = n / max(float(correlation_cells), 1.0)
+    for r in np.flatnonzero(n > 0):
+        v = f[r][np.isfinite(f[r])]
+        mean[r] = stats.trim_mean(v, trim)
+        if len(v) >= 3:
+            # both divide by sqrt(n): rescale to the independent values (trimmed_stde fails
+            # without trimming)
+            raw = (
+                float(mstats.trimmed_stde(v, limits=(trim, trim)))
+                if trim > 0
+                else float(np.std(v, ddof=1) / np.sqrt(len(v)))
+            )
+            se[r] = raw * np.sqrt(len(v) / max(n_eff[r], 1.0))
+    return mean, se, n.astype(np.int64)
+
+
 def gap_profiles(
-    acc: FlowAccumulation, calibration: Calibration, *, sigma_px: float
+    acc: FlowAccumulation,
+    calibration: Calibration,
+    *,
+    sigma_px: float,
+    trim: float = 0.25,
+    d_s_px: float | None = None,
 ) -> pd.DataFrame:
     """Row velocity profile of each frame gap.
 
-    ``u_m_s`` is the median of the vectors binned on the row (:class:`flume.velocity.interpolate.RowHistogram`)
-    when the accumulation holds row histograms; ``u_mean_m_s`` is the thesis' estimate: the vectors
-    interpolated on the grid with a Gaussian kernel, then the row mean ignoring empty (NaN) cells
-    (eq. B.3 without the zero bias). The mean is biased by rare LK mismatches (10-15 px jumps that
-    pass the forward-backward check), strongly so for large gaps with few pairs.
+    ``u_m_s`` is the material (area-weighted) velocity of the row: the vectors interpolated on the
+    grid with a Gaussian kernel (eq. B.3's field), then a trimmed mean over the row's cells
+    (:func:`trimmed_row_mean`). A median of the raw vectors of a row (``u_median_m_s``, kept for
+    comparison) weights by feature, not by area, and snaps to the dominant one of the two grain
+    layers a row crosses, an oscillation one grain high; a plain mean of the cells
+    (``u_mean_m_s``, the thesis' B.3 without the zero bias) is biased by the rare LK mismatches
+    of slow rows measured over few pairs.
 
     Parameters
     ----------
@@ -110,30 +176,35 @@ def gap_profiles(
         Scale, frame rate, flow direction and origin of z.
     sigma_px : float
         Kernel width [px].
+    trim : float
+        Share of a row's cells cut at each end of the trimmed mean.
+    d_s_px : float, optional
+        Bed-grain diameter [px]: the columns a grain spans count as one value in the standard
+        error (default: independent cells).
 
     Returns
     -------
     DataFrame
         Long table: ``gap_frames, y_px, z_mm, u_px_frame`` (signed, downstream positive),
         ``disp_px`` (streamwise displacement over the gap, magnitude of the row estimate),
-        ``u_m_s, u_mean_m_s, u_std_m_s, n_vectors, n_pairs``.
+        ``u_m_s, u_sem_m_s`` (its standard error), ``u_mean_m_s, u_median_m_s, u_std_m_s`` (spread
+        of the vectors), ``n_vectors, n_pairs, n_columns`` (finite cells of the row).
     """
     rows = []
     for g in acc.gaps:
         b = acc.binners[g]
         y = b.grid_y
+        corr = 1.0 if d_s_px is None else max(1.0, float(d_s_px) / b.step_px)
         if b.n_added == 0:
-            u_pf = np.full(len(y), np.nan)
+            u_pf = u_mean_pf = se_pf = np.full(len(y), np.nan)
+            n_cols = np.zeros(len(y), np.int64)
         else:
             fx = b.interpolate(sigma_px)[0]
+            u_pf, se_pf, n_cols = trimmed_row_mean(fx, trim=trim, correlation_cells=corr)
             with np.errstate(invalid="ignore"), _quiet_nanmean():
-                u_pf = np.nanmean(fx, axis=1)
+                u_mean_pf = np.nanmean(fx, axis=1)
         std_pf = b.row_std()[0]
-        u_mean_pf = u_pf
-        if g in acc.row_hists:
-            # the row median of the vectors: robust to the rare LK mismatches that bias the mean
-            # of slow rows measured over few pairs (see flume.velocity.interpolate)
-            u_pf = acc.row_hists[g].quantile(0.5) / g
+        u_med_pf = acc.row_hists[g].quantile(0.5) / g if g in acc.row_hists else np.nan
         sign = calibration.flow_sign
         rows.append(
             pd.DataFrame(
@@ -144,10 +215,13 @@ def gap_profiles(
                     "u_px_frame": sign * u_pf,
                     "disp_px": np.abs(u_pf) * g,
                     "u_m_s": calibration.u_m_s(u_pf),
+                    "u_sem_m_s": np.abs(calibration.u_m_s(se_pf)),
                     "u_mean_m_s": calibration.u_m_s(u_mean_pf),
+                    "u_median_m_s": calibration.u_m_s(u_med_pf),
                     "u_std_m_s": np.abs(calibration.u_m_s(std_pf)),
                     "n_vectors": b.row_counts().astype(np.int64),
                     "n_pairs": int(acc.n_pairs.get(g, 0)),
+                    "n_columns": n_cols,
                 }
             )
         )
@@ -261,6 +335,7 @@ def merge_gaps(
         ok = np.where(was_good, ok_good, ok_weak)
         choice = choice.where(~ok, cand.where(ok))
     cols = ["y_px", "z_mm", "u_m_s", "u_std_m_s", "n_vectors", "gap_frames", "disp_px", "shear_px"]
+    cols += [c for c in _ROW_EXTRA if c in pg]
     sel = pd.MultiIndex.from_arrays(
         [choice.dropna().index.to_numpy(), choice.dropna().astype(int).to_numpy()]
     )
@@ -270,7 +345,7 @@ def merge_gaps(
     nan_rows = pg[~pg["y_px"].isin(picked["y_px"])]
     nan_rows = nan_rows[nan_rows["allowed"] | ~nan_rows["y_px"].isin(pg.loc[allowed, "y_px"])]
     nan_rows = nan_rows.drop_duplicates("y_px", keep="last").copy()
-    nan_rows[["u_m_s", "u_std_m_s"]] = np.nan
+    nan_rows[[c for c in ("u_m_s", "u_std_m_s", "u_sem_m_s") if c in nan_rows]] = np.nan
     nan_rows["reliable"] = False
     out = pd.concat([picked[[*cols, "reliable"]], nan_rows[[*cols, "reliable"]]])
     return out.sort_values("y_px").reset_index(drop=True)
@@ -287,23 +362,27 @@ def velocity_profile(
     min_vectors_row: int = 20,
     min_pairs: int = 8,
     smooth_rows: int = 1,
+    trim: float = 0.25,
+    d_s_px: float | None = None,
 ) -> pd.DataFrame:
     """The merged streamwise velocity profile u^s(z), one row per grid row.
 
-    :func:`gap_profiles` then :func:`merge_gaps` (see there for the parameters).
+    :func:`gap_profiles` (``sigma_px``, ``trim``, ``d_s_px``) then :func:`merge_gaps` (the other
+    parameters): the row statistic that gives the velocity also decides which gap serves a row.
 
     Returns
     -------
     DataFrame
         ``z_mm, depth_mm, u_m_s, u_std_m_s, n_vectors, gap_frames`` (plus ``y_px``, the image row,
-        and ``reliable``, see :func:`merge_gaps`).
+        ``reliable``, see :func:`merge_gaps`, and, from the chosen gap, ``u_sem_m_s`` the standard
+        error of ``u_m_s``, ``n_pairs`` the frame pairs and ``n_columns`` the grid cells behind it).
 
     Raises
     ------
     ValueError
         If no row shows a trackable motion (the bed did not move, or the recording is too short).
     """
-    per_gap = gap_profiles(acc, calibration, sigma_px=sigma_px)
+    per_gap = gap_profiles(acc, calibration, sigma_px=sigma_px, trim=trim, d_s_px=d_s_px)
     prof = merge_gaps(
         per_gap,
         min_displacement_px=min_displacement_px,
@@ -324,7 +403,7 @@ def velocity_profile(
     prof["depth_mm"] = calibration.h_b_mm - prof["z_mm"]
     prof.attrs["per_gap"] = per_gap
     cols = ["z_mm", "depth_mm", "u_m_s", "u_std_m_s", "n_vectors", "gap_frames", "y_px"]
-    return prof[[*cols, "reliable"]]
+    return prof[[*cols, "reliable", *_ROW_EXTRA]]
 
 
 def default_fit_range(
@@ -643,6 +722,8 @@ def measure_profile(
         min_vectors_row=s.min_vectors_row,
         min_pairs=s.min_pairs_gap,
         smooth_rows=round(exp.d_s_px / s.grid_step_px) | 1,
+        trim=s.row_trim,
+        d_s_px=exp.d_s_px,
     )
     fit_range = default_fit_range(prof, exp.grains.d_s_mm, s.fit_min_depth_ds)
     fit = fit_velocity_profile(prof, depth_range_mm=fit_range, min_vectors_row=s.min_vectors_row)
