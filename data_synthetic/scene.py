@@ -37,7 +37,10 @@ the truth tables column for column. ``t_s = frame / fps``.
   water-line band in column ``c`` of frame ``i``: a sum of ``n_waves`` sinusoids travelling
   downstream about ``water_row_px``. **Bed line**: the row ``bed_row`` of z = h_b, the mean top of
   the bed packing (bead tops scatter by ``bed_roughness_ds * d_s`` about it) and the origin of the
-  velocity profile. ``bottom_row`` is the flume bottom (z = 0), dark below.
+  velocity profile. The bed line *by its definition*, the elevation where the time-averaged solid
+  fraction seen through the flume width falls to half its bulk value, is computed from the
+  packing (``half_solid_fraction``) and written beside it. ``bottom_row`` is the flume bottom
+  (z = 0), dark below.
 - **Frames** are deterministic for a seed and random-access: ``frame(i)`` is the same whether
   frames are rendered in order or not.
 """
@@ -770,6 +773,77 @@ class Scene:
                 )
             ],
         }
+
+    def solid_fraction_profile(self, step_px: float = 0.25) -> pd.DataFrame:
+        """Time-averaged solid fraction of the bed through the flume width, row by row.
+
+        Every bead keeps its row and moves streamwise around a periodic scene, so the time
+        average at a row equals the average along the period: the chord lengths of the beads
+        crossing the row (every layer, the saltating and opaque beads, not the intruder) over the
+        period times the number of layers.
+
+        Parameters
+        ----------
+        step_px : float
+            Row spacing [px].
+
+        Returns
+        -------
+        DataFrame
+            ``y_px`` (rows from the top of the frame to the flume bottom or the frame's lower
+            edge) and ``solid_fraction`` (0-1).
+        """
+        stop = min(self.bottom_row, self.H - 0.5)
+        y = np.arange(-0.5, stop, float(step_px))
+        r = self.bd / 2
+        phi = np.zeros(len(y))
+        for k in range(0, len(y), 256):  # rows in blocks: rows x beads stays small
+            yy = y[k : k + 256, None]
+            ch = 2 * np.sqrt(np.clip(r[None, :] ** 2 - (yy - self.by[None, :]) ** 2, 0, None))
+            phi[k : k + 256] = ch.sum(axis=1)
+        phi /= self.period * self.n_layers
+        return pd.DataFrame({"y_px": y, "solid_fraction": phi})
+
+    @cached_property
+    def half_solid_fraction(self) -> dict[str, float]:
+        """The bed line by its definition: where the time-averaged solid fraction, seen through
+        the flume width, falls to half its bulk value.
+
+        The bulk value is the median solid fraction from one to four bead diameters below the
+        mean top of the packing (``bed_row``, the old truth line), above the flume bottom; the
+        line is the first row from the top where the fraction reaches half of it (linear between
+        rows).
+
+        Returns
+        -------
+        dict
+            ``row_px`` [px], ``h_b_mm`` (its elevation in the truth z origin), ``bulk`` (the
+            bulk solid fraction) and ``offset_ds`` (its depth below ``bed_row`` [d_s]).
+        """
+        p = self.params
+        prof = self.solid_fraction_profile()
+        y, phi = prof["y_px"].to_numpy(), prof["solid_fraction"].to_numpy()
+        lo, hi = self.bed_row + p.d_s_px, self.bed_row + 4 * p.d_s_px
+        hi = min(hi, self.bottom_row - 0.5 * p.d_s_px, self.H - 1.0)
+        deep = (y >= lo) & (y <= max(hi, lo + 1))
+        bulk = float(np.median(phi[deep]))
+        k = int(np.argmax(phi >= 0.5 * bulk))
+        if k == 0:
+            row = float(y[0])
+        else:
+            t = (0.5 * bulk - phi[k - 1]) / (phi[k] - phi[k - 1])
+            row = float(y[k - 1] + t * (y[k] - y[k - 1]))
+        return {
+            "row_px": row,
+            "h_b_mm": float(self._z_mm(row)),
+            "bulk": bulk,
+            "offset_ds": float((row - self.bed_row) / p.d_s_px),
+        }
+
+    @property
+    def half_solid_fraction_row(self) -> float:
+        """Row of :attr:`half_solid_fraction` [px]."""
+        return self.half_solid_fraction["row_px"]
 
     def truth_profile(self, z_mm=None) -> pd.DataFrame:
         """Exact grain velocity profile.

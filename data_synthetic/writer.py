@@ -231,6 +231,11 @@ def write_recording(
         d_l_px=p.d_l_px,
         bead_interior_realised=scene.bead_levels[0],
         bead_rim_realised=scene.bead_levels[1],
+        # the bed line by its definition (half the bulk solid fraction), beside bed_row_px (the
+        # mean top of the packing, the origin of the velocity law)
+        half_solid_fraction_row_px=scene.half_solid_fraction["row_px"],
+        half_solid_fraction_h_b_mm=scene.half_solid_fraction["h_b_mm"],
+        bulk_solid_fraction=scene.half_solid_fraction["bulk"],
         format=fmt,
     )
     if fmt == "avi":
@@ -262,6 +267,7 @@ def _lines_json(scene: Scene) -> dict:
             "row_std": 0.0,
             "rows": [tl["bed_row"]] * int(p.width_px),
             "z_mm_mean": z(tl["bed_row"]),
+            "half_solid_fraction_row": scene.half_solid_fraction["row_px"],
         },
         "h_w_mm": tl["h_w_mm"],
         "h_b_mm": tl["h_b_mm"],

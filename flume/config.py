@@ -241,6 +241,13 @@ class LinesSettings:
         lo_open=True,
     )
     n_blocks: int = _opt(8, "blocks of the frame sample for the bed line's row_std", "1", 1, 1000)
+    bed_definition: str = _opt(
+        "half-solid-fraction",
+        "bed line: where the time-averaged solid fraction falls to half its bulk value (the "
+        "half-absorbance level of the time-averaged log image), or the thesis' enduring-contact "
+        "limit (the grey level of bed_occupancy on the mean image)",
+        choices=("half-solid-fraction", "enduring-contact"),
+    )
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from flume.lines.bedline import FrameMoments, bed_search_top, detect_bed_line
+from flume.lines.bedline import FrameMoments, bed_search_top, detect_bed_line, measure_bed_line
 from flume.lines.waterline import (
     average_water_line,
     bridge_gaps,
@@ -179,6 +179,48 @@ def test_bed_line_on_a_mean_image():
     assert np.nanmax(np.abs(found - bed)) < 0.6
     with pytest.raises(ValueError, match="no bed line"):
         detect_bed_line(np.full((H, W), 215.0), grey_level=140.0, top_row=50, d_s_px=4)
+
+
+def test_half_solid_fraction_line_is_the_half_absorbance_of_the_layers():
+    """Beads attenuate the light layer by layer: the mean log image is linear in the solid
+    fraction, so its half level is the half-solid-fraction row; the mean grey image is not."""
+    rng = np.random.default_rng(5)
+    h, w, n_layers, n = 160, 120, 4, 64
+    rows = np.arange(h, dtype=float)
+    # solid fraction per layer: 0 above row 60, ramping to 0.8 at row 100, 0.8 below
+    phi = 0.8 * np.clip((rows - 60.0) / 40.0, 0.0, 1.0)
+    true_half = 60.0 + 40.0 * 0.5  # phi = 0.4
+    moments = FrameMoments((h, w), n, n_blocks=4)
+    for _ in range(n):
+        k = rng.binomial(n_layers, phi[:, None], size=(h, w))  # covered layers per pixel
+        moments.add(np.clip(200.0 * 0.45**k, 0, 255).astype(np.uint8))
+    args = (moments.mean_image(), moments.std_image(), moments.block_means())
+    kw = {"top_row": 20, "d_s_px": 4.0, "water_row": 5.0}
+    half = measure_bed_line(
+        *args,
+        **kw,
+        definition="half-solid-fraction",
+        mean_log_img=moments.mean_log_image(),
+        block_log_means=moments.block_log_means(),
+    )
+    grey = measure_bed_line(*args, **kw, definition="enduring-contact")
+    assert half.definition == "half-solid-fraction" and grey.definition == "enduring-contact"
+    assert abs(np.nanmean(half.rows) - true_half) < 1.0
+    # the grey level half-way between water and bed is reached where fewer layers cover
+    assert np.nanmean(grey.rows) < true_half - 3.0
+    assert 0 < half.row_sem < 1.0 and half.row_std_columns >= 0
+    with pytest.raises(ValueError, match="bed_definition"):
+        measure_bed_line(*args, **kw, definition="by-eye")
+    with pytest.raises(ValueError, match="mean log image"):
+        measure_bed_line(*args, **kw, definition="half-solid-fraction")
+
+
+def test_lines_json_says_which_bed_line():
+    from flume.lines.lines_json import Lines
+
+    assert Lines.from_dict({"bed_line": {"row_mean": 3.0}}).bed_definition == "enduring-contact"
+    new = {"bed_line": {"row_mean": 3.0, "definition": "half-solid-fraction"}}
+    assert Lines.from_dict(new).bed_definition == "half-solid-fraction"
 
 
 # ---------------------------------------------------------------------------- real frames

@@ -15,6 +15,11 @@ from flume.lines.measure import detect_lines  # noqa: E402
 
 N_FRAMES = 16
 
+#: bed-line tolerance [d_s] against the half-solid-fraction truth where 0.1 is not met (measured,
+#: docs/validation.md): a one-layer bed of mostly black beads, whose blurred edges the log image
+#: under-weights, puts the half-absorbance line about 0.2 d_s deep
+BED_TOLERANCE_DS = {"bimodal2d": 0.3}
+
 
 def scene_and_experiment(name: str, n: int = N_FRAMES, **overrides):
     p = ds.preset(name, n_frames=n, seed=0, **overrides)
@@ -34,13 +39,18 @@ def test_lines_match_truth(name):
     truth = scene.truth_lines()
     water_truth = np.mean([scene.water_line_rows(i).mean() for i in range(N_FRAMES)])
     d_s_px = scene.params.d_s_px
+    half = scene.half_solid_fraction_row
     # shown with ``pytest -s``: the accuracy per preset
     print(
         f"{name}: water line {res['water_line']['row_mean'] - water_truth:+.3f} px, bed line "
-        f"{(res['bed_line']['row_mean'] - truth['bed_row']) / d_s_px:+.3f} d_s"
+        f"{(res['bed_line']['row_mean'] - half) / d_s_px:+.3f} d_s from the half-solid-fraction "
+        f"truth ({(res['bed_line']['row_mean'] - truth['bed_row']) / d_s_px:+.3f} from the "
+        "mean top of the packing)"
     )
     assert abs(res["water_line"]["row_mean"] - water_truth) < 1.0
-    assert abs(res["bed_line"]["row_mean"] - truth["bed_row"]) < 0.25 * d_s_px
+    assert res["bed_line"]["definition"] == "half-solid-fraction"
+    assert abs(res["bed_line"]["row_mean"] - half) < BED_TOLERANCE_DS.get(name, 0.1) * d_s_px
+    assert 0 < res["bed_line"]["row_sem"] < 0.1 * d_s_px
     # per column too: the time-averaged water line follows the time-averaged truth
     per_col = np.mean([scene.water_line_rows(i) for i in range(N_FRAMES)], axis=0)
     assert np.percentile(np.abs(np.asarray(res["water_line"]["rows"]) - per_col), 95) < 1.5

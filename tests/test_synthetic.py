@@ -354,6 +354,9 @@ def test_write_recording_formats(tmp_path, fmt):
     assert len(frames) == 4
     truth = toml.parent / "truth"
     params = json.loads((truth / "params.json").read_text())
+    # the bed line by its definition, beside the mean top of the packing
+    assert params["half_solid_fraction_row_px"] == pytest.approx(scene.half_solid_fraction_row)
+    assert abs(params["half_solid_fraction_row_px"] - params["bed_row_px"]) < p.d_s_px
     for i, im in enumerate(frames):
         if params.get("codec") == "MJPG":  # lossy fallback when OpenCV lacks FFV1
             assert np.abs(im.astype(int) - scene.frame(i)).mean() < 2.0
@@ -517,3 +520,20 @@ def test_nuisance_sweep_presets():
     assert min(t_bed) <= 0.3 and max(t_bed) >= 0.8
     assert len({q.blur_sigma_px for q in ps}) >= 4 and len({q.noise_sigma_grey for q in ps}) >= 4
     assert any(q.front_overlap for q in ps) and any(q.mm_per_px != ps[0].mm_per_px for q in ps)
+
+
+def test_half_solid_fraction_truth_from_the_packing():
+    """The truth bed line is where the packing's own solid fraction (chords of every bead over
+    the period and the layers) reaches half its bulk value."""
+    p = small("Sh1W1r1", n_frames=2)
+    scene = Scene(p)
+    prof = scene.solid_fraction_profile(step_px=0.5)
+    half = scene.half_solid_fraction
+    y, phi = prof["y_px"].to_numpy(), prof["solid_fraction"].to_numpy()
+    assert 0.5 < half["bulk"] < 0.91  # discs cannot fill more than the hexagonal packing
+    above = y < half["row_px"] - 1
+    assert phi[above].max() < 0.5 * half["bulk"]  # nothing above reaches the half level
+    assert np.interp(half["row_px"], y, phi) == pytest.approx(0.5 * half["bulk"], rel=0.05)
+    # the mean top of the packing scatters by the bed roughness about bed_row
+    assert abs(half["offset_ds"]) < p.bed_roughness_ds + 0.5
+    assert half["h_b_mm"] == pytest.approx(scene._z_mm(half["row_px"]))

@@ -1,5 +1,10 @@
 """The bed line of a recording (thesis IV.5, "Water line and bed line detection").
 
+The toolkit's bed line is the elevation where the time-averaged solid fraction, seen through the
+flume width, falls to half its bulk value: the half-absorbance level of the time-averaged log
+image (``bed_definition = "half-solid-fraction"``, :func:`measure_bed_line`). The thesis'
+enduring-contact limit below stays available (``bed_definition = "enduring-contact"``).
+
 Found once per recording (:func:`measure_bed_line`), from the time-averaged and time-variance
 images of a frame sample (:class:`FrameMoments`).
 
@@ -35,6 +40,7 @@ from scipy import ndimage
 from flume.lines.waterline import bridge_gaps, watershed_below
 
 __all__ = [
+    "BED_DEFINITIONS",
     "BedLine",
     "FrameMoments",
     "bed_grey_level_auto",
@@ -72,6 +78,8 @@ class FrameMoments:
             np.arange(self.n_frames) * self.n_blocks // self.n_frames, self.n_blocks - 1
         )
         self.block_sums = np.zeros((self.n_blocks, *shape), np.float32)
+        self.block_log_sums = np.zeros((self.n_blocks, *shape), np.float32)
+        self._log = np.zeros(shape, np.float32)
         self.n_added = 0
         self._squares = np.zeros(shape, np.float64)
         self._squares32 = np.zeros(shape, np.float32)
@@ -83,6 +91,9 @@ class FrameMoments:
             raise ValueError(f"FrameMoments: more than the {self.n_frames} frames planned")
         cv2.accumulateSquare(frame, self._squares32)
         cv2.accumulate(frame, self.block_sums[self.block_of[j]])
+        # log of the transmitted light (+1: a black pixel stays finite), summed like the frames
+        cv2.log(frame.astype(np.float32) + np.float32(1.0), self._log)
+        cv2.accumulate(self._log, self.block_log_sums[self.block_of[j]])
         if j % 256 == 255:
             self._flush()
         self.n_added += 1
@@ -104,6 +115,17 @@ class FrameMoments:
     def block_means(self) -> list[np.ndarray]:
         """Mean image of each block (float32)."""
         return [self.block_sums[k] / int(np.sum(self.block_of == k)) for k in range(self.n_blocks)]
+
+    def mean_log_image(self) -> np.ndarray:
+        """Per-pixel mean of ``ln(grey + 1)`` over the sample (float64): minus the time-averaged
+        absorbance, up to the backlight's constant."""
+        return self.block_log_sums.sum(axis=0, dtype=np.float64) / self.n_frames
+
+    def block_log_means(self) -> list[np.ndarray]:
+        """Mean ``ln(grey + 1)`` image of each block (float32)."""
+        return [
+            self.block_log_sums[k] / int(np.sum(self.block_of == k)) for k in range(self.n_blocks)
+        ]
 
 
 def _sobel_magnitude(img: np.ndarray) -> np.ndarray:
@@ -136,6 +158,7 @@ def bed_grey_level_auto(
     occupancy: float = 0.5,
     bottom_row: int | None = None,
     water_row: float | None = None,
+    min_contrast: float = 5.0,
 ) -> dict[str, float]:
     """Automatic bed grey level G_b from the time-averaged and time-variance images.
 
@@ -155,6 +178,9 @@ def bed_grey_level_auto(
     water_row : float, optional
         Mean water-line row: clear water is looked for from there down (``top_row`` may already
         be in the saltating layer of a shallow flow); default ``top_row``.
+    min_contrast : float
+        Smallest water-to-bed difference of ``mean_img`` that is a bed (in its units: 5 grey
+        levels on a grey image).
 
     Returns
     -------
@@ -187,11 +213,11 @@ def bed_grey_level_auto(
     if settled.size == 0:
         settled = np.arange(peak, n)
     bed = float(np.median(m[settled]))
-    if water - bed < 5:
+    if water - bed < min_contrast:
         raise ValueError(
-            f"no bed below the water line: the mean image goes from {water:.0f} grey (water) to "
-            f"{bed:.0f} grey below row {peak}; expected a darker granular bed (check the ROI, or "
-            "set bed_grey_level)"
+            f"no bed below the water line: the mean image goes from {water:.3g} (water) to "
+            f"{bed:.3g} below row {peak}, less than {min_contrast:g} apart; expected a darker "
+            "granular bed (check the ROI, or set bed_grey_level)"
         )
     grey = bed + (1.0 - occupancy) * (water - bed)
     return {"grey_level": grey, "water_grey": water, "bed_grey": bed, "std_peak_row": float(peak)}
@@ -313,6 +339,13 @@ def bed_line_spread(
     return float(np.std(means)) if len(means) > 1 else float("nan")
 
 
+#: the bed-line definitions (``processing.lines.bed_definition``)
+BED_DEFINITIONS = ("half-solid-fraction", "enduring-contact")
+
+#: smallest water-to-bed difference of the mean log image that is a bed (5 % of the light)
+_MIN_LOG_CONTRAST = 0.05
+
+
 @dataclass(frozen=True)
 class BedLine:
     """The bed line of a frame sample (:func:`measure_bed_line`).
@@ -324,15 +357,27 @@ class BedLine:
     row_std : float
         Standard deviation over blocks of frames of its mean row [px] (:func:`bed_line_spread`).
     grey_level : float
-        G_b used.
+        G_b used [grey] (for the half-solid-fraction line, the grey level whose log is the
+        half-absorbance level).
     auto : dict
-        The automatic level's measurements (:func:`bed_grey_level_auto`); empty when imposed.
+        The automatic level's measurements (:func:`bed_grey_level_auto`, in log units for the
+        half-solid-fraction line); empty when imposed.
+    definition : str
+        One of :data:`BED_DEFINITIONS`.
+    row_std_columns : float
+        Standard deviation of ``rows`` over the columns [px].
+    row_sem : float
+        Standard error of the mean row [px]: the block spread over sqrt(blocks) and the column
+        spread over sqrt(columns / d_s) (a grain wide columns are one value), combined.
     """
 
     rows: np.ndarray
     row_std: float
     grey_level: float
     auto: dict[str, float]
+    definition: str = "enduring-contact"
+    row_std_columns: float = float("nan")
+    row_sem: float = float("nan")
 
 
 def measure_bed_line(
@@ -347,8 +392,23 @@ def measure_bed_line(
     bottom_row: int | None = None,
     water_row: float | None = None,
     source: str = "recording",
+    definition: str = "enduring-contact",
+    mean_log_img: np.ndarray | None = None,
+    block_log_means: Sequence[np.ndarray] | None = None,
 ) -> BedLine:
-    """Grey level, bed line and its spread over blocks, from the images of a frame sample.
+    """Level, bed line and its spread over blocks, from the images of a frame sample.
+
+    Two definitions (``definition``):
+
+    - ``"half-solid-fraction"`` (the toolkit's): the elevation where the time-averaged solid
+      fraction seen through the flume width falls to half its bulk value. Light crossing
+      transparent beads is attenuated layer by layer, so the log of the transmitted light adds
+      up over the beads a ray crosses and its time average is linear in the solid fraction: the
+      line is the half-absorbance level between clear water and the settled bed of the mean
+      ``ln(grey + 1)`` image (:func:`bed_grey_level_auto` at occupancy 0.5 on that image), found
+      by threshold and watershed (:func:`detect_bed_line`) on it.
+    - ``"enduring-contact"`` (the thesis' limit): the grey level of the mean image below which
+      beads are in enduring contact, automatic at ``occupancy`` or imposed (``grey_level``).
 
     Parameters
     ----------
@@ -361,15 +421,23 @@ def measure_bed_line(
     d_s_px : float
         Bed-bead diameter [px].
     grey_level : float, optional
-        Imposed G_b; default :func:`bed_grey_level_auto` at ``occupancy``.
+        Imposed G_b [grey] (enduring-contact); default :func:`bed_grey_level_auto` at
+        ``occupancy``.
     occupancy : float
-        Time fraction of bead cover at the bed line (automatic G_b).
+        Time fraction of bead cover at the bed line (automatic enduring-contact G_b).
     bottom_row : int, optional
         Row of the flume bottom (ROI rows).
     water_row : float, optional
         Mean water-line row (ROI rows), where clear water is looked for from.
     source : str
         Name of the recording in error messages.
+    definition : str
+        One of :data:`BED_DEFINITIONS`.
+    mean_log_img : (M, N) ndarray, optional
+        Mean ``ln(grey + 1)`` over the sample (:meth:`FrameMoments.mean_log_image`); required for
+        the half-solid-fraction line.
+    block_log_means : sequence of (M, N) ndarray, optional
+        Its per-block means (:meth:`FrameMoments.block_log_means`).
 
     Returns
     -------
@@ -378,9 +446,35 @@ def measure_bed_line(
     Raises
     ------
     ValueError
-        If there is no bed below the water line, or the line is undetermined in most columns.
+        If there is no bed below the water line, the line is undetermined in most columns, or
+        the definition is unknown or lacks its image.
     """
-    if grey_level is None:
+    if definition not in BED_DEFINITIONS:
+        raise ValueError(
+            f"{source}: bed_definition = {definition!r}; expected one of {list(BED_DEFINITIONS)}"
+        )
+    half = definition == "half-solid-fraction" and grey_level is None
+    if half:
+        if mean_log_img is None:
+            raise ValueError(
+                f"{source}: the half-solid-fraction bed line needs the mean log image "
+                "(FrameMoments.mean_log_image)"
+            )
+        image, blocks = mean_log_img, block_log_means or [mean_log_img]
+        auto = bed_grey_level_auto(
+            mean_log_img,
+            std_img,
+            top_row=top_row,
+            d_s_px=d_s_px,
+            occupancy=0.5,
+            bottom_row=bottom_row,
+            water_row=water_row,
+            min_contrast=_MIN_LOG_CONTRAST,
+        )
+        level = auto["grey_level"]
+        grey = float(np.exp(level) - 1.0)
+    elif grey_level is None:
+        image, blocks = mean_img, block_means
         auto = bed_grey_level_auto(
             mean_img,
             std_img,
@@ -390,15 +484,26 @@ def measure_bed_line(
             bottom_row=bottom_row,
             water_row=water_row,
         )
-        grey_level = auto["grey_level"]
+        level = grey = auto["grey_level"]
     else:
-        auto, grey_level = {}, float(grey_level)
+        image, blocks = mean_img, block_means
+        auto, level = {}, float(grey_level)
+        grey = level
+    # the packing leaves a gap above the flume bottom: seed "bed" half a bead above it
+    seed_row = None if bottom_row is None else int(bottom_row - 0.5 * d_s_px)
     rows = detect_bed_line(
-        mean_img, grey_level=grey_level, top_row=top_row, d_s_px=d_s_px, bottom_row=bottom_row
+        image, grey_level=level, top_row=top_row, d_s_px=d_s_px, bottom_row=seed_row
     )
     if np.isfinite(rows).mean() < 0.5:
         raise ValueError(f"{source}: the bed line is undetermined in most columns")
     spread = bed_line_spread(
-        block_means, grey_level=grey_level, top_row=top_row, d_s_px=d_s_px, bottom_row=bottom_row
+        blocks, grey_level=level, top_row=top_row, d_s_px=d_s_px, bottom_row=seed_row
     )
-    return BedLine(bridge_gaps(rows), spread, grey_level, auto)
+    rows = bridge_gaps(rows)
+    col_std = float(np.nanstd(rows))
+    n_cols = max(1.0, np.isfinite(rows).sum() / max(float(d_s_px), 1.0))
+    n_blocks = max(1, len(blocks))
+    block_se = spread / np.sqrt(n_blocks) if np.isfinite(spread) else 0.0
+    sem = float(np.hypot(block_se, col_std / np.sqrt(n_cols)))
+    used = "half-solid-fraction" if half else "enduring-contact"
+    return BedLine(rows, spread, float(grey), auto, used, col_std, sem)

@@ -67,6 +67,15 @@ class Lines:
         return self._line_row("bed_line", required=True)
 
     @property
+    def bed_definition(self) -> str:
+        """What the bed line is: ``"half-solid-fraction"`` (the default since it was written
+        down) or ``"enduring-contact"`` (the thesis' limit; also every ``lines.json`` written
+        before the key existed)."""
+        rec = self.data.get("bed_line")
+        value = rec.get("definition") if isinstance(rec, dict) else None
+        return "enduring-contact" if value is None else str(value)
+
+    @property
     def water_row_px(self) -> float | None:
         """Mean water-line row [px, full frame], or None when ``lines.json`` has none."""
         return self._line_row("water_line", required=False)

@@ -308,6 +308,9 @@ def measure_lines(
         bottom_row=bottom,
         water_row=float(np.mean(water.rows)),
         source=source,
+        definition=s.bed_definition,
+        mean_log_img=scan.moments.mean_log_image(),
+        block_log_means=scan.moments.block_log_means(),
     )
     b_rows, b_std, g_bed, auto = bed.rows, bed.row_std, bed.grey_level, bed.auto
     # ---- physical units (full-frame rows)
@@ -331,7 +334,15 @@ def measure_lines(
             # per column, over frames: the amplitude of the surface waves
             "rows_std": np.nan_to_num(water.rows_std, nan=0.0),
         },
-        "bed_line": _line_record(cal, b_rows_full, b_std, g_bed, n, f"{n_blocks} blocks of frames"),
+        "bed_line": {
+            **_line_record(cal, b_rows_full, b_std, g_bed, n, f"{n_blocks} blocks of frames"),
+            # what the line is, and the uncertainty of its mean row: over blocks of frames
+            # (row_std), over the columns, and the standard error of row_mean combining both
+            "definition": bed.definition,
+            "row_std_columns": bed.row_std_columns,
+            "row_sem": bed.row_sem,
+            "z_mm_sem": bed.row_sem * mmpp,
+        },
         "h_w_mm": h_w_mm,
         "h_w_std_mm": h_w_std,
         "h_b_mm": float(cal.h_b_mm),
@@ -360,6 +371,7 @@ def measure_lines(
             "column_step": column_step,
             "bed_grey_level_auto": s.bed_grey_level is None,
             "bed_occupancy": s.bed_occupancy,
+            "bed_definition": bed.definition,
             "bed_auto": auto,
             "bed_search_rows": [top + y0, (bottom if bottom is not None else shape[0] - 1) + y0],
         },
