@@ -230,6 +230,7 @@ def detect_bed_line(
     top_row: int,
     d_s_px: float,
     bottom_row: int | None = None,
+    object_px: float | None = None,
 ) -> np.ndarray:
     """Bed-line row per column from a time-averaged image, by thresholding and a watershed.
 
@@ -245,6 +246,9 @@ def detect_bed_line(
         Bed-bead diameter [px]; the mean image is smoothed over it along the flow.
     bottom_row : int, optional
         Last row of the bed to consider (seed "below"); default the last ROI row.
+    object_px : float, optional
+        Width of an object that is not bed [px] (the intruder): bumps and pockets of the line
+        narrower than it are filtered out (default: two bed beads).
 
     Returns
     -------
@@ -287,7 +291,8 @@ def detect_bed_line(
     rows = np.where(ok, rows + r0, np.nan)
     # pockets narrower than two beads are gaps between surface beads, not the bed surface
     if ok.sum() > 2:
-        size = min(int(2 * d_s_px) | 1, rows.size)
+        width = 2 * d_s_px if object_px is None else max(2 * d_s_px, 2 * object_px)
+        size = min(int(width) | 1, rows.size)
         rows = np.where(
             ok, ndimage.median_filter(bridge_gaps(rows), size=size, mode="nearest"), np.nan
         )
@@ -320,6 +325,7 @@ def bed_line_spread(
     top_row: int,
     d_s_px: float,
     bottom_row: int | None = None,
+    object_px: float | None = None,
 ) -> float:
     """Standard deviation over blocks of frames of the mean bed-line row [px].
 
@@ -330,7 +336,12 @@ def bed_line_spread(
     for img in block_means:
         try:
             r = detect_bed_line(
-                img, grey_level=grey_level, top_row=top_row, d_s_px=d_s_px, bottom_row=bottom_row
+                img,
+                grey_level=grey_level,
+                top_row=top_row,
+                d_s_px=d_s_px,
+                bottom_row=bottom_row,
+                object_px=object_px,
             )
         except ValueError:
             continue
@@ -395,6 +406,7 @@ def measure_bed_line(
     definition: str = "enduring-contact",
     mean_log_img: np.ndarray | None = None,
     block_log_means: Sequence[np.ndarray] | None = None,
+    object_px: float | None = None,
 ) -> BedLine:
     """Level, bed line and its spread over blocks, from the images of a frame sample.
 
@@ -438,6 +450,9 @@ def measure_bed_line(
         the half-solid-fraction line.
     block_log_means : sequence of (M, N) ndarray, optional
         Its per-block means (:meth:`FrameMoments.block_log_means`).
+    object_px : float, optional
+        Diameter of the opaque intruder [px]: for the half-solid-fraction line, the columns it
+        darkens are not bed (its solid fraction is not the bed's; :func:`detect_bed_line`).
 
     Returns
     -------
@@ -491,14 +506,13 @@ def measure_bed_line(
         grey = level
     # the packing leaves a gap above the flume bottom: seed "bed" half a bead above it
     seed_row = None if bottom_row is None else int(bottom_row - 0.5 * d_s_px)
-    rows = detect_bed_line(
-        image, grey_level=level, top_row=top_row, d_s_px=d_s_px, bottom_row=seed_row
-    )
+    kw = {"top_row": top_row, "d_s_px": d_s_px, "bottom_row": seed_row}
+    if half:
+        kw["object_px"] = object_px
+    rows = detect_bed_line(image, grey_level=level, **kw)
     if np.isfinite(rows).mean() < 0.5:
         raise ValueError(f"{source}: the bed line is undetermined in most columns")
-    spread = bed_line_spread(
-        blocks, grey_level=level, top_row=top_row, d_s_px=d_s_px, bottom_row=seed_row
-    )
+    spread = bed_line_spread(blocks, grey_level=level, **kw)
     rows = bridge_gaps(rows)
     col_std = float(np.nanstd(rows))
     n_cols = max(1.0, np.isfinite(rows).sum() / max(float(d_s_px), 1.0))

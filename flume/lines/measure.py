@@ -311,6 +311,7 @@ def measure_lines(
         definition=s.bed_definition,
         mean_log_img=scan.moments.mean_log_image(),
         block_log_means=scan.moments.block_log_means(),
+        object_px=float(exp.d_l_px),
     )
     b_rows, b_std, g_bed, auto = bed.rows, bed.row_std, bed.grey_level, bed.auto
     # ---- physical units (full-frame rows)
