@@ -34,7 +34,7 @@ from flume.velocity.flowfield import accumulate_vectors, default_gaps, flow_para
 from flume.velocity.profile import (
     default_fit_range,
     fit_velocity_profile,
-    kernel_sigma_px,
+    profile_options,
     velocity_profile,
 )
 
@@ -59,19 +59,7 @@ def one(name: str, n_frames: int) -> dict:
 
     def fit_at(bed_row: float):
         cal = Calibration.from_experiment(exp, p.width_px, bed_row_px=bed_row)
-        prof = velocity_profile(
-            acc,
-            cal,
-            sigma_px=kernel_sigma_px(exp, s),
-            min_displacement_px=s.min_displacement_px,
-            max_shear_px=s.max_shear_px,
-            support_px=s.win_size_px + d,
-            min_vectors_row=s.min_vectors_row,
-            min_pairs=s.min_pairs_gap,
-            smooth_rows=round(d / s.grid_step_px) | 1,
-            trim=s.row_trim,
-            d_s_px=d,
-        )
+        prof = velocity_profile(acc, cal, **profile_options(exp, s))
         rng = default_fit_range(prof, p.d_s_mm, s.fit_min_depth_ds)
         return prof, fit_velocity_profile(prof, depth_range_mm=rng), rng
 

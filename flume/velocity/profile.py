@@ -49,6 +49,7 @@ __all__ = [
     "kernel_sigma_px",
     "measure_profile",
     "merge_gaps",
+    "profile_options",
     "trimmed_row_mean",
     "velocity_profile",
 ]
@@ -675,6 +676,23 @@ class ProfileMeasurement:
     fit: ExponentialFit
 
 
+def profile_options(exp: Experiment, settings: VelocitySettings | None = None) -> dict:
+    """The keyword arguments of :func:`velocity_profile` from the experiment and its settings
+    (kernel, merge limits in pixels, row statistic), as :func:`measure_profile` passes them."""
+    s = settings or exp.processing.velocity
+    return {
+        "sigma_px": kernel_sigma_px(exp, s),
+        "min_displacement_px": s.min_displacement_px,
+        "max_shear_px": s.max_shear_px,
+        "support_px": s.win_size_px + exp.d_s_px,
+        "min_vectors_row": s.min_vectors_row,
+        "min_pairs": s.min_pairs_gap,
+        "smooth_rows": round(exp.d_s_px / s.grid_step_px) | 1,
+        "trim": s.row_trim,
+        "d_s_px": exp.d_s_px,
+    }
+
+
 def measure_profile(
     exp: Experiment,
     recording,
@@ -712,19 +730,7 @@ def measure_profile(
         progress=progress,
     )
     cal = Calibration.from_experiment(exp, recording.frame_shape[1], bed_row_px=bed_row_px)
-    prof = velocity_profile(
-        acc,
-        cal,
-        sigma_px=kernel_sigma_px(exp, s),
-        min_displacement_px=s.min_displacement_px,
-        max_shear_px=s.max_shear_px,
-        support_px=s.win_size_px + exp.d_s_px,
-        min_vectors_row=s.min_vectors_row,
-        min_pairs=s.min_pairs_gap,
-        smooth_rows=round(exp.d_s_px / s.grid_step_px) | 1,
-        trim=s.row_trim,
-        d_s_px=exp.d_s_px,
-    )
+    prof = velocity_profile(acc, cal, **profile_options(exp, s))
     fit_range = default_fit_range(prof, exp.grains.d_s_mm, s.fit_min_depth_ds)
     fit = fit_velocity_profile(prof, depth_range_mm=fit_range, min_vectors_row=s.min_vectors_row)
     return ProfileMeasurement(acc, cal, prof, fit)
