@@ -159,6 +159,7 @@ def bed_grey_level_auto(
     bottom_row: int | None = None,
     water_row: float | None = None,
     min_contrast: float = 5.0,
+    image_label: str = "mean image",
 ) -> dict[str, float]:
     """Automatic bed grey level G_b from the time-averaged and time-variance images.
 
@@ -181,6 +182,8 @@ def bed_grey_level_auto(
     min_contrast : float
         Smallest water-to-bed difference of ``mean_img`` that is a bed (in its units: 5 grey
         levels on a grey image).
+    image_label : str
+        What ``mean_img`` is, in the error message.
 
     Returns
     -------
@@ -215,7 +218,7 @@ def bed_grey_level_auto(
     bed = float(np.median(m[settled]))
     if water - bed < min_contrast:
         raise ValueError(
-            f"no bed below the water line: the mean image goes from {water:.3g} (water) to "
+            f"no bed below the water line: the {image_label} goes from {water:.3g} (water) to "
             f"{bed:.3g} below row {peak}, less than {min_contrast:g} apart; expected a darker "
             "granular bed (check the ROI, or set bed_grey_level)"
         )
@@ -485,6 +488,7 @@ def measure_bed_line(
             bottom_row=bottom_row,
             water_row=water_row,
             min_contrast=_MIN_LOG_CONTRAST,
+            image_label="mean log image, ln(grey + 1),",
         )
         level = auto["grey_level"]
         grey = float(np.exp(level) - 1.0)
