@@ -30,10 +30,10 @@ STATS_TOML = """
 pairs = 6
 
 [processing.stats]
-# the display step, the windows and the MSD lags scale with the recording (flume.statistics.analysis); the
-# synthetic intruder stops exactly at the bed line, and the detected bed line sits up to ~0.15 d_s
-# above the drawn one (bed roughness 0.25 d_s): accept the bed line within 0.25 d_s
-bed_reach_tol_ds = 0.25
+# the display step, the windows and the MSD lags scale with the recording
+# (flume.statistics.analysis); the synthetic intruder stops rising at the mean top of the packing,
+# about 0.2 d_s above the half-solid-fraction bed line the toolkit detects, so it crosses that
+# line and the default bed-reach tolerance (the position noise) applies
 """
 
 
@@ -58,8 +58,14 @@ def render_campaign(root: Path) -> dict[str, dict]:
             toml = data_synthetic.write_recording(p, root / name, fmt="png", progress=False)
             toml.write_text(toml.read_text() + STATS_TOML)
             ti = pd.read_csv(root / name / "truth" / "intruder.csv")
+            params = json.loads((root / name / "truth" / "params.json").read_text())
+            half = params["half_solid_fraction_row_px"]  # the bed line by its definition
+            crossed = ti.index[ti["y_px"] <= half]
             surface = ti.index[ti["stage"] == "surface"]
             truth[name] = {
+                "half_row_px": half,
+                "t_end_half_frame": int(ti.loc[crossed[0], "frame"]) if len(crossed) else None,
+                "y0_px": float(ti["y_px"].iloc[0]),
                 "tan_alpha": tan,
                 "plateau_s": plateau_s,
                 "depth_ds": depth_ds,
@@ -93,17 +99,22 @@ def test_synthetic_campaign_end_to_end(tmp_path):
     for name, t in truth.items():
         row = table.loc[name]
         assert bool(row["reached_bed_line"]), name
-        # exact to the frame in test_stats (known bed line); here the detected bed line and its
-        # tolerance (0.25 d_s, crossed at ~20 mm/s) allow a few frames
-        assert abs(row["t_end_s"] * t["fps"] - t["t_end_frame"]) <= 8.01, name
+        # t_end: the intruder's centre reaching the detected bed line, within one display step
+        # of the truth's crossing of the half-solid-fraction line
+        summary = json.loads((out / "runs" / name / "summary.json").read_text())
+        step_frames = summary["position_step_s"] * t["fps"]
+        assert t["t_end_half_frame"] is not None, name
+        assert abs(row["t_end_s"] * t["fps"] - t["t_end_half_frame"]) <= step_frames + 1.01, name
         assert row["tan_alpha"] == pytest.approx(t["tan_alpha"], rel=0.05), name
         assert row["plateau_end_s"] == pytest.approx(t["plateau_s"], abs=0.03), name
-        # depth below the *detected* bed line, which sits above the drawn one (bed roughness
-        # 0.25 d_s): the depth is the true one plus that offset, to a few hundredths of d_s
+        # the detected bed line is the half-solid-fraction one: within 0.1 d_s of the truth, and
+        # the initial depth below it within 0.1 d_s of the truth's depth below the true line
         lines = json.loads((out / "runs" / name / "lines.json").read_text())
-        offset_ds = (t["bed_row_px"] - lines["bed_line"]["row_mean"]) / t["ds_px"]
-        assert 0 <= offset_ds <= 0.25, name
-        assert row["initial_depth_ds"] == pytest.approx(t["depth_ds"] + offset_ds, abs=0.05), name
+        assert lines["bed_line"]["definition"] == "half-solid-fraction"
+        err_ds = (lines["bed_line"]["row_mean"] - t["half_row_px"]) / t["ds_px"]
+        assert abs(err_ds) <= 0.1, name
+        true_depth_ds = (t["y0_px"] - t["half_row_px"]) / t["ds_px"]
+        assert row["initial_depth_ds"] == pytest.approx(true_depth_ds, abs=0.1), name
         assert row["r"] == pytest.approx(t["r"])
         assert np.isfinite(row["Shields"])
     agg = pd.read_csv(out / "configurations.csv").set_index("configuration")
