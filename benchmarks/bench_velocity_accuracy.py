@@ -234,13 +234,14 @@ def main(argv=None) -> int:
     ap.add_argument("--bands", action="store_true", help="print the 0.25 d_s band errors")
     ap.add_argument("--no-opyflow", action="store_true", help="the project alone (quick check)")
     ap.add_argument("--trim", type=float, help="processing.velocity.row_trim")
+    ap.add_argument("--gaps", type=int, nargs="+", help="processing.velocity.gaps")
     ap.add_argument(
         "--vector-position", choices=["feature", "window-centroid"], help="processing.velocity"
     )
     a = ap.parse_args(argv)
     global SKIP_OPYFLOW, OVERRIDES
     SKIP_OPYFLOW = a.no_opyflow
-    OVERRIDES = {"row_trim": a.trim, "vector_position": a.vector_position}
+    OVERRIDES = {"row_trim": a.trim, "vector_position": a.vector_position, "gaps": a.gaps}
     logging.basicConfig(level=logging.ERROR)
     rows = []
     for n in a.presets:
