@@ -21,9 +21,10 @@ data_synthetic = pytest.importorskip("data_synthetic")
 # configuration -> tan(alpha); repetitions -> (start depth in d_s, plateau s, seed)
 CONFIGS = {"Sh1W2r2.5": 0.30, "Sh2W2r2.5": 0.34, "Sh2W2r3": 0.40}
 REPS = {1: (1.2, 0.06, 11), 2: (1.45, 0.09, 12), 3: (1.6, 0.12, 13)}
-# initial-depth windows of the t_end statistics, in d_s below the *detected* bed line, which sits
-# 0.1-0.25 d_s above the drawn one: reps 2 and 3 (1.45, 1.6 d_s drawn) inside, rep 1 (1.2) outside
-WINDOWS = {"Sh1": (1.5, 1.9), "Sh2": (1.5, 1.9)}
+# initial-depth windows of the t_end statistics, in d_s below the detected (half-solid-fraction)
+# bed line, which sits 0.1-0.25 d_s below the drawn depth origin (the mean top of the packing):
+# reps 2 and 3 (1.45, 1.6 d_s drawn) inside, rep 1 (1.2) outside
+WINDOWS = {"Sh1": (1.15, 1.65), "Sh2": (1.15, 1.65)}
 
 STATS_TOML = """
 [processing.velocity]
@@ -31,10 +32,13 @@ pairs = 6
 
 [processing.stats]
 # the display step, the windows and the MSD lags scale with the recording
-# (flume.statistics.analysis); the synthetic intruder stops rising at the mean top of the packing,
-# about 0.2 d_s above the half-solid-fraction bed line the toolkit detects, so it crosses that
-# line and the default bed-reach tolerance (the position noise) applies
+# (flume.statistics.analysis); the short recordings end about when the synthetic intruder nears
+# the bed line: accept it within 0.25 d_s
+bed_reach_tol_ds = 0.25
 """
+
+#: the bed_reach_tol_ds above [d_s]
+REACH_TOL_DS = 0.25
 
 
 def render_campaign(root: Path) -> dict[str, dict]:
@@ -60,7 +64,8 @@ def render_campaign(root: Path) -> dict[str, dict]:
             ti = pd.read_csv(root / name / "truth" / "intruder.csv")
             params = json.loads((root / name / "truth" / "params.json").read_text())
             half = params["half_solid_fraction_row_px"]  # the bed line by its definition
-            crossed = ti.index[ti["y_px"] <= half]
+            ds_px = p.d_s_mm / p.mm_per_px
+            crossed = ti.index[ti["y_px"] <= half + REACH_TOL_DS * ds_px]
             surface = ti.index[ti["stage"] == "surface"]
             truth[name] = {
                 "half_row_px": half,
@@ -99,8 +104,8 @@ def test_synthetic_campaign_end_to_end(tmp_path):
     for name, t in truth.items():
         row = table.loc[name]
         assert bool(row["reached_bed_line"]), name
-        # t_end: the intruder's centre reaching the detected bed line, within one display step
-        # of the truth's crossing of the half-solid-fraction line
+        # t_end: the intruder's centre reaching the detected bed line (within the tolerance),
+        # within one display step of the truth's centre reaching the true line (same tolerance)
         summary = json.loads((out / "runs" / name / "summary.json").read_text())
         step_frames = summary["position_step_s"] * t["fps"]
         assert t["t_end_half_frame"] is not None, name
