@@ -216,7 +216,7 @@ def test_half_solid_fraction_line_is_the_half_absorbance_of_the_layers():
 
 
 def test_lines_json_says_which_bed_line():
-    from flume.lines.lines_json import Lines
+    from flume.lines_json import Lines
 
     assert Lines.from_dict({"bed_line": {"row_mean": 3.0}}).bed_definition == "enduring-contact"
     new = {"bed_line": {"row_mean": 3.0, "definition": "half-solid-fraction"}}

@@ -13,6 +13,7 @@ from flume.calibration import Calibration
 from flume.config import experiment_from_dict
 from flume.io import ArrayRecording
 from flume.velocity.flowfield import accumulate_vectors, default_gaps, plan_pairs, schedule_frames
+from flume.velocity.interpolate import trimmed_row_mean
 from flume.velocity.opticalflow import FlowParams
 from flume.velocity.profile import (
     PROFILE_COLUMNS,
@@ -22,7 +23,6 @@ from flume.velocity.profile import (
     fit_velocity_profile,
     inertial_band,
     merge_gaps,
-    trimmed_row_mean,
     velocity_profile,
 )
 

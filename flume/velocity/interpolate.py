@@ -20,9 +20,11 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy import stats
 from scipy.spatial import cKDTree
+from scipy.stats import mstats
 
-__all__ = ["GridBinner", "RowHistogram", "gaussian_grid", "grid_axes"]
+__all__ = ["GridBinner", "RowHistogram", "gaussian_grid", "grid_axes", "trimmed_row_mean"]
 
 
 def grid_axes(
@@ -365,3 +367,53 @@ class RowHistogram:
     def row_counts(self) -> np.ndarray:
         """Values binned on each row, (ny,)."""
         return self.counts.sum(axis=1)
+
+
+def trimmed_row_mean(
+    field: np.ndarray, *, trim: float = 0.25, correlation_cells: float = 1.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per row, the trimmed mean of the finite cells of an interpolated field, its standard error
+    and the number of cells behind it.
+
+    The cells of a regular grid stand for equal areas, so a mean over them weights each part of a
+    row by its area, as the image and the material velocity do. With few pairs, the deep rows are
+    skewed across the columns (a few cells still hold one mismatched vector): the ``trim`` share
+    of the cells at each end is left out (:func:`scipy.stats.trim_mean`). The standard error is
+    the Winsorized one (:func:`scipy.stats.mstats.trimmed_stde`), with the cells counted as
+    ``n / correlation_cells`` independent values (one grain spans several columns).
+
+    Parameters
+    ----------
+    field : (ny, nx) ndarray
+        Interpolated values, NaN where no vector is in reach.
+    trim : float
+        Share of the cells cut at each end (0 <= trim < 0.5).
+    correlation_cells : float
+        Columns over which the cells are correlated (>= 1).
+
+    Returns
+    -------
+    mean, stderr, n_cells : (ny,) ndarray
+        NaN mean where a row has no finite cell, NaN stderr with fewer than 3.
+    """
+    if not 0.0 <= trim < 0.5:
+        raise ValueError(f"trim = {trim!r}; expected a share of cells in [0, 0.5)")
+    f = np.asarray(field, dtype=float)
+    ny = f.shape[0]
+    mean = np.full(ny, np.nan)
+    se = np.full(ny, np.nan)
+    n = np.isfinite(f).sum(axis=1)
+    n_eff = n / max(float(correlation_cells), 1.0)
+    for r in np.flatnonzero(n > 0):
+        v = f[r][np.isfinite(f[r])]
+        mean[r] = stats.trim_mean(v, trim)
+        if len(v) >= 3:
+            # both divide by sqrt(n): rescale to the independent values (trimmed_stde fails
+            # without trimming)
+            raw = (
+                float(mstats.trimmed_stde(v, limits=(trim, trim)))
+                if trim > 0
+                else float(np.std(v, ddof=1) / np.sqrt(len(v)))
+            )
+            se[r] = raw * np.sqrt(len(v) / max(n_eff[r], 1.0))
+    return mean, se, n.astype(np.int64)
