@@ -253,6 +253,13 @@ class LinesSettings:
         lo_open=True,
     )
     n_blocks: int = _opt(8, "blocks of the frame sample for the bed line's row_std", "1", 1, 1000)
+    bed_definition: str = _opt(
+        "half-solid-fraction",
+        "bed line: where the time-averaged solid fraction falls to half its bulk value (the "
+        "half-absorbance level of the time-averaged log image), or the thesis' enduring-contact "
+        "limit (the grey level of bed_occupancy on the mean image)",
+        choices=("half-solid-fraction", "enduring-contact"),
+    )
 
 
 @dataclass(frozen=True)
@@ -311,6 +318,14 @@ class VelocitySettings:
     )
     max_gap: int | None = _opt(
         None, "largest frame gap of multi-gap flow (None: from the length)", "frames", 1
+    )
+    row_trim: float = _opt(
+        0.25,
+        "share of a row's grid cells cut at each end of the trimmed mean that gives its velocity "
+        "(0.25: the interquartile mean)",
+        "1",
+        0.0,
+        0.49,
     )
     min_vectors_row: int = _opt(20, "vectors a profile row needs to be usable", "1", 1)
     mu_s: float = _opt(
