@@ -320,8 +320,7 @@ MAX_LINES = 800
 def test_no_module_over_800_lines():
     lines = {
         str(path.relative_to(ROOT)): len(path.read_text(encoding="utf-8").splitlines())
-        for name, path in MODULES.items()
-        if _within(name, ["flume", "model"])
+        for path in MODULES.values()
     }
     long = {path: n for path, n in lines.items() if n > MAX_LINES}
     assert not long, f"modules over {MAX_LINES} lines: {long}"
