@@ -176,6 +176,11 @@ class FluidSettings:
 @dataclass(frozen=True)
 class TrackSettings:
     mode: str = _opt("intruder", "what to track", choices=("intruder", "all"))
+    table: str = _opt(
+        "csv",
+        "format of the tracks table (parquet: tracks.parquet, needs the 'parquet' extra)",
+        choices=("csv", "parquet"),
+    )
     every: int = _opt(1, "frame stride: track every N-th frame", "frames", 1, 1e9)
     memory: int = _opt(
         5, "frames a bead may vanish and keep its identity (trackpy memory)", "frames", 0

@@ -81,7 +81,11 @@ def resolve(names: Iterable[str]) -> list[str]:
 
 
 def _done(run_dir: RunDir, name: str) -> bool:
-    return all(run_dir.exists(f) for f in STAGES[name].OUTPUTS)
+    # a table may have been written as Parquet in place of its CSV name
+    return all(
+        run_dir.table_exists(f) if f.endswith(".csv") else run_dir.exists(f)
+        for f in STAGES[name].OUTPUTS
+    )
 
 
 def run_stage(

@@ -174,6 +174,10 @@ class TableWriter:
 
     def abort(self, exc: BaseException) -> None:
         """Drop the temporary file (nothing appears under ``path``)."""
+        if self._parquet is not None:  # closed first: its finaliser would write to a closed file
+            with contextlib.suppress(Exception):
+                self._parquet.close()
+            self._parquet = None
         self._ctx.__exit__(type(exc), exc, exc.__traceback__)
 
     def __enter__(self) -> TableWriter:

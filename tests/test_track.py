@@ -288,3 +288,38 @@ def test_mode_all_bimodal2d_against_truth(tmp_path, no_lines):
         if per_bead[b] == 1 and g["particle"].iloc[0] not in shared
     ]
     assert len(ok) / len(per_bead) >= 0.98
+
+
+def test_mode_all_stage_streams_the_same_links_as_in_memory(tmp_path, no_lines):
+    """The track stage in mode all detects, links and writes frame by frame: the same tracks.csv
+    (links, centres, physical columns) and intruder.csv as linking the whole recording in memory;
+    with --table parquet the same table as tracks.parquet, read wherever tracks are read."""
+    import io
+
+    from flume.io import open_recording
+    from flume.pipeline import _done
+    from flume.tracking.tracks import measure_tracks
+
+    exp, _ = _recording(tmp_path, "bimodal2d", n_frames=8, seed=0, width_px=320)
+    summary = run(exp, RunDir(tmp_path / "run"), mode="all", progress=False, figures=False)
+    streamed = pd.read_csv(tmp_path / "run" / "tracks.csv")
+    with open_recording(exp) as rec:
+        whole = measure_tracks(rec, exp, bed_row_px=None, mode="all")
+    expected = pd.read_csv(io.StringIO(whole.tracks.to_csv(index=False)))
+    pd.testing.assert_frame_equal(streamed, expected)
+    assert len(streamed) > 100 and streamed["particle"].nunique() > 10
+    assert summary["n_tracks"] == whole.summary["n_tracks"]
+    assert summary["frames_detected"] == whole.summary["frames_detected"] == 8
+    intruder = pd.read_csv(tmp_path / "run" / "intruder.csv")
+    assert len(intruder) and list(intruder["frame"]) == list(whole.intruder["frame"])
+    np.testing.assert_allclose(intruder["x_px"], whole.intruder["x_px"])
+
+    pytest.importorskip("pyarrow")
+    run_pq = RunDir(tmp_path / "run_pq")
+    run(exp, run_pq, mode="all", table="parquet", progress=False, figures=False)
+    assert not (run_pq.path / "tracks.csv").exists()
+    got = run_pq.read_csv("tracks.csv")  # how the later stages read tracks
+    pd.testing.assert_frame_equal(got, whole.tracks.reset_index(drop=True), check_dtype=False)
+    assert _done(run_pq, "track")
+    with pytest.raises(OutputExistsError, match=r"tracks\.parquet"):
+        run(exp, run_pq, mode="all", progress=False, figures=False)

@@ -46,10 +46,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="track every N-th frame [frames] (default from the experiment file, 1)",
     )
+    parser.add_argument(
+        "--table",
+        choices=("csv", "parquet"),
+        default=None,
+        help="format of the tracks table: tracks.csv or tracks.parquet (needs pyarrow, the "
+        "'parquet' extra; default from the experiment file, csv)",
+    )
 
 
 def options_from_args(args: argparse.Namespace) -> dict[str, Any]:
-    return {"mode": args.mode, "every": args.every}
+    return {"mode": args.mode, "every": args.every, "table": args.table}
 
 
 def _bed_row(run_dir: RunDir) -> float:
@@ -63,6 +70,7 @@ def run(
     *,
     mode: str | None = None,
     every: int | None = None,
+    table: str | None = None,
     force: bool = False,
     progress: bool = True,
     figures: bool = True,
@@ -77,6 +85,10 @@ def run(
         Default: ``exp.processing.track.mode``.
     every : int, optional
         Frame stride [frames]; default ``exp.processing.track.every``.
+    table : {"csv", "parquet"}, optional
+        Format of the tracks table (``tracks.csv`` or ``tracks.parquet``); default
+        ``exp.processing.track.table``. In mode ``all`` the tracks are linked and written frame by
+        frame, so memory does not grow with the recording's length.
     force : bool
         Overwrite existing outputs.
     progress : bool
@@ -90,24 +102,52 @@ def run(
     from flume.io import (
         open_recording,  # lazy: OpenCV and tifffile load when the stage reads frames
     )
+    from flume.rundir import TableWriter  # lazy: as above
     from flume.tracking.tracks import (  # lazy: the stage table stays light; the algorithm loads when the stage runs
         measure_tracks,
         resolve_mode,
     )
 
-    resolve_mode(exp, mode, every)  # a wrong mode fails before anything is read
-    run_dir.check_writable(OUTPUTS, force)
+    mode, every = resolve_mode(exp, mode, every)  # a wrong mode fails before anything is read
+    table = table or exp.processing.track.table
+    if table not in ("csv", "parquet"):
+        raise ValueError(f"table = {table!r}; expected 'csv' or 'parquet'")
+    run_dir.check_writable((*OUTPUTS, "tracks.parquet"), force)
     bed_row = _bed_row(run_dir)  # before the long part: a missing input fails fast
-    with open_recording(exp) as rec:
-        res = measure_tracks(
-            rec, exp, bed_row_px=bed_row, mode=mode, every=every, progress=progress
-        )
-        run_dir.record_bad_frames("track", rec)
-    run_dir.write_csv("tracks.csv", res.tracks)
+    tracks_name = f"tracks.{table}"
+    # mode all streams its tracks into the file; a writer opened early also fails fast on a
+    # missing pyarrow
+    writer = TableWriter(run_dir.path / tracks_name) if mode == "all" else None
+    try:
+        with open_recording(exp) as rec:
+            res = measure_tracks(
+                rec,
+                exp,
+                bed_row_px=bed_row,
+                mode=mode,
+                every=every,
+                progress=progress,
+                tracks_writer=writer,
+            )
+            run_dir.record_bad_frames("track", rec)
+    except BaseException as exc:
+        if writer is not None:
+            writer.abort(exc)
+        raise
+    if writer is not None:
+        writer.close(columns=list(res.tracks.columns))
+    elif table == "parquet":
+        with TableWriter(run_dir.path / tracks_name) as w:
+            w.write(res.tracks)
+    else:
+        run_dir.write_csv(tracks_name, res.tracks)
+    # the other format of a previous --force run would be read in place of this one
+    other = run_dir.path / ("tracks.csv" if table == "parquet" else "tracks.parquet")
+    other.unlink(missing_ok=True)
     run_dir.write_csv("intruder.csv", res.intruder)
     if figures:
         _figures(run_dir, res.tracks, res.intruder, res.sample_frames, exp, res.status)
-    run_dir.record_stage("track", res.options, exp)
+    run_dir.record_stage("track", {**res.options, "table": table}, exp)
     return res.summary
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -20,9 +20,18 @@ import pandas as pd
 from flume.calibration import Calibration
 from flume.config import Experiment
 from flume.io import FrameSequence
-from flume.tracking.every_bead import detect_all, to_physical
+from flume.tracking.candidates import DETECTION_COLUMNS
+from flume.tracking.every_bead import detect_all, iter_detect_all, to_physical
 from flume.tracking.intruder import track_intruder
-from flume.tracking.linking import link_detections, search_range_for, select_intruder
+from flume.tracking.linking import (
+    link_detections,
+    link_detections_iter,
+    search_range_for,
+    select_intruder,
+)
+
+if TYPE_CHECKING:
+    from flume.rundir import TableWriter
 
 __all__ = ["MODES", "TrackResult", "measure_tracks"]
 
@@ -74,6 +83,7 @@ def measure_tracks(
     mode: str | None = None,
     every: int | None = None,
     progress: bool = False,
+    tracks_writer: TableWriter | None = None,
 ) -> TrackResult:
     """Detect and link the opaque bead(s) of an open recording, in physical coordinates.
 
@@ -91,6 +101,10 @@ def measure_tracks(
         Frame stride [frames]; default ``exp.processing.track.every``.
     progress : bool
         Show progress bars.
+    tracks_writer : flume.rundir.TableWriter, optional
+        Mode ``all`` only: detect and link frame by frame and append the linked tracks to this
+        writer in chunks, so that memory does not grow with the number of frames; the result's
+        ``tracks`` then holds only the rows of the overlay frames (the writer holds them all).
 
     Returns
     -------
@@ -115,19 +129,30 @@ def measure_tracks(
         d_s_mm=exp.grains.d_s_mm,
         max_speed_m_s=settings.max_speed_m_s,
     )
-    det, seen = _detect(recording, exp, mode, every, search_px, progress)
     # search range for trackpy: one displacement bound per stride; in intruder mode the window
     # search already associates detections, and trackpy only splits the track at long gaps.
     predict = mode == "all" and search_px > 0.5 * exp.d_l_px
-    tracks = link_detections(
-        det, search_range_px=search_px, memory=settings.memory, predict=predict
-    )
-    intruder = select_intruder(tracks, exp.d_l_px, max_jump_px=search_px)
-    tracks_out, intruder_out = _physical(exp, tracks, intruder, seen["full_width"], bed_row_px)
+    if mode == "all" and tracks_writer is not None:
+        tracks_out, intruder_out, counts, seen = _stream_all(
+            recording, exp, every, search_px, predict, bed_row_px, tracks_writer, progress
+        )
+        searches = None
+    else:
+        det, seen = _detect(recording, exp, mode, every, search_px, progress)
+        tracks = link_detections(
+            det, search_range_px=search_px, memory=settings.memory, predict=predict
+        )
+        intruder = select_intruder(tracks, exp.d_l_px, max_jump_px=search_px)
+        tracks_out, intruder_out = _physical(exp, tracks, intruder, seen["full_width"], bed_row_px)
+        counts = (
+            int(det["frame"].nunique()) if len(det) else 0,
+            int(tracks["particle"].nunique()) if len(tracks) else 0,
+        )
+        searches = det.attrs.get("searches")
     status, messages, lost_at, edge = _status(exp, intruder_out, every, seen)
     for m in messages:
         log.warning(m)
-    summary = _summary(exp, det, tracks, intruder_out, seen, status=status, messages=messages)
+    summary = _summary(exp, counts, searches, intruder_out, seen, status=status, messages=messages)
     summary.update(
         mode=mode,
         every=every,
@@ -141,7 +166,7 @@ def measure_tracks(
         "search_range_px": search_px,
         "predict": predict,
         "status": status,
-        "searches": det.attrs.get("searches"),
+        "searches": searches,
     }
     return TrackResult(tracks_out, intruder_out, summary, seen["sample_frames"], options, messages)
 
@@ -211,6 +236,108 @@ def _detect(
     return det, seen
 
 
+def _stream_all(
+    rec: FrameSequence,
+    exp: Experiment,
+    every: int,
+    search_px: float,
+    predict: bool,
+    bed_row: float | None,
+    writer: TableWriter,
+    progress: bool,
+    chunk_frames: int = 50,
+) -> tuple[pd.DataFrame, pd.DataFrame, tuple[int, int], dict[str, Any]]:
+    """Mode ``all`` as a stream: detect, link and convert frame by frame, append the tracks to
+    ``writer`` every ``chunk_frames`` frames. What is held besides the chunk: the rows of the
+    overlay frames and the rows whose own diameter is near the intruder's (the input of
+    :func:`select_intruder`, about one row per frame like ``intruder.csv`` itself).
+
+    Returns ``(overlay-frame tracks, intruder, (frames detected, tracks), seen)``."""
+    settings = exp.processing.track
+    D = exp.d_l_px
+    idx = rec.indices(0, None, every)
+    mid_target = idx[len(idx) // 2] if len(idx) else 0
+    stream = link_detections_iter(
+        iter_detect_all(
+            rec,
+            diameter_px=D,
+            every=every,
+            max_row=exp.recording.bottom_row,
+            min_visible_fraction=settings.min_visible_fraction,
+            progress=progress,
+        ),
+        search_range_px=search_px,
+        frame_step=every,
+        memory=settings.memory,
+        predict=predict,
+    )
+    # a detection far from the intruder's size cannot move its track's median into the
+    # tolerance of select_intruder, so twice the tolerance keeps every row it could choose
+    near = 2.0 * settings.size_tolerance * D
+    cal = _calibration(exp, rec.frame_shape[1], bed_row)
+    first = mid = last = None  # (frame, physical rows) for the overlays
+    cand: list[pd.DataFrame] = []
+    buf: list[pd.DataFrame] = []
+    n_frames = 0
+    top_id, n_tracks = -1, 0
+    for df in stream:
+        n_frames += 1
+        # trackpy numbers new tracks in increasing order: ids above the largest seen are new
+        ids = df["particle"].to_numpy()
+        n_tracks += int(np.count_nonzero(ids > top_id))
+        top_id = max(top_id, int(ids.max()))
+        cand.append(df[(df["diameter_px"] - D).abs() <= near])
+        phys = _tracks_columns(to_physical(df, cal))
+        f = int(df["frame"].iloc[0])
+        first = first or (f, phys)
+        if mid is None or abs(f - mid_target) < abs(mid[0] - mid_target):
+            mid = (f, phys)
+        last = (f, phys)
+        buf.append(phys)
+        if len(buf) >= chunk_frames:
+            writer.write(pd.concat(buf, ignore_index=True))
+            buf = []
+    if buf:
+        writer.write(pd.concat(buf, ignore_index=True))
+    if not cand:  # no bead anywhere: empty tables in the output columns
+        cand = [pd.DataFrame(columns=["frame", *DETECTION_COLUMNS, "particle"])]
+    intruder = select_intruder(pd.concat(cand, ignore_index=True), D, max_jump_px=search_px)
+    intruder_out = _score_dropped(to_physical(intruder, cal if len(intruder) else None))
+    samples = dict(s for s in (first, mid, last) if s is not None)
+    overlay = (
+        pd.concat(list(samples.values()), ignore_index=True)
+        if samples
+        else _tracks_columns(to_physical(cand[0], None))
+    )
+    seen = {
+        "frames_searched": len(idx),
+        "last_frame": None,
+        "shape": rec.shape,
+        "full_width": rec.frame_shape[1],
+        "roi_offset": rec.roi_offset,
+        "sample_frames": _read_frames(rec, sorted(samples) or [0]),
+    }
+    return overlay, intruder_out, (n_frames, n_tracks), seen
+
+
+def _calibration(exp: Experiment, full_width: int, bed_row: float | None) -> Calibration | None:
+    """The frame's calibration, or None (then the physical columns are NaN, with a warning)."""
+    try:
+        return Calibration.from_experiment(exp, frame_width_px=full_width, bed_row_px=bed_row)
+    except ValueError as exc:
+        log.warning("%s; z_mm is left NaN", exc)
+        return None
+
+
+def _score_dropped(df: pd.DataFrame) -> pd.DataFrame:
+    return df.drop(columns=[c for c in ("score",) if c in df])
+
+
+def _tracks_columns(df: pd.DataFrame) -> pd.DataFrame:
+    """The columns of ``tracks.csv``: the physical table without ``depth_mm`` and ``score``."""
+    return _score_dropped(df.drop(columns="depth_mm"))
+
+
 def _physical(
     exp: Experiment,
     tracks: pd.DataFrame,
@@ -219,16 +346,8 @@ def _physical(
     bed_row: float | None,
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """``tracks`` and ``intruder`` in the output columns, with the physical coordinates."""
-    try:
-        cal = Calibration.from_experiment(exp, frame_width_px=full_width, bed_row_px=bed_row)
-    except ValueError as exc:
-        log.warning("%s; z_mm is left NaN", exc)
-        cal = None
-    tracks_out = to_physical(tracks, cal).drop(columns="depth_mm")
-    intruder_out = to_physical(intruder, cal)
-    tracks_out = tracks_out.drop(columns=[c for c in ("score",) if c in tracks_out])
-    intruder_out = intruder_out.drop(columns=[c for c in ("score",) if c in intruder_out])
-    return tracks_out, intruder_out
+    cal = _calibration(exp, full_width, bed_row)
+    return _tracks_columns(to_physical(tracks, cal)), _score_dropped(to_physical(intruder, cal))
 
 
 def _status(
@@ -268,17 +387,18 @@ def _status(
 
 def _summary(
     exp: Experiment,
-    det: pd.DataFrame,
-    tracks: pd.DataFrame,
+    counts: tuple[int, int],
+    searches: Any,
     intruder_out: pd.DataFrame,
     seen: dict,
     *,
     status: str,
     messages: list[str],
 ) -> dict[str, Any]:
-    """The counts of the stage's returned summary (see :func:`run`)."""
+    """The counts of the stage's returned summary (see :func:`run`); ``counts`` is
+    ``(frames with a detection, tracks)``."""
     n = len(intruder_out)
-    n_det = int(det["frame"].nunique()) if len(det) else 0
+    n_det, n_tracks = counts
     searched = seen["frames_searched"]
     return {
         "status": status,
@@ -286,12 +406,12 @@ def _summary(
         "frames_searched": searched,
         "frames_detected": n_det,
         "detected_fraction": n_det / searched if searched else 0.0,
-        "n_tracks": int(tracks["particle"].nunique()) if len(tracks) else 0,
+        "n_tracks": n_tracks,
         "intruder_frames": n,
         "intruder_unreliable": int((~intruder_out["reliable"]).sum()) if n else 0,
         "sigma_px_median": float(intruder_out["sigma_px"].median()) if n else None,
         "diameter_px_nominal": exp.d_l_px,
-        "searches": det.attrs.get("searches"),
+        "searches": searches,
     }
 
 
@@ -299,6 +419,11 @@ def _sample_frames(det: pd.DataFrame, rec, n: int = 3) -> dict[int, np.ndarray]:
     """A few frames (first, middle, last detected) kept for the overlay figures."""
     frames = np.sort(det["frame"].unique()) if len(det) else np.array([0])
     pick = sorted({int(frames[0]), int(frames[len(frames) // 2]), int(frames[-1])})[:n]
+    return _read_frames(rec, pick)
+
+
+def _read_frames(rec, pick) -> dict[int, np.ndarray]:
+    """The frames ``pick`` of ``rec``, leaving out (with a warning) any that cannot be read."""
     out = {}
     for f in pick:
         try:
