@@ -145,45 +145,35 @@ def run_stages(n_frames: int) -> dict:
 
 
 def run_mode_all(n_frames: int) -> dict:
-    """``--mode all`` streamed on ``n_frames`` frames cycled from 12 rendered bimodal2d frames."""
+    """``--mode all`` streamed on ``n_frames`` frames cycled from 12 rendered bimodal2d frames,
+    through the track stage's path (:func:`flume.tracking.tracks.measure_tracks` writing into a
+    :class:`flume.rundir.TableWriter`, as ``flume track --mode all`` does)."""
+    import tempfile
+
     import data_synthetic
     from flume.io import ArrayRecording
     from flume.rundir import TableWriter
-    from flume.tracking.every_bead import iter_detect_all
-    from flume.tracking.linking import link_detections_iter, search_range_for
+    from flume.tracking.tracks import measure_tracks
 
     p = data_synthetic.preset("bimodal2d", n_frames=12, seed=0)
     scene = data_synthetic.Scene(p)
     distinct = [scene.frame(i) for i in range(12)]
     rec = ArrayRecording(lambda i: distinct[i % 12], n_frames)
-    d = p.d_l_px if hasattr(p, "d_l_px") else p.d_l_mm / p.mm_per_px
-    search = search_range_for(fps=p.fps, mm_per_px=p.mm_per_px, every=1, d_s_mm=p.d_s_mm)
-    import tempfile
-
-    t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
-        rows = 0
-        with TableWriter(Path(tmp) / "tracks.csv") as w:
-            buf = []
-            for df in link_detections_iter(
-                iter_detect_all(rec, diameter_px=d, progress=False),
-                search_range_px=search,
-                memory=5,
-                predict=search > 0.5 * d,
-            ):
-                buf.append(df)
-                if len(buf) == 50:  # a chunk of frames per write
-                    import pandas as pd
-
-                    w.write(pd.concat(buf, ignore_index=True))
-                    buf = []
-            if buf:
-                import pandas as pd
-
-                w.write(pd.concat(buf, ignore_index=True))
-            rows = w.rows
-    dt = time.perf_counter() - t0
-    return {"frames": n_frames, "rows": rows, "s": dt, "fps": n_frames / dt, "peak_mb": _peak_mb()}
+        exp = _experiment(p, Path(tmp))
+        t0 = time.perf_counter()
+        w = TableWriter(Path(tmp) / "tracks.csv")
+        res = measure_tracks(rec, exp, bed_row_px=None, mode="all", tracks_writer=w)
+        w.close(columns=list(res.tracks.columns))
+        dt = time.perf_counter() - t0
+    return {
+        "frames": n_frames,
+        "rows": w.rows,
+        "tracks": res.summary["n_tracks"],
+        "s": dt,
+        "fps": n_frames / dt,
+        "peak_mb": _peak_mb(),
+    }
 
 
 def _child(kind: str, n: int) -> dict:

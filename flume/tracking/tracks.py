@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 import pandas as pd
@@ -30,15 +30,19 @@ from flume.tracking.linking import (
     select_intruder,
 )
 
-if TYPE_CHECKING:
-    from flume.rundir import TableWriter
-
 __all__ = ["MODES", "TrackResult", "measure_tracks"]
 
 log = logging.getLogger(__name__)
 
 #: the tracking modes: one intruder (window tracker) or every opaque bead
 MODES = ("intruder", "all")
+
+
+class TableSink(Protocol):
+    """Where streamed tracks go: any object with ``write(DataFrame)`` that appends the rows
+    (:class:`flume.rundir.TableWriter` in the track stage)."""
+
+    def write(self, df: pd.DataFrame) -> None: ...
 
 
 @dataclass
@@ -83,7 +87,7 @@ def measure_tracks(
     mode: str | None = None,
     every: int | None = None,
     progress: bool = False,
-    tracks_writer: TableWriter | None = None,
+    tracks_writer: TableSink | None = None,
 ) -> TrackResult:
     """Detect and link the opaque bead(s) of an open recording, in physical coordinates.
 
@@ -101,7 +105,7 @@ def measure_tracks(
         Frame stride [frames]; default ``exp.processing.track.every``.
     progress : bool
         Show progress bars.
-    tracks_writer : flume.rundir.TableWriter, optional
+    tracks_writer : TableSink, optional
         Mode ``all`` only: detect and link frame by frame and append the linked tracks to this
         writer in chunks, so that memory does not grow with the number of frames; the result's
         ``tracks`` then holds only the rows of the overlay frames (the writer holds them all).
@@ -243,7 +247,7 @@ def _stream_all(
     search_px: float,
     predict: bool,
     bed_row: float | None,
-    writer: TableWriter,
+    writer: TableSink,
     progress: bool,
     chunk_frames: int = 50,
 ) -> tuple[pd.DataFrame, pd.DataFrame, tuple[int, int], dict[str, Any]]:
