@@ -294,7 +294,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 130
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, ImportError) as exc:  # ImportError: an optional extra missing
         if args.verbose >= 2:
             raise
         print(f"error: {exc}", file=sys.stderr)

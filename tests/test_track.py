@@ -88,6 +88,24 @@ def test_cli_exit_codes(tmp_path, no_lines):
     assert main(["track", str(exp.path), "--out", str(tmp_path / "r"), "--no-progress"]) == 1
 
 
+def test_parquet_without_pyarrow_is_a_clear_error(tmp_path, no_lines, monkeypatch, capsys):
+    """--table parquet without pyarrow: exit code 2 and a message naming the file and the extra,
+    before any frame is read; no tracks file is left."""
+    import sys
+
+    from flume.cli import main
+
+    exp, _ = _recording(tmp_path, n_frames=3, seed=0)
+    monkeypatch.setitem(sys.modules, "pyarrow", None)
+    monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)
+    out = tmp_path / "r"
+    args = ["track", str(exp.path), "--out", str(out), "--no-progress", "--mode", "all"]
+    assert main([*args, "--table", "parquet"]) == 2
+    err = capsys.readouterr().err
+    assert "tracks.parquet" in err and "pyarrow" in err and "parquet' extra" in err
+    assert not list(out.glob("tracks*"))
+
+
 # -- intruder-mode tracker (flume.tracking.intruder) -------------------------------------------
 
 
