@@ -85,6 +85,9 @@ class FrameMoments:
         self.block_n = np.zeros(self.n_blocks, np.int64)
         self._squares = np.zeros(shape, np.float64)
         self._squares32 = np.zeros(shape, np.float32)
+        # ln(grey + 1) of every 8-bit grey level, made by cv2.log itself so that a lookup gives
+        # the same values as the per-pixel log of a float frame, without its float copy per frame
+        self._log_lut = cv2.log(np.arange(256, dtype=np.float32) + np.float32(1.0)).reshape(1, 256)
 
     def add(self, frame: np.ndarray) -> None:
         """Add the next frame of the sample (into its block)."""
@@ -95,7 +98,10 @@ class FrameMoments:
         cv2.accumulate(frame, self.block_sums[self.block_of[j]])
         self.block_n[self.block_of[j]] += 1
         # log of the transmitted light (+1: a black pixel stays finite), summed like the frames
-        cv2.log(frame.astype(np.float32) + np.float32(1.0), self._log)
+        if frame.dtype == np.uint8:
+            cv2.LUT(frame, self._log_lut, dst=self._log)
+        else:
+            cv2.log(frame.astype(np.float32) + np.float32(1.0), self._log)
         cv2.accumulate(self._log, self.block_log_sums[self.block_of[j]])
         if j % 256 == 255:
             self._flush()
