@@ -36,11 +36,11 @@ The bed line is :mod:`flume.lines.bedline`; both lines of a recording, in one pa
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy import ndimage
 from skimage.segmentation import watershed
 
 __all__ = [
@@ -49,13 +49,21 @@ __all__ = [
     "average_water_line",
     "bridge_gaps",
     "detect_water_line",
+    "detect_water_lines",
     "estimate_surface_band",
     "opaque_bead_mask",
     "watershed_below",
 ]
 
 _SMOOTH_SIGMA_PX = 1.0  # pre-smoothing against sensor noise; the lines are averaged anyway
+#: half-width of OpenCV's Gaussian kernel for that sigma on float32 (ksize = 8 sigma + 1)
+_SMOOTH_RADIUS_PX = round(8 * _SMOOTH_SIGMA_PX + 1) // 2
 _CREST_HALF_WIDTH = 1  # half-width [px] of the stencil of the sub-pixel crest fit
+#: levels, as fractions of an image's typical crest height, below which the watershed's labels
+#: are known before flooding (:func:`watershed_below`). Any levels give the same labels; these
+#: leave the fewest pixels to flood on the synthetic presets and the real frames (a third of the
+#: ridge's pixels)
+_LEVELS = (0.6, 0.9, 0.95)
 
 
 @dataclass(frozen=True)
@@ -87,6 +95,22 @@ def _smooth(frame: np.ndarray) -> np.ndarray:
     return cv2.GaussianBlur(frame.astype(np.float32), (0, 0), _SMOOTH_SIGMA_PX)
 
 
+def _smooth_stack(crops: np.ndarray) -> np.ndarray:
+    """:func:`_smooth` of each image of a float32 stack (n, h, w), in one call: each image gets
+    the rows OpenCV's default border (reflect-101) would add, as deep as the kernel reaches, so
+    the stack blurs into the same values as the images one by one."""
+    n, h, w = crops.shape
+    r = _SMOOTH_RADIUS_PX
+    if h <= r:
+        return np.stack([_smooth(c) for c in crops])
+    pad = np.empty((n, h + 2 * r, w), np.float32)
+    pad[:, r : r + h] = crops
+    pad[:, :r] = crops[:, r:0:-1]
+    pad[:, r + h :] = crops[:, h - 2 : h - 2 - r : -1]
+    out = cv2.GaussianBlur(pad.reshape(-1, w), (0, 0), _SMOOTH_SIGMA_PX)
+    return out.reshape(n, h + 2 * r, w)[:, r : r + h]
+
+
 def _check_frame(frame: np.ndarray, what: str) -> np.ndarray:
     frame = np.asarray(frame)
     if frame.ndim != 2:
@@ -96,6 +120,49 @@ def _check_frame(frame: np.ndarray, what: str) -> np.ndarray:
             f"{what}: frame of shape {frame.shape} is too small (>= 8 rows, 2 columns)"
         )
     return frame
+
+
+def _stack_rows(a: np.ndarray, sep: int, fill: int) -> np.ndarray:
+    """Frames ``(B, h, w)`` as one uint8 image of ``B * (h + sep)`` rows, ``sep`` rows of ``fill``
+    after each: an OpenCV filter reaching at most ``sep`` rows then sees, past a frame's edge,
+    what its border rule would give (see :func:`_opaque_bead_masks`)."""
+    b, h, w = a.shape
+    out = np.full((b, h + sep, w), fill, np.uint8)
+    out[:, :h] = a
+    return out
+
+
+def _opaque_bead_masks(
+    dark: np.ndarray, bead_diameter_px: float | None, column_step: int = 1
+) -> np.ndarray | None:
+    """:func:`opaque_bead_mask` of each frame of a stack ``(B, M, N)``, zero where a frame has no
+    bead; None when none has.
+
+    The frames are filtered as one image, separated by rows that act as OpenCV's default border
+    (the largest value for the erosion, zero for the dilations): one call per stack instead of
+    one per frame, the same pixels."""
+    if not bead_diameter_px:
+        return None
+    k = max(3, round(0.5 * bead_diameter_px) | 1)
+    kx = max(1, round(0.5 * bead_diameter_px / column_step) | 1)
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (kx, k))
+    b, h, w = dark.shape
+    sep = max(k // 2, 2)
+    st = _stack_rows(dark.view(np.uint8), sep, 1)
+    flat = st.reshape(-1, w)
+    # the disc holds its central column: no pixel survives its erosion where none survives that
+    # of a column of k pixels, a rectangle OpenCV erodes at a fraction of the disc's cost
+    if not cv2.erode(flat, np.ones((k, 1), np.uint8)).any():
+        return None
+    cv2.erode(flat, kernel, dst=flat)
+    st[:, h:] = 0
+    blobs = cv2.dilate(flat, kernel).reshape(b, h + sep, w)
+    blobs[:, h:] = 0
+    if not blobs.any():
+        return None
+    # a frame without blobs stays empty (its opening is empty): same as no mask
+    out = cv2.dilate(blobs.reshape(-1, w), np.ones((3, 3), np.uint8), iterations=2)
+    return out.reshape(b, h + sep, w)[:, :h].view(bool)
 
 
 def opaque_bead_mask(
@@ -119,15 +186,8 @@ def opaque_bead_mask(
     (M, N) bool ndarray or None
         The beads, or None when there are none.
     """
-    if not bead_diameter_px:
-        return None
-    k = max(3, round(0.5 * bead_diameter_px) | 1)
-    kx = max(1, round(0.5 * bead_diameter_px / column_step) | 1)
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (kx, k))
-    blobs = cv2.morphologyEx(dark.astype(np.uint8), cv2.MORPH_OPEN, kernel)
-    if not blobs.any():
-        return None
-    return cv2.dilate(blobs, np.ones((3, 3), np.uint8), iterations=2).astype(bool)
+    masks = _opaque_bead_masks(np.asarray(dark, bool)[None], bead_diameter_px, column_step)
+    return None if masks is None else masks[0].copy()
 
 
 def detect_water_line(
@@ -181,102 +241,219 @@ def detect_water_line(
         row of the band is not in the air.
     """
     frame = _check_frame(frame, frame_label)
-    r0, r1 = (0, frame.shape[0]) if band is None else (int(band[0]), int(band[1]))
-    if not 0 <= r0 < r1 - 3 <= frame.shape[0] - 3:
-        raise ValueError(
-            f"{frame_label}: band rows {r0}:{r1} do not fit a frame of {frame.shape[0]} rows"
-        )
     if grey_level is None:
         from skimage.filters import threshold_otsu
 
         grey_level = float(threshold_otsu(frame))
-    full_width = frame.shape[1]
+    rows, errors = detect_water_lines(
+        [frame],
+        grey_level=grey_level,
+        mask=mask,
+        band=band,
+        bead_diameter_px=bead_diameter_px,
+        max_jump_px=max_jump_px,
+        column_step=column_step,
+        frame_labels=[frame_label],
+    )
+    if errors[0] is not None:
+        raise ValueError(errors[0])
+    return rows[0]
+
+
+def detect_water_lines(
+    frames: Sequence[np.ndarray],
+    *,
+    grey_level: float,
+    mask: np.ndarray | None = None,
+    band: tuple[int, int] | None = None,
+    bead_diameter_px: float | None = None,
+    max_jump_px: float | None = None,
+    column_step: int = 1,
+    frame_labels: Sequence[str] | None = None,
+) -> tuple[np.ndarray, list[str | None]]:
+    """:func:`detect_water_line` of several frames of one recording at once.
+
+    The per-frame steps are those of :func:`detect_water_line`, on the stack of the frames' bands:
+    each NumPy and OpenCV call and the watershed run once per stack, not once per frame (on a
+    band of ~70 x 200 pixels the calls' fixed costs were most of the time). The watershed of the
+    stack floods each frame from its own seeds (the frames are separated by unflooded rows): only
+    the order in which equal elevations of different frames leave the queue changes.
+
+    Parameters
+    ----------
+    frames : sequence of (M, N) ndarray
+        Grey frames of the same shape.
+    grey_level, mask, band, bead_diameter_px, max_jump_px, column_step
+        As for :func:`detect_water_line` (``grey_level`` required; ``mask`` for every frame).
+    frame_labels : sequence of str, optional
+        Names of the frames in error messages (default ``frame 0``, ``frame 1``...).
+
+    Returns
+    -------
+    rows : (n, N) ndarray of float
+        Water-line row per frame and column [px, ROI rows]; NaN where undetermined, and in every
+        column of a frame whose line was not found.
+    errors : list of (str or None)
+        Per frame: why its line was not found (the message :func:`detect_water_line` raises), or
+        None.
+
+    Raises
+    ------
+    ValueError
+        If a frame is not a 2-D image like the first, or the band does not fit the frames.
+    """
+    labels = list(frame_labels) if frame_labels is not None else None
+    if labels is None:
+        labels = [f"frame {j}" for j in range(len(frames))]
+    frames = [_check_frame(f, lab) for f, lab in zip(frames, labels, strict=True)]
+    if not frames:
+        raise ValueError("detect_water_lines: no frame given")
+    shape = frames[0].shape
+    for f, lab in zip(frames, labels, strict=True):
+        if f.shape != shape:
+            raise ValueError(f"{lab}: shape {f.shape} differs from the first frame's {shape}")
+    r0, r1 = (0, shape[0]) if band is None else (int(band[0]), int(band[1]))
+    if not 0 <= r0 < r1 - 3 <= shape[0] - 3:
+        raise ValueError(f"{labels[0]}: band rows {r0}:{r1} do not fit a frame of {shape[0]} rows")
+    full_width = shape[1]
     column_step = max(1, int(column_step))
-    if column_step > 1:
-        frame = frame[:, ::column_step]
-        if mask is not None:
-            mask = np.asarray(mask, dtype=bool)[:, ::column_step]
-    sm = _smooth(frame[r0:r1])
-    elev = np.maximum(np.float32(grey_level) - sm, 0.0)
+    g = np.float32(grey_level)
+    crops = np.stack([f[r0:r1, ::column_step] for f in frames]).astype(np.float32)
+    n, h, w = crops.shape
+    errors: list[str | None] = [None] * n
+    sm = _smooth_stack(crops)
+    elev = np.maximum(g - sm, 0.0)
     dark = elev > 0
-    beads = opaque_bead_mask(dark, bead_diameter_px, column_step)
-    ignore = np.zeros_like(dark) if beads is None else beads
+    beads = _opaque_bead_masks(dark, bead_diameter_px, column_step)
+    ignore = np.zeros_like(dark) if beads is None else beads.copy()
     if mask is not None:
-        mask = np.asarray(mask, dtype=bool)
-        if mask.shape != frame.shape:  # both already subsampled
+        mask = np.asarray(mask, dtype=bool)[:, ::column_step]
+        if mask.shape != (shape[0], w):
             raise ValueError(
-                f"{frame_label}: mask shape {mask.shape} differs from frame shape {frame.shape}"
+                f"{labels[0]}: mask shape {mask.shape} differs from frame shape {(shape[0], w)}"
             )
-        ignore = ignore | mask[r0:r1]
-    h, w = sm.shape
-    top_ok = ~dark[0] & ~ignore[0]
-    if top_ok.mean() < 0.5:
-        raise ValueError(
-            f"{frame_label}: row {r0} (top of the water-line search) is darker than the grey level "
-            f"{grey_level:.1f} in {100 * (1 - top_ok.mean()):.0f} % of the columns; expected air above "
-            "the water surface (check the ROI and water_grey_level)"
+        ignore |= mask[None, r0:r1]
+    top_ok = ~dark[:, 0] & ~ignore[:, 0]
+    top_frac = top_ok.mean(axis=1)
+    for j in np.flatnonzero(top_frac < 0.5):
+        errors[j] = (
+            f"{labels[j]}: row {r0} (top of the water-line search) is darker than the grey level "
+            f"{grey_level:.1f} in {100 * (1 - top_frac[j]):.0f} % of the columns; expected air "
+            "above the water surface (check the ROI and water_grey_level)"
         )
-    below = watershed_below(elev, top_ok, ~ignore[-1], ignore)
-    has = below.any(axis=0)
-    first = np.argmax(below, axis=0)  # first "below" pixel per column
-    cols = np.arange(w)
-    raw = np.maximum(np.float32(grey_level) - frame[r0:r1].astype(np.float32), 0.0)
-    k, rows = _crest_rows(elev, raw, first)
+    rows = np.full((n, full_width), np.nan)
+    live = np.flatnonzero(top_frac >= 0.5)
+    if live.size == 0:
+        return rows, errors
+    if live.size < n:  # a frame that failed must not change the others' flooding
+        crops, elev, ignore, top_ok = crops[live], elev[live], ignore[live], top_ok[live]
+        beads = None if beads is None else beads[live]
+    below = watershed_below(elev, top_ok, ~ignore[:, -1], ignore)
+    has = below.any(axis=1)
+    first = np.argmax(below, axis=1)  # first "below" pixel per column
+    raw = np.maximum(g - crops, 0.0)
+    k, line = _crest_rows(elev, raw, first)
     m = _CREST_HALF_WIDTH
-    ok = has & (raw[k, cols] > 0)
-    if ok.mean() < 0.5:
-        raise ValueError(
-            f"{frame_label}: no water surface visible: only {100 * ok.mean():.0f} % of the columns "
-            f"show a surface darker than the grey level {grey_level:.1f} between rows {r0} and {r1}; "
-            "expected a dark water-line band below the air (check the ROI and water_grey_level)"
+    ok = has & (np.take_along_axis(raw, k[:, None, :], axis=1)[:, 0] > 0)
+    ok_frac = ok.mean(axis=1)
+    for jj in np.flatnonzero(ok_frac < 0.5):
+        j = live[jj]
+        errors[j] = (
+            f"{labels[j]}: no water surface visible: only {100 * ok_frac[jj]:.0f} % of the "
+            f"columns show a surface darker than the grey level {grey_level:.1f} between rows "
+            f"{r0} and {r1}; expected a dark water-line band below the air (check the ROI and "
+            "water_grey_level)"
         )
     ok &= (k > m) & (k < h - 1 - m)  # a crest at the band edge is the band, not the surface
     if beads is not None:
-        near = np.clip(k[None, :] + np.arange(-3, 4)[:, None], 0, h - 1)
-        ok &= ~beads[near, cols[None, :]].any(axis=0)
-    rows = np.where(ok, rows + r0, np.nan)
+        near = np.clip(k[:, None, :] + np.arange(-3, 4)[None, :, None], 0, h - 1)
+        ok &= ~np.take_along_axis(beads, near, axis=1).any(axis=1)
+    line = np.where(ok, line + r0, np.nan)
     if max_jump_px is None:
         max_jump_px = max(3.0, 0.25 * bead_diameter_px) if bead_diameter_px else 3.0
     win = int(2 * (bead_diameter_px or 8) / column_step) | 1
-    rows = _drop_jumps(rows, max_jump_px, win=max(win, 3))
+    line = _drop_jumps(line, max_jump_px, win=max(win, 3))
     if column_step > 1:
-        rows = _every_column(rows, full_width, column_step)
-    return rows
+        line = _every_column(line, full_width, column_step)
+    found = np.array([errors[j] is None for j in live])
+    rows[live[found]] = line[found]
+    return rows, errors
 
 
 def _crest_rows(
     elev: np.ndarray, raw: np.ndarray, first: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Crest of the highlighted ridge per column: its pixel row ``k`` and sub-pixel row.
+    """Crest of the highlighted ridge per frame and column: its pixel row ``k`` and sub-pixel row.
 
     The watershed boundary (``first``, the first "below" row) lies on the crest to a pixel; the
     crest pixel is the maximum of the smoothed elevation ``elev`` around it, then the vertex of a
     least-squares parabola through the unsmoothed elevation ``raw`` at k-m .. k+m (more smoothing
     would shift the crest of an asymmetric band, soft meniscus above and sharp edge below, towards
-    the meniscus).
+    the meniscus). ``elev``, ``raw``: (n, h, w); ``first``: (n, w).
     """
-    h, w = elev.shape
-    cols = np.arange(w)
-    win = np.clip(first[None, :] + np.arange(-3, 3)[:, None], 0, h - 1)
-    k = win[np.argmax(elev[win, cols[None, :]], axis=0), cols]
+    h = elev.shape[1]
+    win = np.clip(first[:, None, :] + np.arange(-3, 3)[None, :, None], 0, h - 1)
+    top = np.argmax(np.take_along_axis(elev, win, axis=1), axis=1)
+    k = np.take_along_axis(win, top[:, None, :], axis=1)[:, 0]
     m = _CREST_HALF_WIDTH
-    x = np.arange(-m, m + 1, dtype=np.float32)[:, None]
-    y = raw[np.clip(k[None, :] + x.astype(int), 0, h - 1), cols[None, :]]
+    x = np.arange(-m, m + 1, dtype=np.float32)[None, :, None]
+    y = np.take_along_axis(raw, np.clip(k[:, None, :] + x.astype(int), 0, h - 1), axis=1)
     q = x**2 - np.mean(x**2)  # orthogonal to 1 and x on the symmetric stencil
-    a = (q * y).sum(axis=0) / (q**2).sum()
-    b = (x * y).sum(axis=0) / (x**2).sum()
+    a = (q * y).sum(axis=1) / (q**2).sum()
+    b = (x * y).sum(axis=1) / (x**2).sum()
     with np.errstate(invalid="ignore", divide="ignore"):
         off = np.where(a < 0, -b / (2 * a), 0.0)
     return k, k + np.clip(off, -m, m)
 
 
+def _interp_rows(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
+    """``np.interp(x, xp, f)`` for each row ``f`` of ``fp`` (n, len(xp)), sorted ``xp`` shared,
+    with the same arithmetic (the slope of the segment times the distance from its left end), so
+    the same numbers; NumPy's interp takes one row at a time."""
+    xp = np.asarray(xp, dtype=float)
+    x = np.asarray(x, dtype=float)
+    j = np.clip(np.searchsorted(xp, x, side="right") - 1, 0, xp.size - 1)
+    j1 = np.minimum(j + 1, xp.size - 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        slope = (fp[:, j1] - fp[:, j]) / (xp[j1] - xp[j])
+        out = slope * (x - xp[j]) + fp[:, j]
+    at_node = (x == xp[j]) | (x >= xp[-1]) | (j1 == j)
+    out[:, at_node] = fp[:, j[at_node]]
+    out[:, x < xp[0]] = fp[:, :1]
+    return out
+
+
+def _bridge_rows(rows: np.ndarray) -> np.ndarray:
+    """:func:`bridge_gaps` of each row of ``rows`` (n, N), the same numbers as ``np.interp``."""
+    rows = np.asarray(rows, dtype=float)
+    valid = np.isfinite(rows)
+    out = rows.copy()
+    gaps = ~valid & valid.any(axis=1, keepdims=True)
+    if not gaps.any():
+        return out
+    n = rows.shape[1]
+    x = np.arange(n)
+    prev = np.maximum.accumulate(np.where(valid, x, -1), axis=1)
+    nxt = np.minimum.accumulate(np.where(valid, x, n)[:, ::-1], axis=1)[:, ::-1]
+    f, c = np.nonzero(gaps)
+    p, q = prev[f, c], nxt[f, c]
+    left, right = p < 0, q >= n
+    p_safe, q_safe = np.where(left, q, p), np.where(right, p, q)
+    y0, y1 = rows[f, p_safe], rows[f, q_safe]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        val = (y1 - y0) / (q_safe - p_safe).astype(float) * (c - p_safe).astype(float) + y0
+    val = np.where(left | right, np.where(left, y1, y0), val)
+    out[f, c] = val
+    return out
+
+
 def _every_column(rows: np.ndarray, width: int, column_step: int) -> np.ndarray:
-    """A line found on every ``column_step``-th column, interpolated back to every column; the
-    columns next to a gap stay gaps."""
+    """Lines (n, w) found on every ``column_step``-th column, interpolated back to every column;
+    the columns next to a gap stay gaps."""
     x = np.arange(width)
     xs = np.arange(0, width, column_step)
-    filled = np.interp(x, xs, bridge_gaps(rows)) if np.isfinite(rows).any() else np.nan + x
-    near_gap = np.interp(x, xs, (~np.isfinite(rows)).astype(float)) > 0
+    filled = _interp_rows(x, xs, _bridge_rows(rows))
+    near_gap = _interp_rows(x, xs, (~np.isfinite(rows)).astype(float)) > 0
     return np.where(near_gap, np.nan, filled)
 
 
@@ -287,65 +464,117 @@ def watershed_below(
     label 1) and the bottom row (pixels ``bottom``, label 2), masked by ``ignore``.
 
     Same result as ``skimage.segmentation.watershed(elev, markers, mask=~ignore) == 2`` but only
-    part of the image is flooded: a zero-elevation plateau that is connected (4-connectivity, as
-    the watershed's) to the seeds of one side only is labelled by that side at level 0, before
-    any higher pixel is flooded, so it is labelled here by its connected component. Only the
-    rest (the ridge, plateaus reached from both sides, e.g. columns without a line) and a
-    one-pixel ring of labelled seeds around it go through the watershed, cropped to its rows.
-    Ties between equal elevations may be broken in another order (flooding age), nothing else.
+    part of the image is flooded. The watershed floods every pixel below a level t before any
+    pixel at or above it, so a connected component (4-connectivity, as the watershed's) of the
+    pixels below t that holds seeds of one side only is all labelled by that side. That labels
+    here, first, the zero-elevation plateaus (t = 0+); then, within the rest and the one-pixel
+    ring of labelled pixels around it (the seeds of the watershed there, which no longer join
+    the two sides through the ridge's low points), the components below a few higher levels
+    (``_LEVELS``, fractions of the image's typical crest height). Only what is left (the crest of
+    the ridge, about four pixels per column on the flume frames, and whatever both sides reach)
+    and its ring go through the watershed, cropped to its rows. Ties between equal elevations
+    may be broken in another order (flooding age), nothing else.
+
+    A stack of images (n, M, N), with seeds (n, N), is done in one pass: the images are laid one
+    under the other with an empty row between them, which no component and no flooding crosses.
 
     Parameters
     ----------
-    elev : (M, N) float ndarray
+    elev : (M, N) or (n, M, N) float ndarray
         Elevation, >= 0 (0: the plateaus on either side of the line).
-    top, bottom : (N,) bool ndarray
+    top, bottom : (N,) or (n, N) bool ndarray
         Seed pixels of the first ("above") and the last ("below") row.
-    ignore : (M, N) bool ndarray, optional
+    ignore : (M, N) or (n, M, N) bool ndarray, optional
         Pixels outside the watershed's mask.
 
     Returns
     -------
-    (M, N) bool ndarray
+    (M, N) or (n, M, N) bool ndarray
         The pixels labelled "below".
     """
+    if np.ndim(elev) == 2:
+        ign = None if ignore is None else np.asarray(ignore)[None]
+        return watershed_below(elev[None], np.asarray(top)[None], np.asarray(bottom)[None], ign)[0]
+    n, h, w = elev.shape
     free = elev == 0
     if ignore is not None:
         free &= ~ignore
-    n, cc = cv2.connectedComponents(free.view(np.uint8), connectivity=4)
-    side = np.zeros(n, np.int32)
-    side[np.unique(cc[0][top])] |= 1
-    side[np.unique(cc[-1][bottom])] |= 2
+    st = _stack_rows(free.view(np.uint8), 1, 0)
+    n_cc, cc = cv2.connectedComponents(st.reshape(-1, w), connectivity=4)
+    cc = cc.reshape(n, h + 1, w)[:, :h]
+    side = np.zeros(n_cc, np.int32)
+    side[cc[:, 0][top]] |= 1
+    side[cc[:, -1][bottom]] |= 2
     side[0] = 0  # component 0: the pixels above level 0 and the ignored ones
     side[side == 3] = 0  # a plateau reached from both sides: the watershed splits it
     pre = side[cc]
-    pre[0, top] = 1
-    pre[-1, bottom] = 2
+    pre[:, 0][top] = 1
+    pre[:, -1][bottom] = 2
     todo = pre == 0
     if ignore is not None:
         todo &= ~ignore
+    out = pre == 2
     if not todo.any():
-        return pre == 2
+        return out
     cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
-    region = cv2.dilate(todo.view(np.uint8), cross).view(bool)
+    st = _stack_rows(todo.view(np.uint8), 1, 0)
+    region = cv2.dilate(st.reshape(-1, w), cross).reshape(n, h + 1, w)[:, :h].view(bool)
     if ignore is not None:
         region &= ~ignore
-    rows = np.flatnonzero(region.any(axis=1))
-    a, b = rows[0], rows[-1] + 1
-    sub = watershed(elev[a:b], np.where(region[a:b], pre[a:b], 0), mask=region[a:b])
-    out = pre == 2
-    out[a:b] = np.where(region[a:b], sub == 2, out[a:b])
+    # the rows each image's region spans, one image under the other, then one separator row
+    spans = region.any(axis=2)
+    used = np.flatnonzero(spans.any(axis=1))
+    first = np.argmax(spans[used], axis=1)
+    last = h - 1 - np.argmax(spans[used, ::-1], axis=1)
+    counts = last - first + 2
+    rows = np.repeat(used * h + first - np.cumsum(counts) + counts, counts) + np.arange(
+        counts.sum()
+    )
+    sep = np.zeros(rows.size, bool)
+    sep[np.cumsum(counts) - 1] = True
+    rows = np.minimum(rows, n * h - 1)  # the last separator: any row, masked
+    reg = region.reshape(n * h, w)[rows]
+    reg[sep] = False
+    e = elev.reshape(n * h, w)[rows]
+    lab = np.where(reg, pre.reshape(n * h, w)[rows], 0)
+    crest = np.median(elev[used].max(axis=1), axis=1)  # per image: the typical ridge height
+    level_of_row = np.repeat(crest, counts)[:, None]
+    for frac in _LEVELS:
+        low = reg & (e < frac * level_of_row)
+        n_cc, cc = cv2.connectedComponents(low.view(np.uint8), connectivity=4)
+        side = np.zeros(n_cc, np.int32)
+        side[cc[lab == 1]] |= 1
+        side[cc[lab == 2]] |= 2
+        side[0] = 0
+        side[side == 3] = 0
+        new = side[cc]
+        np.copyto(lab, new, where=new > 0)
+    # the watershed on what is left and its ring (separator rows are never next to it)
+    reg &= cv2.dilate((reg & (lab == 0)).view(np.uint8), cross).view(bool)
+    sub = watershed(e, np.where(reg, lab, 0), mask=reg)
+    below = np.where(reg, sub == 2, lab == 2)
+    keep = ~sep
+    flat = out.reshape(n * h, w)
+    flat[rows[keep]] = np.where(reg[keep] | (lab[keep] > 0), below[keep], flat[rows[keep]])
     return out
 
 
 def _drop_jumps(rows: np.ndarray, max_jump_px: float, win: int) -> np.ndarray:
-    """NaN the columns further than ``max_jump_px`` from the running median of the line."""
+    """NaN the columns further than ``max_jump_px`` from the running median of their line (each
+    row of ``rows``, (n, w), a frame's line; lines with fewer than 3 known columns unchanged)."""
     valid = np.isfinite(rows)
-    if valid.sum() < 3:
-        return rows
-    filled = bridge_gaps(rows)
-    med = ndimage.median_filter(filled, size=min(win, rows.size), mode="nearest")
+    filled = _bridge_rows(rows)
+    # the running median of scipy.ndimage.median_filter(mode="nearest") along each line, as the
+    # middle of each window partitioned: the same values, one call for all the lines
+    win = min(win, rows.shape[1])
+    half = win // 2
+    padded = np.pad(filled, ((0, 0), (half, win - 1 - half)), mode="edge")
+    windows = np.lib.stride_tricks.sliding_window_view(padded, win, axis=1)
+    med = np.partition(windows, half, axis=2)[:, :, half]
+    jump = np.abs(filled - med) > max_jump_px
+    jump[valid.sum(axis=1) < 3] = False
     out = rows.copy()
-    out[np.abs(filled - med) > max_jump_px] = np.nan
+    out[jump] = np.nan
     return out
 
 
