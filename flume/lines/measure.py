@@ -29,7 +29,7 @@ from flume.lines.bedline import FrameMoments, bed_search_top, measure_bed_line
 from flume.lines.waterline import (
     SurfaceBand,
     average_water_line,
-    detect_water_line,
+    detect_water_lines,
     estimate_surface_band,
 )
 from flume.lines_json import LINES_FILE
@@ -61,6 +61,10 @@ log = logging.getLogger(__name__)
 #: standard error of 0.5 / sqrt(N), which exceeds 0.05 (a tenth of the fraction) below 100 frames.
 #: Consecutive frames are not independent, so this is a floor.
 MIN_FRAMES_LINES = 100
+
+#: frames whose water lines are detected in one call (:func:`detect_water_lines`): enough to
+#: spread the calls' fixed costs, few enough to keep the watershed's queue short
+WATER_BATCH = 16
 
 
 def sample_indices(n_total: int, n_frames: int) -> range:
@@ -177,6 +181,23 @@ def scan_frames(
     water: np.ndarray | None = None
     moments: FrameMoments | None = None
     failures: list[str] = []
+    batch: list[tuple[int, int, np.ndarray]] = []
+
+    def flush() -> None:
+        # the water lines of several frames in one call: per frame, the calls' fixed costs
+        # were most of the time (waterline.detect_water_lines)
+        rows, errors = detect_water_lines(
+            [f for _, _, f in batch],
+            grey_level=band.grey_level,
+            band=(band.row0, band.row1),
+            bead_diameter_px=bead_diameter_px,
+            column_step=column_step,
+            frame_labels=[f"frame {i}" for _, i, _ in batch],
+        )
+        water[[j for j, _, _ in batch]] = rows
+        failures.extend(e for e in errors if e is not None)
+        batch.clear()
+
     # OpenCV's worker pool would spin on the core the read-ahead thread decodes on
     with single_threaded():
         for j, (i, frame) in enumerate(it):
@@ -185,18 +206,12 @@ def scan_frames(
             if water is None:
                 water = np.full((n, frame.shape[1]), np.nan, np.float32)
                 moments = FrameMoments(frame.shape, n, n_blocks)
-            try:
-                water[j] = detect_water_line(
-                    frame,
-                    grey_level=band.grey_level,
-                    band=(band.row0, band.row1),
-                    bead_diameter_px=bead_diameter_px,
-                    column_step=column_step,
-                    frame_label=f"frame {i}",
-                )
-            except ValueError as exc:
-                failures.append(str(exc))
+            batch.append((j, i, frame))
+            if len(batch) == WATER_BATCH:
+                flush()
             moments.add(frame)
+        if batch:
+            flush()
     n_read = 0 if moments is None else moments.n_added
     # frames left out by the bad-frames policy are gaps, not a short recording
     n_bad = len(set(getattr(recording, "bad_frames", {})) & set(indices))

@@ -599,6 +599,87 @@ def bridge_gaps(rows: np.ndarray) -> np.ndarray:
     return np.interp(x, x[valid], rows[valid])
 
 
+def _sample_lines(
+    frames: list[np.ndarray], grey_level: float, band: tuple[int, int], bead_diameter_px
+) -> list[np.ndarray | None]:
+    """The water line of each frame (None where not found), in one call when the frames allow."""
+    try:
+        rows, errors = detect_water_lines(
+            frames, grey_level=grey_level, band=band, bead_diameter_px=bead_diameter_px
+        )
+        return [r if e is None else None for r, e in zip(rows, errors, strict=True)]
+    except ValueError:  # frames of several shapes, a band that does not fit: one by one
+        out = []
+        for f in frames:
+            try:
+                out.append(
+                    detect_water_line(
+                        f, grey_level=grey_level, band=band, bead_diameter_px=bead_diameter_px
+                    )
+                )
+            except ValueError:
+                out.append(None)
+        return out
+
+
+def _first_true(a: np.ndarray) -> np.ndarray:
+    """``np.argmax(a, axis=0)`` of a 2-D bool array (first True row per column, 0 if none), by
+    OpenCV's reduction (the same first index, without NumPy's transposed copy)."""
+    return cv2.reduceArgMax(np.ascontiguousarray(a).view(np.uint8), 0).ravel().astype(np.intp)
+
+
+def _percentiles(a: np.ndarray, qs: Sequence[float]) -> np.ndarray:
+    """``np.percentile(a, qs)`` (its default, linear method): the same numbers, at a fraction of
+    the cost on a whole frame.
+
+    NumPy partitions all the values around the two order statistics each percentile needs. Here
+    a sorted sample of every 64th value says in which narrow range of values each lies; the
+    values in that range are counted and partitioned exactly, and NumPy's interpolation formula
+    is applied to the same two values (checked against ``np.percentile`` in the tests). A range
+    that does not hold the statistic falls back to the full partition.
+    """
+    x = np.ascontiguousarray(a, dtype=np.float32).ravel()
+    n = x.size
+    vi = (n - 1) * (np.asarray(qs, dtype=float) / 100)
+    prev = np.floor(vi)
+    nxt = prev + 1
+    above = vi >= n - 1
+    prev[above], nxt[above] = -1, -1
+    want = sorted({int(i) % n for i in np.concatenate([prev, nxt])})
+    step = 64
+    sample = np.sort(x[::step])
+    stats: dict[int, np.float32] = {}
+    windows: list[tuple[int, int, list[int]]] = []  # sample ranges, overlapping ones merged
+    for k in want:  # ascending
+        r = k / step
+        spread = 4 * math.sqrt(r + 1) + 2  # binomial spread of the sample rank, with margin
+        i0 = int(max(0, math.floor(r - spread)))
+        i1 = int(min(sample.size - 1, math.ceil(r + spread)))
+        if windows and i0 <= windows[-1][1]:
+            windows[-1] = (windows[-1][0], max(i1, windows[-1][1]), [*windows[-1][2], k])
+        else:
+            windows.append((i0, i1, [k]))
+    for i0, i1, ks in windows:
+        v0, v1 = sample[i0], sample[i1]
+        below = int(np.count_nonzero(x < v0))
+        sel = x[(x >= v0) & (x <= v1)]
+        inside = [k for k in ks if below <= k < below + sel.size]
+        if inside:
+            part = np.partition(sel, [k - below for k in inside])
+            stats.update({k: part[k - below] for k in inside})
+    if len(stats) < len(want):
+        part = np.partition(x, want)
+        stats = {k: part[k] for k in want}
+    previous = np.array([stats[int(i) % n] for i in prev], dtype=x.dtype)
+    following = np.array([stats[int(i) % n] for i in nxt], dtype=x.dtype)
+    gamma = vi - prev
+    # NumPy's _lerp, operation for operation
+    diff = following - previous
+    out = np.add(previous, diff * gamma)
+    np.subtract(following, diff * (1 - gamma), out=out, where=gamma >= 0.5)
+    return out
+
+
 def estimate_surface_band(
     frames: list[np.ndarray] | np.ndarray,
     *,
@@ -635,7 +716,7 @@ def estimate_surface_band(
         sm = _smooth(f)
         smoothed.append(sm)
         air = float(np.median(sm[:2]))
-        low, bright = (float(v) for v in np.percentile(sm, [1, 99]))
+        low, bright = (float(v) for v in _percentiles(sm, (1, 99)))
         if bright - low < 10:
             raise ValueError(
                 f"sample frame {i}: no contrast (grey {low:.0f} to {bright:.0f}); expected bright "
@@ -656,10 +737,10 @@ def estimate_surface_band(
                 f"sample frame {i}: ROI without water surface: {100 * (1 - has.mean()):.0f} % of the "
                 f"columns never get darker than {t0:.0f} grey; expected a dark water-line band"
             )
-        top = np.argmax(dark, axis=0)
+        top = _first_true(dark)
         # thickness of that first dark run: rows until the column is bright again
         after = np.arange(dark.shape[0])[:, None] > top[None, :]
-        end = np.argmax(after & ~dark, axis=0)
+        end = _first_true(after & ~dark)
         runs.append(np.where(has & (end > top), end - top, np.nan))
         firsts.append(np.where(has, top, np.nan))
         airs.append(air)
@@ -677,12 +758,8 @@ def estimate_surface_band(
     g0 = air - 0.5 * (air - float(np.median(lows))) if grey_level is None else float(grey_level)
     # measure the surface and water levels on the detected lines, then set G_w between them
     surf, water = [], []
-    for f, sm in zip(frames[:16], smoothed[:16], strict=False):
-        try:
-            rows = detect_water_line(
-                f, grey_level=g0, band=(band0, band1), bead_diameter_px=bead_diameter_px
-            )
-        except ValueError:
+    for rows, sm in zip(_sample_lines(frames[:16], g0, (band0, band1), bead_diameter_px), smoothed):
+        if rows is None:
             continue
         cols = np.flatnonzero(np.isfinite(rows))
         r = np.rint(rows[cols]).astype(int)
