@@ -65,18 +65,21 @@ def main(n_frames: int = 1000, n_distinct: int = 24) -> None:
         for _ in rec.iter_frames():
             pass
         t_read = time.perf_counter() - t0
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = detect_lines(rec, exp, n_frames=n_frames, progress=False)
-        t_lines = time.perf_counter() - t0
-    # the processing alone, frames already in memory (what a faster reader would approach)
+        t_lines, c_lines = time.perf_counter() - t0, time.process_time() - c0
+    # the processing alone, frames already in memory (what a faster reader would approach);
+    # CPU time of the process, which the other load of a shared machine disturbs less
     mem = ArrayRecording(lambda i: distinct[i % len(distinct)], n_frames)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     detect_lines(mem, exp, n_frames=n_frames, progress=False)
-    t_mem = time.perf_counter() - t0
+    t_mem, c_mem = time.perf_counter() - t0, time.process_time() - c0
     print(f"frames: {n_frames} of {distinct[0].shape[1]}x{distinct[0].shape[0]} px")
     print(
-        f"processing only (frames in memory): {t_mem:6.2f} s ({1e3 * t_mem / n_frames:.2f} ms/frame)"
+        f"processing only (frames in memory): {t_mem:6.2f} s ({1e3 * t_mem / n_frames:.2f} ms/frame,"
+        f" CPU {1e3 * c_mem / n_frames:.2f} ms/frame)"
     )
+    print(f"detect_lines CPU (read-ahead thread included): {1e3 * c_lines / n_frames:.2f} ms/frame")
     print(f"bare loops (frames/s): {', '.join(f'{k} {v:.0f}' for k, v in rates.items())}")
     for what, t in (
         (f"bare read ({bare_name}):", t_bare),

@@ -13,6 +13,7 @@ from flume.lines.waterline import (
     average_water_line,
     bridge_gaps,
     detect_water_line,
+    detect_water_lines,
     estimate_surface_band,
     opaque_bead_mask,
     watershed_below,
@@ -108,6 +109,66 @@ def test_restricted_watershed_equals_the_full_one(rng):
     markers[0, top], markers[-1, bottom] = 1, 2
     full = watershed(elev, markers) == 2
     assert np.array_equal(watershed_below(elev, top, bottom), full)
+
+
+def test_water_lines_of_a_stack_are_those_of_each_frame(rng):
+    """``detect_water_lines`` (one call for many frames, as the lines stage runs it) gives each
+    frame's line of ``detect_water_line`` to the last bit, and a frame that fails fails alone."""
+    frames = [
+        make_frame(rng, surface_rows(np.arange(W), ph), beads=beads, bed_row=100)
+        for ph, beads in [(0.0, []), (1.0, [(200, 54, 15)]), (2.0, [(90, 52, 15), (320, 75, 15)])]
+    ]
+    flat = np.clip(rng.normal(210, 2, (H, W)), 0, 255).astype(np.uint8)
+    stack = [frames[0], flat, *frames[1:]]
+    labels = [f"frame {i}" for i in range(len(stack))]
+    for step in (1, 3):
+        kw = dict(grey_level=110, band=(10, 95), bead_diameter_px=30, column_step=step)
+        rows, errors = detect_water_lines(stack, frame_labels=labels, **kw)
+        for f, lab, r, err in zip(stack, labels, rows, errors, strict=True):
+            if f is flat:
+                assert err and err.startswith("frame 1: no water surface visible")
+                assert np.isnan(r).all()
+                with pytest.raises(ValueError, match="frame 1: no water surface visible"):
+                    detect_water_line(f, frame_label=lab, **kw)
+            else:
+                assert err is None
+                np.testing.assert_array_equal(r, detect_water_line(f, frame_label=lab, **kw))
+        assert np.isfinite(rows[[0, 2, 3]]).mean() > 0.9
+
+
+def test_stacked_watershed_equals_each_image(rng):
+    """``watershed_below`` of a stack: each image's labels of the full watershed, the same as
+    image by image."""
+    from skimage.segmentation import watershed
+
+    elevs, tops, bottoms = [], [], []
+    for _ in range(4):
+        blobs = cv2.GaussianBlur(rng.random((60, 90)).astype(np.float32), (0, 0), 3.0)
+        elevs.append(np.maximum(blobs - np.float32(np.median(blobs)), 0.0))
+        tops.append(rng.random(90) < 0.6)
+        bottoms.append(rng.random(90) < 0.6)
+    stack = watershed_below(np.stack(elevs), np.stack(tops), np.stack(bottoms))
+    for e, t, b, got in zip(elevs, tops, bottoms, stack, strict=True):
+        markers = np.zeros(e.shape, np.int32)
+        markers[0, t], markers[-1, b] = 1, 2
+        np.testing.assert_array_equal(got, watershed(e, markers) == 2)
+        np.testing.assert_array_equal(got, watershed_below(e, t, b))
+
+
+def test_percentiles_and_first_rows_are_numpys(rng):
+    """The band estimate's fast percentiles and first-true rows give NumPy's numbers exactly."""
+    from flume.lines.waterline import _first_true, _percentiles, _smooth, _smooth_stack
+
+    for n, scale in [(500 * 1024, 255.0), (1, 1.0), (7, 1.0), (3000, 1e-3)]:
+        x = (rng.random(n) * scale).astype(np.float32)
+        for values in (x, np.round(x), np.sort(x), np.full(n, x[0])):
+            for qs in [(1, 99), (0, 100), (50,), (25, 75, 99.9)]:
+                np.testing.assert_array_equal(_percentiles(values, qs), np.percentile(values, qs))
+    dark = rng.random((50, 40)) < 0.05
+    dark[:, 3] = False
+    np.testing.assert_array_equal(_first_true(dark), np.argmax(dark, axis=0))
+    crops = rng.random((3, 20, 30)).astype(np.float32) * 255
+    np.testing.assert_array_equal(_smooth_stack(crops), np.stack([_smooth(c) for c in crops]))
 
 
 def test_average_water_line_over_frames():

@@ -63,7 +63,7 @@ _CREST_HALF_WIDTH = 1  # half-width [px] of the stencil of the sub-pixel crest f
 #: are known before flooding (:func:`watershed_below`). Any levels give the same labels; these
 #: leave the fewest pixels to flood on the synthetic presets and the real frames (a third of the
 #: ridge's pixels)
-_LEVELS = (0.6, 0.9, 0.95)
+_LEVELS = (0.8, 0.95)
 
 
 @dataclass(frozen=True)
@@ -537,7 +537,7 @@ def watershed_below(
     reg[sep] = False
     e = elev.reshape(n * h, w)[rows]
     lab = np.where(reg, pre.reshape(n * h, w)[rows], 0)
-    crest = np.median(elev[used].max(axis=1), axis=1)  # per image: the typical ridge height
+    crest = np.median(elev.max(axis=1)[used], axis=1)  # per image: the typical ridge height
     level_of_row = np.repeat(crest, counts)[:, None]
     for frac in _LEVELS:
         low = reg & (e < frac * level_of_row)
