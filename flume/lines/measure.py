@@ -64,7 +64,7 @@ MIN_FRAMES_LINES = 100
 
 #: frames whose water lines are detected in one call (:func:`detect_water_lines`): enough to
 #: spread the calls' fixed costs, few enough to keep the watershed's queue short
-WATER_BATCH = 16
+WATER_BATCH = 32
 
 
 def sample_indices(n_total: int, n_frames: int) -> range:

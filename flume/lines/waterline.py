@@ -538,9 +538,10 @@ def watershed_below(
     e = elev.reshape(n * h, w)[rows]
     lab = np.where(reg, pre.reshape(n * h, w)[rows], 0)
     crest = np.median(elev.max(axis=1)[used], axis=1)  # per image: the typical ridge height
-    level_of_row = np.repeat(crest, counts)[:, None]
+    crest_of_row = np.repeat(crest.astype(elev.dtype), counts)[:, None]
     for frac in _LEVELS:
-        low = reg & (e < frac * level_of_row)
+        low = e < np.asarray(frac, elev.dtype) * crest_of_row
+        low &= reg
         n_cc, cc = cv2.connectedComponents(low.view(np.uint8), connectivity=4)
         side = np.zeros(n_cc, np.int32)
         side[cc[lab == 1]] |= 1
@@ -549,10 +550,15 @@ def watershed_below(
         side[side == 3] = 0
         new = side[cc]
         np.copyto(lab, new, where=new > 0)
-    # the watershed on what is left and its ring (separator rows are never next to it)
-    reg &= cv2.dilate((reg & (lab == 0)).view(np.uint8), cross).view(bool)
-    sub = watershed(e, np.where(reg, lab, 0), mask=reg)
-    below = np.where(reg, sub == 2, lab == 2)
+        # what is left and its ring: the labelled pixels further away no longer join the sides
+        reg &= cv2.dilate((reg & (lab == 0)).view(np.uint8), cross).view(bool)
+    # the watershed on what is left and its ring (separator rows are never next to it), on its
+    # rows only: a run of rows without any is one unflooded row, as good a barrier as the run
+    filled = reg.any(axis=1)
+    take = filled | np.concatenate([[False], filled[:-1]])
+    sub = watershed(e[take], np.where(reg[take], lab[take], 0), mask=reg[take])
+    below = lab == 2
+    below[take] = np.where(reg[take], sub == 2, below[take])
     keep = ~sep
     flat = out.reshape(n * h, w)
     flat[rows[keep]] = np.where(reg[keep] | (lab[keep] > 0), below[keep], flat[rows[keep]])
