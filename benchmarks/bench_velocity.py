@@ -6,8 +6,10 @@ synthetic recording.
     python benchmarks/bench_velocity.py --long 2048 --jitter-px 0.05  # with camera vibration
 
 Speed: the bare loop is Shi-Tomasi + one forward pyramidal LK on the same pairs, nothing else; the
-full method adds the backward check, the filters and the grid accumulation. Both run in this
-process on frames rendered beforehand (rendering is not timed).
+full method adds the backward check, the filters and the grid accumulation. A third loop runs
+Shi-Tomasi and the method's two LK calls only (forward, backward check): the least a method that
+checks every vector backward costs. All run interleaved in this process on frames rendered
+beforehand (rendering is not timed); wall time best of 5, and CPU time of the process.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from data_synthetic import Scene, preset
 from flume.calibration import Calibration
 from flume.io import ArrayRecording
 from flume.velocity.flowfield import accumulate_vectors, default_gaps
-from flume.velocity.opticalflow import FlowParams
+from flume.velocity.opticalflow import FlowParams, frame_features, pair_vectors
 from flume.velocity.profile import fit_velocity_profile, gap_profiles, merge_gaps
 
 
@@ -42,24 +44,46 @@ def bare_loop(frames, fp: FlowParams) -> None:
         )
 
 
+def checked_loop(frames, fp: FlowParams) -> None:
+    """GFTT + the method's two LK calls (forward, then the backward check), nothing else: what any
+    method with a forward-backward check on every vector costs at least."""
+    for f0, f1 in itertools.pairwise(frames):
+        pts = frame_features(f0, fp)
+        pair_vectors(f0, f1, pts, fp)
+
+
 def speed(n_pairs: int, repeats: int = 5) -> None:
     p = preset("Sh2W2r2.5", n_frames=n_pairs + 1, seed=0, intruder=False)
     scene = Scene(p)
     frames = [scene.frame(i) for i in range(p.n_frames)]
     fp = FlowParams(isolated_radius_px=p.d_s_px, max_displacement_px=p.d_s_px)
-    t_bare, t_full = [], []
+    loops = {
+        "bare GFTT+LK loop": lambda: bare_loop(frames, fp),
+        "GFTT+LK+backward check": lambda: checked_loop(frames, fp),
+        "full method": lambda: accumulate_vectors(frames, fp, gaps=[1], mean_image=False),
+    }
+    wall = {k: [] for k in loops}
+    cpu = {k: [] for k in loops}
     for _ in range(repeats):  # interleaved, best of: robust to other load on the machine
-        t0 = time.perf_counter()
-        bare_loop(frames, fp)
-        t_bare.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        accumulate_vectors(frames, fp, gaps=[1], mean_image=False)
-        t_full.append(time.perf_counter() - t0)
-    b, f = min(t_bare), min(t_full)
-    print(f"frames {frames[0].shape[1]}x{frames[0].shape[0]}, {n_pairs} pairs")
-    print(f"bare GFTT+LK loop : {n_pairs / b:7.1f} pairs/s")
-    print(f"full method       : {n_pairs / f:7.1f} pairs/s")
-    print(f"cost ratio full/bare = {f / b:.2f} (target <= 1.5)")
+        for name, run in loops.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            run()
+            wall[name].append(time.perf_counter() - t0)
+            cpu[name].append(time.process_time() - c0)
+    w = {k: min(v) for k, v in wall.items()}
+    c = {k: min(v) for k, v in cpu.items()}
+    print(f"frames {frames[0].shape[1]}x{frames[0].shape[0]}, {n_pairs} pairs, best of {repeats}")
+    for name in loops:
+        print(
+            f"{name:<24}: {n_pairs / w[name]:7.1f} pairs/s, CPU {1e3 * c[name] / n_pairs:6.2f} ms/pair"
+        )
+    bare, checked, full = (w[k] for k in loops)
+    cb, cc, cf = (c[k] for k in loops)
+    print(f"cost ratio full/bare = {full / bare:.2f} (CPU {cf / cb:.2f}; target <= 1.2)")
+    print(
+        f"of which the backward check: {checked / bare:.2f} (CPU {cc / cb:.2f}); filters, grid "
+        f"and bookkeeping: {full / checked:.2f} (CPU {cf / cc:.2f})"
+    )
 
 
 def jittered(frame_of, jitter_px: float, seed: int = 0):
