@@ -41,7 +41,9 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from skimage.segmentation import watershed
+
+from flume.lines.ridge import stack_rows as _stack_rows
+from flume.lines.ridge import watershed_below
 
 __all__ = [
     "MeanWaterLine",
@@ -59,11 +61,6 @@ _SMOOTH_SIGMA_PX = 1.0  # pre-smoothing against sensor noise; the lines are aver
 #: half-width of OpenCV's Gaussian kernel for that sigma on float32 (ksize = 8 sigma + 1)
 _SMOOTH_RADIUS_PX = round(8 * _SMOOTH_SIGMA_PX + 1) // 2
 _CREST_HALF_WIDTH = 1  # half-width [px] of the stencil of the sub-pixel crest fit
-#: levels, as fractions of an image's typical crest height, below which the watershed's labels
-#: are known before flooding (:func:`watershed_below`). Any levels give the same labels; these
-#: leave the fewest pixels to flood on the synthetic presets and the real frames (a third of the
-#: ridge's pixels)
-_LEVELS = (0.8, 0.95)
 
 
 @dataclass(frozen=True)
@@ -120,16 +117,6 @@ def _check_frame(frame: np.ndarray, what: str) -> np.ndarray:
             f"{what}: frame of shape {frame.shape} is too small (>= 8 rows, 2 columns)"
         )
     return frame
-
-
-def _stack_rows(a: np.ndarray, sep: int, fill: int) -> np.ndarray:
-    """Frames ``(B, h, w)`` as one uint8 image of ``B * (h + sep)`` rows, ``sep`` rows of ``fill``
-    after each: an OpenCV filter reaching at most ``sep`` rows then sees, past a frame's edge,
-    what its border rule would give (see :func:`_opaque_bead_masks`)."""
-    b, h, w = a.shape
-    out = np.full((b, h + sep, w), fill, np.uint8)
-    out[:, :h] = a
-    return out
 
 
 def _opaque_bead_masks(
@@ -455,114 +442,6 @@ def _every_column(rows: np.ndarray, width: int, column_step: int) -> np.ndarray:
     filled = _interp_rows(x, xs, _bridge_rows(rows))
     near_gap = _interp_rows(x, xs, (~np.isfinite(rows)).astype(float)) > 0
     return np.where(near_gap, np.nan, filled)
-
-
-def watershed_below(
-    elev: np.ndarray, top: np.ndarray, bottom: np.ndarray, ignore: np.ndarray | None = None
-) -> np.ndarray:
-    """The "below" side of a watershed of ``elev >= 0`` seeded at the top row (pixels ``top``,
-    label 1) and the bottom row (pixels ``bottom``, label 2), masked by ``ignore``.
-
-    Same result as ``skimage.segmentation.watershed(elev, markers, mask=~ignore) == 2`` but only
-    part of the image is flooded. The watershed floods every pixel below a level t before any
-    pixel at or above it, so a connected component (4-connectivity, as the watershed's) of the
-    pixels below t that holds seeds of one side only is all labelled by that side. That labels
-    here, first, the zero-elevation plateaus (t = 0+); then, within the rest and the one-pixel
-    ring of labelled pixels around it (the seeds of the watershed there, which no longer join
-    the two sides through the ridge's low points), the components below a few higher levels
-    (``_LEVELS``, fractions of the image's typical crest height). Only what is left (the crest of
-    the ridge, about four pixels per column on the flume frames, and whatever both sides reach)
-    and its ring go through the watershed, cropped to its rows. Ties between equal elevations
-    may be broken in another order (flooding age), nothing else.
-
-    A stack of images (n, M, N), with seeds (n, N), is done in one pass: the images are laid one
-    under the other with an empty row between them, which no component and no flooding crosses.
-
-    Parameters
-    ----------
-    elev : (M, N) or (n, M, N) float ndarray
-        Elevation, >= 0 (0: the plateaus on either side of the line).
-    top, bottom : (N,) or (n, N) bool ndarray
-        Seed pixels of the first ("above") and the last ("below") row.
-    ignore : (M, N) or (n, M, N) bool ndarray, optional
-        Pixels outside the watershed's mask.
-
-    Returns
-    -------
-    (M, N) or (n, M, N) bool ndarray
-        The pixels labelled "below".
-    """
-    if np.ndim(elev) == 2:
-        ign = None if ignore is None else np.asarray(ignore)[None]
-        return watershed_below(elev[None], np.asarray(top)[None], np.asarray(bottom)[None], ign)[0]
-    n, h, w = elev.shape
-    free = elev == 0
-    if ignore is not None:
-        free &= ~ignore
-    st = _stack_rows(free.view(np.uint8), 1, 0)
-    n_cc, cc = cv2.connectedComponents(st.reshape(-1, w), connectivity=4)
-    cc = cc.reshape(n, h + 1, w)[:, :h]
-    side = np.zeros(n_cc, np.int32)
-    side[cc[:, 0][top]] |= 1
-    side[cc[:, -1][bottom]] |= 2
-    side[0] = 0  # component 0: the pixels above level 0 and the ignored ones
-    side[side == 3] = 0  # a plateau reached from both sides: the watershed splits it
-    pre = side[cc]
-    pre[:, 0][top] = 1
-    pre[:, -1][bottom] = 2
-    todo = pre == 0
-    if ignore is not None:
-        todo &= ~ignore
-    out = pre == 2
-    if not todo.any():
-        return out
-    cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
-    st = _stack_rows(todo.view(np.uint8), 1, 0)
-    region = cv2.dilate(st.reshape(-1, w), cross).reshape(n, h + 1, w)[:, :h].view(bool)
-    if ignore is not None:
-        region &= ~ignore
-    # the rows each image's region spans, one image under the other, then one separator row
-    spans = region.any(axis=2)
-    used = np.flatnonzero(spans.any(axis=1))
-    first = np.argmax(spans[used], axis=1)
-    last = h - 1 - np.argmax(spans[used, ::-1], axis=1)
-    counts = last - first + 2
-    rows = np.repeat(used * h + first - np.cumsum(counts) + counts, counts) + np.arange(
-        counts.sum()
-    )
-    sep = np.zeros(rows.size, bool)
-    sep[np.cumsum(counts) - 1] = True
-    rows = np.minimum(rows, n * h - 1)  # the last separator: any row, masked
-    reg = region.reshape(n * h, w)[rows]
-    reg[sep] = False
-    e = elev.reshape(n * h, w)[rows]
-    lab = np.where(reg, pre.reshape(n * h, w)[rows], 0)
-    crest = np.median(elev.max(axis=1)[used], axis=1)  # per image: the typical ridge height
-    crest_of_row = np.repeat(crest.astype(elev.dtype), counts)[:, None]
-    for frac in _LEVELS:
-        low = e < np.asarray(frac, elev.dtype) * crest_of_row
-        low &= reg
-        n_cc, cc = cv2.connectedComponents(low.view(np.uint8), connectivity=4)
-        side = np.zeros(n_cc, np.int32)
-        side[cc[lab == 1]] |= 1
-        side[cc[lab == 2]] |= 2
-        side[0] = 0
-        side[side == 3] = 0
-        new = side[cc]
-        np.copyto(lab, new, where=new > 0)
-        # what is left and its ring: the labelled pixels further away no longer join the sides
-        reg &= cv2.dilate((reg & (lab == 0)).view(np.uint8), cross).view(bool)
-    # the watershed on what is left and its ring (separator rows are never next to it), on its
-    # rows only: a run of rows without any is one unflooded row, as good a barrier as the run
-    filled = reg.any(axis=1)
-    take = filled | np.concatenate([[False], filled[:-1]])
-    sub = watershed(e[take], np.where(reg[take], lab[take], 0), mask=reg[take])
-    below = lab == 2
-    below[take] = np.where(reg[take], sub == 2, below[take])
-    keep = ~sep
-    flat = out.reshape(n * h, w)
-    flat[rows[keep]] = np.where(reg[keep] | (lab[keep] > 0), below[keep], flat[rows[keep]])
-    return out
 
 
 def _drop_jumps(rows: np.ndarray, max_jump_px: float, win: int) -> np.ndarray:
