@@ -24,10 +24,16 @@ Search band (:func:`estimate_surface_band`)
     row per column darker than the air level minus a quarter of the image contrast, with a
     margin. Restricting the watershed to it keeps the seeds in air and in clear water (never in
     the bed) and makes the per-frame work small. Within the band, the lines stage samples every
-    ``d_s / 4``-th column (at most 8 px apart, ``column_step``) and only the dark pixels are
-    flooded: the air and the clear water connected to one seed row are labelled at once by
-    their connected components, which is what the watershed would do (:func:`watershed_below`,
-    which the bed line uses too).
+    ``d_s / 4``-th column (at most 8 px apart, ``column_step``) and only the crest of the ridge
+    is flooded: the air, the clear water and the ridge's flanks connected to one side below a
+    level are labelled at once by their connected components, which is what the watershed would
+    do (:func:`flume.lines.ridge.watershed_below`, which the bed line uses too).
+
+Many frames at once (:func:`detect_water_lines`)
+    The lines stage detects the lines of a few tens of frames per call: on a band of ~70 x 200
+    pixels the fixed costs of the NumPy, OpenCV and scikit-image calls were most of the time. Every
+    step is done on the stack of the frames' bands and gives each frame's line of
+    :func:`detect_water_line` to the bit.
 
 The bed line is :mod:`flume.lines.bedline`; both lines of a recording, in one pass over its frames,
 :mod:`flume.lines.measure`.
