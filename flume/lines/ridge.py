@@ -15,7 +15,7 @@ __all__ = ["stack_rows", "watershed_below"]
 #: are known before flooding (:func:`watershed_below`). Any levels give the same labels; these
 #: leave the fewest pixels to flood on the synthetic presets and the real frames (a third of the
 #: ridge's pixels)
-_LEVELS = (0.8, 0.95)
+_LEVELS = (0.6, 0.8, 0.95)
 
 
 def stack_rows(a: np.ndarray, sep: int, fill: int) -> np.ndarray:
@@ -41,10 +41,11 @@ def watershed_below(
     here, first, the zero-elevation plateaus (t = 0+); then, within the rest and the one-pixel
     ring of labelled pixels around it (the seeds of the watershed there, which no longer join
     the two sides through the ridge's low points), the components below a few higher levels
-    (``_LEVELS``, fractions of the image's typical crest height). Only what is left (the crest of
-    the ridge, about four pixels per column on the flume frames, and whatever both sides reach)
-    and its ring go through the watershed, cropped to its rows. Ties between equal elevations
-    may be broken in another order (flooding age), nothing else.
+    (``_LEVELS``, fractions of the image's typical crest height), from the highest down, a
+    lower one only within the components of the one above that both sides reach. Only what is
+    left (the crest of the ridge, about four pixels per column on the flume frames, and whatever
+    both sides reach) and its ring go through the watershed, cropped to its rows. Ties between
+    equal elevations may be broken in another order (flooding age), nothing else.
 
     A stack of images (n, M, N), with seeds (n, N), is done in one pass: the images are laid one
     under the other with an empty row between them, which no component and no flooding crosses.
@@ -110,19 +111,25 @@ def watershed_below(
     lab = np.where(reg, pre.reshape(n * h, w)[rows], 0)
     crest = np.median(elev.max(axis=1)[used], axis=1)  # per image: the typical ridge height
     crest_of_row = np.repeat(crest.astype(elev.dtype), counts)[:, None]
-    for frac in _LEVELS:
+    # from the highest level down: a lower level only within the components of the one above
+    # that both sides reach (its other components are labelled whole already)
+    pending = reg.copy()
+    for frac in sorted(_LEVELS, reverse=True):
         low = e < np.asarray(frac, elev.dtype) * crest_of_row
-        low &= reg
+        low &= pending
         n_cc, cc = cv2.connectedComponents(low.view(np.uint8), connectivity=4)
         side = np.zeros(n_cc, np.int32)
         side[cc[lab == 1]] |= 1
         side[cc[lab == 2]] |= 2
         side[0] = 0
-        side[side == 3] = 0
+        merged = side == 3
+        side[merged] = 0
         new = side[cc]
         np.copyto(lab, new, where=new > 0)
-        # what is left and its ring: the labelled pixels further away no longer join the sides
-        reg &= cv2.dilate((reg & (lab == 0)).view(np.uint8), cross).view(bool)
+        if not merged.any():
+            break
+        pending = merged[cc]
+    reg &= cv2.dilate((reg & (lab == 0)).view(np.uint8), cross).view(bool)
     # the watershed on what is left and its ring (separator rows are never next to it), on its
     # rows only: a run of rows without any is one unflooded row, as good a barrier as the run
     filled = reg.any(axis=1)
