@@ -136,6 +136,30 @@ def test_water_lines_of_a_stack_are_those_of_each_frame(rng):
         assert np.isfinite(rows[[0, 2, 3]]).mean() > 0.9
 
 
+def test_scan_frames_gives_each_frames_water_line(rng):
+    """The lines stage's loop (frames in batches of ``WATER_BATCH``): every frame's line as
+    ``detect_water_line`` gives it, a frame without surface a NaN row and its error."""
+    from flume.io import ArrayRecording
+    from flume.lines.measure import WATER_BATCH, scan_frames
+    from flume.lines.waterline import SurfaceBand
+
+    n = WATER_BATCH + 9
+    frames = [make_frame(rng, surface_rows(np.arange(W), 0.1 * i)) for i in range(n)]
+    frames[WATER_BATCH - 1] = np.clip(rng.normal(210, 2, (H, W)), 0, 255).astype(np.uint8)
+    band = SurfaceBand(10, 95, 110.0, 200.0, 215.0, 20.0, 6.0)
+    scan = scan_frames(
+        ArrayRecording(frames), range(n), band, bead_diameter_px=30.0, column_step=2, n_blocks=2
+    )
+    assert len(scan.failures) == 1 and scan.failures[0].startswith(f"frame {WATER_BATCH - 1}:")
+    assert np.isnan(scan.water[WATER_BATCH - 1]).all()
+    for i in (0, WATER_BATCH - 2, WATER_BATCH, n - 1):
+        one = detect_water_line(
+            frames[i], grey_level=110.0, band=(10, 95), bead_diameter_px=30.0, column_step=2
+        )
+        np.testing.assert_array_equal(scan.water[i], one.astype(np.float32))
+    assert scan.moments.n_added == n
+
+
 def test_stacked_watershed_equals_each_image(rng):
     """``watershed_below`` of a stack: each image's labels of the full watershed, the same as
     image by image."""
@@ -147,7 +171,12 @@ def test_stacked_watershed_equals_each_image(rng):
         elevs.append(np.maximum(blobs - np.float32(np.median(blobs)), 0.0))
         tops.append(rng.random(90) < 0.6)
         bottoms.append(rng.random(90) < 0.6)
+    # an image with nothing to flood (one plateau, seeds of one side), between the others
+    elevs.insert(2, np.zeros((60, 90), np.float32))
+    tops.insert(2, np.ones(90, bool))
+    bottoms.insert(2, np.zeros(90, bool))
     stack = watershed_below(np.stack(elevs), np.stack(tops), np.stack(bottoms))
+    assert not stack[2].any()
     for e, t, b, got in zip(elevs, tops, bottoms, stack, strict=True):
         markers = np.zeros(e.shape, np.int32)
         markers[0, t], markers[-1, b] = 1, 2
