@@ -311,7 +311,9 @@ def detect_water_lines(
     full_width = shape[1]
     column_step = max(1, int(column_step))
     g = np.float32(grey_level)
-    crops = np.stack([f[r0:r1, ::column_step] for f in frames]).astype(np.float32)
+    crops = np.empty((len(frames), r1 - r0, len(range(0, full_width, column_step))), np.float32)
+    for j, f in enumerate(frames):  # one conversion pass, no uint8 stack
+        crops[j] = f[r0:r1, ::column_step]
     n, h, w = crops.shape
     errors: list[str | None] = [None] * n
     sm = _smooth_stack(crops)
@@ -344,10 +346,9 @@ def detect_water_lines(
     below = watershed_below(elev, top_ok, ~ignore[:, -1], ignore)
     has = below.any(axis=1)
     first = np.argmax(below, axis=1)  # first "below" pixel per column
-    raw = np.maximum(g - crops, 0.0)
-    k, line = _crest_rows(elev, raw, first)
+    k, line = _crest_rows(elev, crops, g, first)
     m = _CREST_HALF_WIDTH
-    ok = has & (np.take_along_axis(raw, k[:, None, :], axis=1)[:, 0] > 0)
+    ok = has & (np.maximum(g - np.take_along_axis(crops, k[:, None, :], axis=1)[:, 0], 0.0) > 0)
     ok_frac = ok.mean(axis=1)
     for jj in np.flatnonzero(ok_frac < 0.5):
         j = live[jj]
@@ -374,15 +375,16 @@ def detect_water_lines(
 
 
 def _crest_rows(
-    elev: np.ndarray, raw: np.ndarray, first: np.ndarray
+    elev: np.ndarray, crops: np.ndarray, grey_level: np.float32, first: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Crest of the highlighted ridge per frame and column: its pixel row ``k`` and sub-pixel row.
 
     The watershed boundary (``first``, the first "below" row) lies on the crest to a pixel; the
     crest pixel is the maximum of the smoothed elevation ``elev`` around it, then the vertex of a
-    least-squares parabola through the unsmoothed elevation ``raw`` at k-m .. k+m (more smoothing
-    would shift the crest of an asymmetric band, soft meniscus above and sharp edge below, towards
-    the meniscus). ``elev``, ``raw``: (n, h, w); ``first``: (n, w).
+    least-squares parabola through the unsmoothed elevation ``max(G_w - crops, 0)`` at k-m .. k+m
+    (more smoothing would shift the crest of an asymmetric band, soft meniscus above and sharp edge
+    below, towards the meniscus); it is taken at those pixels only. ``elev``, ``crops`` (the
+    unsmoothed bands, float32): (n, h, w); ``first``: (n, w).
     """
     h = elev.shape[1]
     win = np.clip(first[:, None, :] + np.arange(-3, 3)[None, :, None], 0, h - 1)
@@ -390,7 +392,8 @@ def _crest_rows(
     k = np.take_along_axis(win, top[:, None, :], axis=1)[:, 0]
     m = _CREST_HALF_WIDTH
     x = np.arange(-m, m + 1, dtype=np.float32)[None, :, None]
-    y = np.take_along_axis(raw, np.clip(k[:, None, :] + x.astype(int), 0, h - 1), axis=1)
+    y = np.take_along_axis(crops, np.clip(k[:, None, :] + x.astype(int), 0, h - 1), axis=1)
+    y = np.maximum(grey_level - y, 0.0)
     q = x**2 - np.mean(x**2)  # orthogonal to 1 and x on the symmetric stencil
     a = (q * y).sum(axis=1) / (q**2).sum()
     b = (x * y).sum(axis=1) / (x**2).sum()
