@@ -386,13 +386,15 @@ def _crest_rows(
     below, towards the meniscus); it is taken at those pixels only. ``elev``, ``crops`` (the
     unsmoothed bands, float32): (n, h, w); ``first``: (n, w).
     """
-    h = elev.shape[1]
+    n, h, w = elev.shape
+    # pixels by their flat index: one index array instead of take_along_axis's three
+    base = (np.arange(n)[:, None, None] * h) * w + np.arange(w)[None, None, :]
     win = np.clip(first[:, None, :] + np.arange(-3, 3)[None, :, None], 0, h - 1)
-    top = np.argmax(np.take_along_axis(elev, win, axis=1), axis=1)
+    top = np.argmax(elev.take(base + win * w), axis=1)
     k = np.take_along_axis(win, top[:, None, :], axis=1)[:, 0]
     m = _CREST_HALF_WIDTH
     x = np.arange(-m, m + 1, dtype=np.float32)[None, :, None]
-    y = np.take_along_axis(crops, np.clip(k[:, None, :] + x.astype(int), 0, h - 1), axis=1)
+    y = crops.take(base + np.clip(k[:, None, :] + x.astype(int), 0, h - 1) * w)
     y = np.maximum(grey_level - y, 0.0)
     q = x**2 - np.mean(x**2)  # orthogonal to 1 and x on the symmetric stencil
     a = (q * y).sum(axis=1) / (q**2).sum()
@@ -449,7 +451,11 @@ def _every_column(rows: np.ndarray, width: int, column_step: int) -> np.ndarray:
     x = np.arange(width)
     xs = np.arange(0, width, column_step)
     filled = _interp_rows(x, xs, _bridge_rows(rows))
-    near_gap = _interp_rows(x, xs, (~np.isfinite(rows)).astype(float)) > 0
+    # a column between two detected ones is a gap when either is (interpolating the gap
+    # indicator and keeping what is above 0, said without the interpolation)
+    gap = ~np.isfinite(rows)
+    j = np.minimum(x // column_step, xs.size - 1)
+    near_gap = gap[:, j] | (gap[:, np.minimum(j + 1, xs.size - 1)] & (x > xs[j]))
     return np.where(near_gap, np.nan, filled)
 
 
