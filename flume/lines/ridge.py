@@ -79,7 +79,7 @@ def watershed_below(
     side[cc[:, -1][bottom]] |= 2
     side[0] = 0  # component 0: the pixels above level 0 and the ignored ones
     side[side == 3] = 0  # a plateau reached from both sides: the watershed splits it
-    pre = side[cc]
+    pre = side.take(cc)  # take: faster than fancy indexing, the same values
     pre[:, 0][top] = 1
     pre[:, -1][bottom] = 2
     todo = pre == 0
@@ -124,11 +124,11 @@ def watershed_below(
         side[0] = 0
         merged = side == 3
         side[merged] = 0
-        new = side[cc]
+        new = side.take(cc)
         np.copyto(lab, new, where=new > 0)
         if not merged.any():
             break
-        pending = merged[cc]
+        pending = merged.take(cc)
     reg &= cv2.dilate((reg & (lab == 0)).view(np.uint8), cross).view(bool)
     # the watershed on what is left and its ring (separator rows are never next to it), on its
     # rows only: a run of rows without any is one unflooded row, as good a barrier as the run
