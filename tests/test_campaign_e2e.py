@@ -21,10 +21,11 @@ data_synthetic = pytest.importorskip("data_synthetic")
 # configuration -> tan(alpha); repetitions -> (start depth in d_s, plateau s, seed)
 CONFIGS = {"Sh1W2r2.5": 0.30, "Sh2W2r2.5": 0.34, "Sh2W2r3": 0.40}
 REPS = {1: (1.2, 0.06, 11), 2: (1.45, 0.09, 12), 3: (1.6, 0.12, 13)}
-# initial-depth windows of the t_end statistics, in d_s below the detected bed line, which the
-# intruder's streak raises 0.1-0.25 d_s above the drawn depth origin in these short recordings:
-# reps 2 and 3 (1.45, 1.6 d_s drawn) inside, rep 1 (1.2) outside
-WINDOWS = {"Sh1": (1.5, 1.9), "Sh2": (1.5, 1.9)}
+# initial-depth windows of the t_end statistics, in d_s below the detected bed line. The depths
+# are drawn below the mean top of the packing, 0.1 d_s above the half-solid-fraction line; the
+# detected line is 0.0-0.12 d_s above the latter (docs/validation.md), so a drawn depth D is
+# D - 0.1 to D below it: reps 2 and 3 (1.45, 1.6 d_s drawn) inside, rep 1 (1.2) outside
+WINDOWS = {"Sh1": (1.3, 1.8), "Sh2": (1.3, 1.8)}
 
 STATS_TOML = """
 [processing.velocity]
@@ -33,13 +34,19 @@ pairs = 6
 [processing.stats]
 # the display step, the windows and the MSD lags scale with the recording
 # (flume.statistics.analysis); the synthetic intruder stops rising at the mean top of the packing,
-# and in these short recordings its own streak raises the detected bed line up to ~0.35 d_s above
-# the half-solid-fraction one (docs/validation.md): accept the bed line within 0.45 d_s
-bed_reach_tol_ds = 0.45
+# 0.1 d_s above the half-solid-fraction line, and the detected line is within 0.12 d_s of the
+# latter on these recordings (docs/validation.md): its centre ends 0.1 d_s above to 0.02 d_s below
+# the detected line; accept the bed line within 0.15 d_s
+bed_reach_tol_ds = 0.15
 """
 
 #: the bed_reach_tol_ds above [d_s]
-REACH_TOL_DS = 0.45
+REACH_TOL_DS = 0.15
+#: largest |detected - half-solid-fraction truth| of the bed line [d_s] measured on these nine
+#: recordings with the intruder left out of the mean log image: 0.12 (0.11 without an intruder at
+#: all, the estimator's own error on that packing; 0.65 before, when the intruder's streak stayed
+#: in the image)
+BED_TOL_DS = 0.15
 
 
 def render_campaign(root: Path) -> dict[str, dict]:
@@ -114,12 +121,12 @@ def test_synthetic_campaign_end_to_end(tmp_path):
         lines = json.loads((out / "runs" / name / "lines.json").read_text())
         assert lines["bed_line"]["definition"] == "half-solid-fraction"
         line = lines["bed_line"]["row_mean"]
-        # the detected line against the half-solid-fraction truth: in these short (150 frames),
-        # narrow (560 px) recordings the intruder's streak in the mean image, wider than the
-        # filter of twice its diameter, raises the line by 0.25-0.37 d_s (docs/validation.md);
-        # on the thesis-scale presets it is within 0.1 d_s (test_lines_synthetic)
+        # the detected line against the half-solid-fraction truth: the intruder (opaque) is left
+        # out of the mean log image, so its streak in these short (150 frames) recordings no
+        # longer raises the line (docs/validation.md)
         err_ds = (line - t["half_row_px"]) / t["ds_px"]
-        assert -0.45 <= err_ds <= 0.1, name
+        assert abs(err_ds) <= BED_TOL_DS, name
+        assert lines["method"]["bed_opaque"]["opaque_bed_beads"] is False, name
         # t_end: the truth's centre reaching the detected line (within the tolerance), to one
         # display step
         ti = t["intruder"]

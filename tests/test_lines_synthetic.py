@@ -16,13 +16,15 @@ from flume.lines.measure import detect_lines  # noqa: E402
 N_FRAMES = 16
 
 #: bed-line tolerance [d_s] against the half-solid-fraction truth where 0.1 is not met (measured,
-#: docs/validation.md): a one-layer bed of mostly black beads, whose blurred edges the log image
-#: under-weights, puts the half-absorbance line about 0.2 d_s deep
-BED_TOLERANCE_DS = {"bimodal2d": 0.3}
+#: docs/validation.md): in the one-grain-wide mixture of 70 % black beads, clusters of transparent
+#: beads at the surface are as bright as water in the log image, so the per-column line dips under
+#: them (+0.12 d_s on 16 frames); the brightest bed (sweep3, transmission 0.8) has the smallest
+#: contrast and a per-column line skewed deep (+0.13)
+BED_TOLERANCE_DS = {"bimodal2d": 0.15, "sweep3": 0.15}
 
 
-def scene_and_experiment(name: str, n: int = N_FRAMES, **overrides):
-    p = ds.preset(name, n_frames=n, seed=0, **overrides)
+def scene_and_experiment(name: str, n: int = N_FRAMES, seed: int = 0, **overrides):
+    p = ds.preset(name, n_frames=n, seed=seed, **overrides)
     scene = ds.Scene(p)
     exp = experiment_from_dict(tomllib.loads(experiment_toml(p, "frames")))
     return (
@@ -49,6 +51,8 @@ def test_lines_match_truth(name):
     )
     assert abs(res["water_line"]["row_mean"] - water_truth) < 1.0
     assert res["bed_line"]["definition"] == "half-solid-fraction"
+    # the intruder is left out of the mean log image, unless the bed itself has opaque beads
+    assert res["method"]["bed_opaque"]["opaque_bed_beads"] == (scene.params.opaque_fraction > 0)
     assert abs(res["bed_line"]["row_mean"] - half) < BED_TOLERANCE_DS.get(name, 0.1) * d_s_px
     assert 0 < res["bed_line"]["row_sem"] < 0.1 * d_s_px
     # per column too: the time-averaged water line follows the time-averaged truth
@@ -99,3 +103,54 @@ def test_imposed_bed_grey_level_moves_the_line():
     assert darker["method"]["bed_grey_level_auto"] is False
     # a darker level means "more surely in contact": deeper in the image (larger row)
     assert darker["bed_line"]["row_mean"] > auto["bed_line"]["row_mean"]
+
+
+def test_opaque_bead_is_left_out_of_the_mean_log_image():
+    """A black disc crossing a bed of known transmission is left out of the mean log image; thin
+    dark rims of the bed, as dark as the disc but narrower than half of it, stay in."""
+    import cv2
+
+    from flume.lines.bedline import FrameMoments, opaque_cover
+
+    h, w, d, n = 120, 200, 32.0, 40
+    back = np.full((h, w), 200, np.uint8)
+    back[60:] = 90  # the bed: a darker lower half
+    back[80:83, :] = 5  # a dark rim, 3 px thick, as dark as the disc
+    moments = FrameMoments((h, w), n, n_blocks=4, opaque_grey=40.0, opaque_px=d)
+    plain = FrameMoments((h, w), n)
+    for j in range(n):
+        f = back.copy()
+        cv2.circle(f, (20 + 4 * j, 50), int(d / 2), 0, -1)
+        moments.add(f)
+        plain.add(f)
+    assert opaque_cover(back, 40.0, d) is None  # the rim alone is no opaque bead
+    seen = np.log(back.astype(np.float64) + 1)
+    got, before = moments.mean_log_image(), plain.mean_log_image()
+    on_path = (slice(40, 60), slice(40, 160))
+    assert np.abs(got[on_path] - seen[on_path]).max() < 1e-5
+    assert np.abs(before[on_path] - seen[on_path]).max() > 0.5  # the disc darkens a plain mean
+    assert np.allclose(got[80:83], seen[80:83])  # the rim stays
+    assert np.allclose(np.mean(moments.block_log_means(), axis=0), got, atol=0.1)
+    frac = moments.opaque_time_fraction()
+    assert 0 < frac[50, 100] < 0.5 and frac[100, 100] == 0
+
+
+def test_intruder_streak_does_not_raise_the_bed_line():
+    """A short recording (150 frames, 560 px) where the intruder rises through the field: before it
+    was left out of the mean log image, its streak raised the line by 0.37 d_s; now 0.01."""
+    scene, rec, exp = scene_and_experiment(
+        "Sh2W2r2.5",
+        n=150,
+        seed=11,
+        width_px=560,
+        height_px=260,
+        water_row_px=40.0,
+        u_b_m_s=0.10,
+        start_depth_ds=1.2,
+        plateau_s=0.06,
+        tan_alpha=0.34,
+    )
+    res = detect_lines(rec, exp)
+    err_ds = (res["bed_line"]["row_mean"] - scene.half_solid_fraction_row) / scene.params.d_s_px
+    assert res["method"]["bed_opaque"]["opaque_bed_beads"] is False
+    assert abs(err_ds) < 0.1

@@ -6,7 +6,13 @@ image (``bed_definition = "half-solid-fraction"``, :func:`measure_bed_line`). Th
 enduring-contact limit below stays available (``bed_definition = "enduring-contact"``).
 
 Found once per recording (:func:`measure_bed_line`), from the time-averaged and time-variance
-images of a frame sample (:class:`FrameMoments`).
+images of a frame sample (:class:`FrameMoments`). The lines are measured before tracking, so the
+intruder is not known yet; being opaque among transparent bed beads, it is found in each frame as
+a blob darker than an opaque bead's interior, as wide as the intruder (:func:`opaque_cover`), and
+each pixel of the mean log image is averaged over the frames where it is not covered: the
+intruder's streak as it rises does not count as bed. The levels of the half-solid-fraction line
+(clear water, settled bed) are column means of that image, the average through the width and
+along the flow that the definition takes.
 
 The thesis defines the bed line as the limit between beads in enduring contact and the saltating
 layer above, found at a grey level "below which beads are always in contact", chosen by eye. The
@@ -48,6 +54,7 @@ __all__ = [
     "bed_search_top",
     "detect_bed_line",
     "measure_bed_line",
+    "opaque_cover",
 ]
 
 
@@ -67,9 +74,26 @@ class FrameMoments:
         Frames of the sample (the blocks split them evenly).
     n_blocks : int
         Blocks of consecutive frames (at most ``n_frames``).
+    opaque_grey : float, optional
+        Grey level of an opaque bead's interior: the pixels under an opaque bead
+        (:func:`opaque_cover`) are left out of the mean log image, each pixel averaged over the
+        frames where it is seen (:meth:`mean_log_image`). Default: every pixel of every frame.
+    opaque_px : float, optional
+        Opaque-bead diameter [px] (required with ``opaque_grey``).
+    opaque_stop_row : int, optional
+        Rows from this one down are not searched for opaque beads (the flume base).
     """
 
-    def __init__(self, shape: tuple[int, int], n_frames: int, n_blocks: int = 1) -> None:
+    def __init__(
+        self,
+        shape: tuple[int, int],
+        n_frames: int,
+        n_blocks: int = 1,
+        *,
+        opaque_grey: float | None = None,
+        opaque_px: float | None = None,
+        opaque_stop_row: int | None = None,
+    ) -> None:
         if n_frames < 1:
             raise ValueError(f"FrameMoments: n_frames = {n_frames}; expected at least 1 frame")
         self.n_frames = int(n_frames)
@@ -88,6 +112,13 @@ class FrameMoments:
         # ln(grey + 1) of every 8-bit grey level, made by cv2.log itself so that a lookup gives
         # the same values as the per-pixel log of a float frame, without its float copy per frame
         self._log_lut = cv2.log(np.arange(256, dtype=np.float32) + np.float32(1.0)).reshape(1, 256)
+        # frames per block in which each pixel was under an opaque bead (left out of the log mean)
+        self.opaque_grey = None if opaque_grey is None else float(opaque_grey)
+        self.opaque_px = float(opaque_px or 0.0)
+        self.opaque_stop_row = opaque_stop_row
+        self.block_opaque_n = None
+        if self.opaque_grey is not None and self.opaque_px > 0:
+            self.block_opaque_n = np.zeros((self.n_blocks, *shape), np.uint16)
 
     def add(self, frame: np.ndarray) -> None:
         """Add the next frame of the sample (into its block)."""
@@ -103,9 +134,21 @@ class FrameMoments:
         else:
             cv2.log(frame.astype(np.float32) + np.float32(1.0), self._log)
         cv2.accumulate(self._log, self.block_log_sums[self.block_of[j]])
+        if self.block_opaque_n is not None:
+            self._leave_out_opaque(frame, self.block_of[j])
         if j % 256 == 255:
             self._flush()
         self.n_added += 1
+
+    def _leave_out_opaque(self, frame: np.ndarray, block: int) -> None:
+        """Take the pixels under an opaque bead out of this frame's log sum and count them."""
+        box = opaque_cover(frame, self.opaque_grey, self.opaque_px, self.opaque_stop_row)
+        if box is None:
+            return
+        (y0, y1, x0, x1), cover = box
+        sums = self.block_log_sums[block, y0:y1, x0:x1]
+        sums -= np.where(cover, self._log[y0:y1, x0:x1], np.float32(0.0))
+        self.block_opaque_n[block, y0:y1, x0:x1] += cover
 
     def _flush(self) -> None:
         self._squares += self._squares32
@@ -127,12 +170,93 @@ class FrameMoments:
 
     def mean_log_image(self) -> np.ndarray:
         """Per-pixel mean of ``ln(grey + 1)`` over the sample (float64): minus the time-averaged
-        absorbance, up to the backlight's constant."""
-        return self.block_log_sums.sum(axis=0, dtype=np.float64) / max(self.n_added, 1)
+        absorbance, up to the backlight's constant.
+
+        With ``opaque_grey``, each pixel is averaged over the frames where no opaque bead covers
+        it (:func:`opaque_cover`); a pixel covered in every frame is 0 (black)."""
+        total = self.block_log_sums.sum(axis=0, dtype=np.float64)
+        return _mean_where_seen(total, self.n_added, self._opaque_n())
 
     def block_log_means(self) -> list[np.ndarray]:
-        """Mean ``ln(grey + 1)`` image of each block (float32)."""
-        return [self.block_log_sums[k] / max(int(self.block_n[k]), 1) for k in range(self.n_blocks)]
+        """Mean ``ln(grey + 1)`` image of each block (float32), opaque beads left out as in
+        :meth:`mean_log_image`."""
+        return [
+            _mean_where_seen(
+                self.block_log_sums[k],
+                int(self.block_n[k]),
+                None if self.block_opaque_n is None else self.block_opaque_n[k],
+            ).astype(np.float32)
+            for k in range(self.n_blocks)
+        ]
+
+    def _opaque_n(self) -> np.ndarray | None:
+        if self.block_opaque_n is None:
+            return None
+        return self.block_opaque_n.sum(axis=0, dtype=np.int64)
+
+    def opaque_time_fraction(self) -> np.ndarray | None:
+        """Per pixel, the fraction of the frames in which an opaque bead covered it (None when
+        opaque beads are not left out)."""
+        n = self._opaque_n()
+        return None if n is None else n / max(self.n_added, 1)
+
+
+def _mean_where_seen(total: np.ndarray, n: int, n_hidden: np.ndarray | None) -> np.ndarray:
+    """``total`` over the frames in which a pixel was not hidden (0 where it always was)."""
+    if n_hidden is None:
+        return total / max(n, 1)
+    seen = n - n_hidden.astype(np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(seen > 0, total / np.maximum(seen, 1.0), 0.0)
+
+
+def opaque_cover(
+    frame: np.ndarray, grey_level: float, diameter_px: float, stop_row: int | None = None
+) -> tuple[tuple[int, int, int, int], np.ndarray] | None:
+    """Pixels of a frame under an opaque bead: the blobs darker than ``grey_level`` that survive
+    an opening with a disc of half the bead's diameter (thin dark rims of transparent beads do
+    not), dilated by a tenth of the diameter.
+
+    Found on the frame decimated to about eight pixels per bead diameter (the blobs are large;
+    the cost is a fiftieth of the full frame's), then brought back to full resolution inside the
+    bounding box of the blobs only.
+
+    Parameters
+    ----------
+    frame : (M, N) ndarray
+        Grey frame.
+    grey_level : float
+        Grey level below which a pixel can be an opaque bead's interior [grey].
+    diameter_px : float
+        Opaque-bead diameter [px].
+    stop_row : int, optional
+        Rows from this one down are left out (the dark flume base under the bed).
+
+    Returns
+    -------
+    ((y0, y1, x0, x1), (y1 - y0, x1 - x0) uint8 ndarray of 0/1) or None
+        The bounding box of the covered pixels and the cover inside it; None if there is none.
+    """
+    step = max(1, int(diameter_px // 8))
+    # every step-th pixel exactly (a strided copy), so the box maps back without offset
+    small = np.ascontiguousarray(frame[:stop_row:step, ::step])
+    dark = cv2.compare(small, float(grey_level), cv2.CMP_LT)  # 0 / 255
+    k = max(3, round(0.5 * diameter_px / step) | 1)
+    blobs = cv2.morphologyEx(
+        dark, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+    )
+    if not cv2.countNonZero(blobs):
+        return None
+    grow = max(1, round(0.1 * diameter_px / step))
+    blobs = cv2.dilate(blobs, np.ones((2 * grow + 1, 2 * grow + 1), np.uint8))
+    x, y, w, h = cv2.boundingRect(blobs)
+    h_img, w_img = frame.shape[:2]
+    y0, x0 = y * step, x * step
+    y1, x1 = min(h_img, (y + h) * step), min(w_img, (x + w) * step)
+    patch = np.ascontiguousarray(blobs[y : y + h, x : x + w]) // 255
+    # an integer zoom: each small pixel becomes exactly its step x step block
+    cover = cv2.resize(patch, (w * step, h * step), interpolation=cv2.INTER_NEAREST)
+    return (y0, y1, x0, x1), cover[: y1 - y0, : x1 - x0]
 
 
 def _sobel_magnitude(img: np.ndarray) -> np.ndarray:
@@ -150,10 +274,12 @@ def _smooth_along(img: np.ndarray, d_s_px: float) -> np.ndarray:
     return cv2.GaussianBlur(img.astype(np.float32), (0, 0), sigmaX=k, sigmaY=1.0)
 
 
-def _profiles(mean_img: np.ndarray, std_img: np.ndarray, d_s_px: float):
-    """Column medians of the mean and std images smoothed over one bead diameter."""
+def _profiles(mean_img: np.ndarray, std_img: np.ndarray, d_s_px: float, level_stat: str = "median"):
+    """Column medians (``level_stat = "mean"``: the mean image's column means) of the mean and
+    std images smoothed over one bead diameter."""
     m, s = _smooth_along(mean_img, d_s_px), _smooth_along(std_img, d_s_px)
-    return np.median(m, axis=1), np.median(s, axis=1)
+    stat = np.mean if level_stat == "mean" else np.median
+    return stat(m, axis=1), np.median(s, axis=1)
 
 
 def bed_grey_level_auto(
@@ -167,6 +293,7 @@ def bed_grey_level_auto(
     water_row: float | None = None,
     min_contrast: float = 5.0,
     image_label: str = "mean image",
+    level_stat: str = "median",
 ) -> dict[str, float]:
     """Automatic bed grey level G_b from the time-averaged and time-variance images.
 
@@ -191,6 +318,10 @@ def bed_grey_level_auto(
         levels on a grey image).
     image_label : str
         What ``mean_img`` is, in the error message.
+    level_stat : {"median", "mean"}
+        How a row of ``mean_img`` is summarised over the columns for W and K. The mean is the
+        average through the width and along the flow that the half-solid-fraction definition
+        takes; the median of a bed of black beads and bright gaps leans to the black.
 
     Returns
     -------
@@ -204,7 +335,7 @@ def bed_grey_level_auto(
     """
     if not 0 < occupancy < 1:
         raise ValueError(f"bed_occupancy = {occupancy!r}; expected a fraction in (0, 1)")
-    m, s = _profiles(mean_img, std_img, d_s_px)
+    m, s = _profiles(mean_img, std_img, d_s_px, level_stat)
     if bottom_row is not None:
         stop = int(bottom_row - 0.5 * d_s_px)
         if stop <= top_row + 3:
@@ -363,6 +494,9 @@ def bed_line_spread(
 #: the bed-line definitions (``processing.lines.bed_definition``)
 BED_DEFINITIONS = ("half-solid-fraction", "enduring-contact")
 
+#: the column statistic of the half-solid-fraction levels (see bed_grey_level_auto)
+_HALF_LEVEL_STAT = "mean"
+
 #: smallest water-to-bed difference of the mean log image that is a bed (5 % of the light)
 _MIN_LOG_CONTRAST = 0.05
 
@@ -496,6 +630,7 @@ def measure_bed_line(
             water_row=water_row,
             min_contrast=_MIN_LOG_CONTRAST,
             image_label="mean log image, ln(grey + 1),",
+            level_stat=_HALF_LEVEL_STAT,
         )
         level = auto["grey_level"]
         grey = float(np.exp(level) - 1.0)

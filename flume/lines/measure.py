@@ -25,7 +25,7 @@ import numpy as np
 from flume._opencv import single_threaded
 from flume.calibration import Calibration
 from flume.config import Experiment, LinesSettings
-from flume.lines.bedline import FrameMoments, bed_search_top, measure_bed_line
+from flume.lines.bedline import FrameMoments, bed_search_top, measure_bed_line, opaque_cover
 from flume.lines.waterline import (
     SurfaceBand,
     average_water_line,
@@ -45,6 +45,7 @@ __all__ = [
     "LinesMeasurement",
     "detect_lines",
     "frame_count_warnings",
+    "intruder_exclusion",
     "measure_lines",
     "opaque_diameter_px",
     "sample_indices",
@@ -105,6 +106,54 @@ def opaque_diameter_px(exp) -> float:
     return float(max(exp.d_l_px, exp.d_s_px))
 
 
+def intruder_exclusion(
+    probe: list[np.ndarray], band: SurfaceBand, exp, *, stop_row: int | None = None
+) -> dict[str, Any]:
+    """How the intruder is left out of the mean log image of the bed line.
+
+    The intruder is opaque and the bed beads transparent: a pixel darker than the tracker's
+    opaque level (``track.max_transmission`` of the clear-water grey) inside a blob of the
+    intruder's size (:func:`flume.lines.bedline.opaque_cover`) is the intruder, and each pixel
+    of the log image is averaged over the frames where it is not covered. Where the sample
+    frames show more opaque blobs than a few intruders' worth (a bed with opaque beads, as the
+    2D mixtures), they are bed material and stay in the average.
+
+    Parameters
+    ----------
+    probe : list of (M, N) ndarray
+        A few frames spread over the recording.
+    band : SurfaceBand
+        The water line's search band (its ``water_grey``).
+    exp : Experiment
+        ``d_l_px`` and ``processing.track.max_transmission``.
+    stop_row : int, optional
+        First ROI row not searched (half a bead above the flume bottom: the dark base is not a
+        bead).
+
+    Returns
+    -------
+    dict
+        ``grey`` (the opaque level), ``diameter_px``, ``opaque_area_intruders`` (median over the
+        probe of the covered area, in intruder discs) and ``opaque_bed_beads`` (True: not left
+        out).
+    """
+    grey = float(exp.processing.track.max_transmission * band.water_grey)
+    d_px = float(exp.d_l_px)
+    disc = math.pi * d_px**2 / 4
+    areas = []
+    for f in probe:
+        box = opaque_cover(f, grey, d_px, stop_row)
+        areas.append(0.0 if box is None else float(box[1].sum()) / disc)
+    area = float(np.median(areas)) if areas else 0.0
+    # the cover is dilated by a tenth of the diameter on each side (1.44 discs for one intruder)
+    return {
+        "grey": grey,
+        "diameter_px": d_px,
+        "opaque_area_intruders": area,
+        "opaque_bed_beads": bool(area > 3.0),
+    }
+
+
 def water_column_step(d_s_px: float) -> int:
     """Columns between those the water line is detected on [px]: a quarter of a bed bead, at most 8.
 
@@ -142,6 +191,7 @@ def scan_frames(
     column_step: int,
     n_blocks: int,
     progress: bool = False,
+    opaque: tuple[float, float, int | None] | None = None,
 ) -> LineScan:
     """Water line per frame and mean/variance images of the sampled frames, each read once.
 
@@ -161,6 +211,9 @@ def scan_frames(
         Blocks of frames of :class:`FrameMoments`.
     progress : bool
         Show a tqdm progress bar.
+    opaque : (grey, diameter_px, stop_row), optional
+        Leave the pixels under an opaque bead (darker than ``grey``, ``diameter_px`` wide, above
+        ``stop_row``) out of the mean log image (:class:`FrameMoments`).
 
     Returns
     -------
@@ -184,7 +237,10 @@ def scan_frames(
                 break
             if water is None:
                 water = np.full((n, frame.shape[1]), np.nan, np.float32)
-                moments = FrameMoments(frame.shape, n, n_blocks)
+                og, op, stop = opaque if opaque is not None else (None, None, None)
+                moments = FrameMoments(
+                    frame.shape, n, n_blocks, opaque_grey=og, opaque_px=op, opaque_stop_row=stop
+                )
             try:
                 water[j] = detect_water_line(
                     frame,
@@ -282,6 +338,11 @@ def measure_lines(
     probe = [f for f in (read(i) for i in idx[:: max(1, n // 24)][:24]) if f is not None]
     band = estimate_surface_band(probe, grey_level=s.water_grey_level, bead_diameter_px=d_opq)
     column_step = water_column_step(d_s_px)
+    bottom = None
+    if exp.recording.bottom_row is not None:
+        bottom = int(np.floor(exp.recording.bottom_row - recording.roi_offset[1]))
+    stop = None if bottom is None else max(1, int(bottom - 0.5 * d_s_px))
+    opaque = intruder_exclusion(probe, band, exp, stop_row=stop)
     scan = scan_frames(
         recording,
         idx,
@@ -290,6 +351,9 @@ def measure_lines(
         column_step=column_step,
         n_blocks=s.n_blocks,
         progress=progress,
+        opaque=None
+        if opaque["opaque_bed_beads"]
+        else (opaque["grey"], opaque["diameter_px"], stop),
     )
     failures = scan.failures
     if len(failures) > 0.1 * n:
@@ -303,9 +367,6 @@ def measure_lines(
     water = average_water_line(scan.water, source=source)
     x0, y0 = recording.roi_offset
     top = bed_search_top(water.rows, water.rows_std, band.thickness_px)
-    bottom = None
-    if exp.recording.bottom_row is not None:
-        bottom = int(np.floor(exp.recording.bottom_row - y0))
     bed = measure_bed_line(
         mean_img,
         std_img,
@@ -383,6 +444,7 @@ def measure_lines(
             "bed_occupancy": s.bed_occupancy,
             "bed_definition": bed.definition,
             "bed_auto": auto,
+            "bed_opaque": opaque,
             "bed_search_rows": [top + y0, (bottom if bottom is not None else shape[0] - 1) + y0],
         },
     }
