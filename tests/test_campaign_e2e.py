@@ -114,8 +114,8 @@ def test_synthetic_campaign_end_to_end(tmp_path):
         row = table.loc[name]
         summary = json.loads((out / "runs" / name / "summary.json").read_text())
         if not bool(row["reached_bed_line"]):
-            # the fastest repetition leaves the 560 px frame before it reaches a line raised by
-            # its own streak (see below): t_end is then a lower bound, its checks do not apply
+            # a fast repetition may leave the 560 px frame before it reaches the line: t_end is
+            # then a lower bound, its checks do not apply
             assert summary["end_reason"] == "left_roi", name
             continue
         lines = json.loads((out / "runs" / name / "lines.json").read_text())
