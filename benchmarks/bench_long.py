@@ -27,7 +27,10 @@ With ``--mode-all M``: ``--mode all`` streamed (detect, link frame by frame, tra
 chunks) on ``M / 2`` and ``M`` frames cycled from 12 rendered frames of the 2D bimodal preset,
 peak memory of each (flat in the number of frames when the stream holds no table).
 
-Run: ``python benchmarks/bench_long.py [--frames 20000] [--mode-all 200] [--markdown]``.
+With ``--link-check K`` (default 2,000) the longer run's
+streamed links of its first K frames are compared with linking them in memory.
+
+Run: ``python benchmarks/bench_long.py [--frames 20000] [--mode-all 200] [--link-check K]``.
 """
 
 from __future__ import annotations
@@ -144,10 +147,11 @@ def run_stages(n_frames: int) -> dict:
     return out
 
 
-def run_mode_all(n_frames: int) -> dict:
+def run_mode_all(n_frames: int, link_check: int = 0) -> dict:
     """``--mode all`` streamed on ``n_frames`` frames cycled from 12 rendered bimodal2d frames,
     through the track stage's path (:func:`flume.tracking.tracks.measure_tracks` writing into a
-    :class:`flume.rundir.TableWriter`, as ``flume track --mode all`` does)."""
+    :class:`flume.rundir.TableWriter`, as ``flume track --mode all`` does). With ``link_check``
+    > 0, the links of the first ``link_check`` frames are compared with in-memory linking."""
     import tempfile
 
     import data_synthetic
@@ -166,19 +170,56 @@ def run_mode_all(n_frames: int) -> dict:
         res = measure_tracks(rec, exp, bed_row_px=None, mode="all", tracks_writer=w)
         w.close(columns=list(res.tracks.columns))
         dt = time.perf_counter() - t0
+        peak = _peak_mb()  # before the check below, which holds the whole table
+        same = _same_links_in_memory(Path(tmp) / "tracks.csv", exp, link_check)
     return {
         "frames": n_frames,
         "rows": w.rows,
         "tracks": res.summary["n_tracks"],
         "s": dt,
         "fps": n_frames / dt,
-        "peak_mb": _peak_mb(),
+        "peak_mb": peak,
+        **same,
     }
 
 
-def _child(kind: str, n: int) -> dict:
+def _same_links_in_memory(path: Path, exp, n_check: int) -> dict:
+    """Link the detections of the first ``n_check`` frames of a streamed ``tracks.csv`` again
+    in memory (:func:`flume.tracking.linking.link_detections`, the whole table at once, the
+    settings of :func:`~flume.tracking.tracks.measure_tracks`) and compare the track ids row
+    by row: the streamed linking must be the in-memory linking."""
+    import pandas as pd
+
+    from flume.tracking.linking import link_detections, search_range_for
+
+    if n_check <= 0:
+        return {}
+    streamed = pd.read_csv(path)
+    streamed = streamed[streamed["frame"] < n_check].reset_index(drop=True)
+    settings = exp.processing.track
+    search_px = search_range_for(
+        fps=exp.recording.fps,
+        mm_per_px=exp.recording.mm_per_px,
+        every=1,
+        d_s_mm=exp.grains.d_s_mm,
+        max_speed_m_s=settings.max_speed_m_s,
+    )
+    again = link_detections(
+        streamed.drop(columns="particle"),
+        search_range_px=search_px,
+        memory=settings.memory,
+        predict=search_px > 0.5 * exp.d_l_px,
+    )
+    key = ["frame", "x_px", "y_px"]
+    a = streamed.sort_values(key).reset_index(drop=True)
+    b = again.sort_values(key).reset_index(drop=True)
+    differ = int((a["particle"].to_numpy() != b["particle"].to_numpy()).sum())
+    return {"link_check_frames": n_check, "link_check_rows": len(a), "links_differ": differ}
+
+
+def _child(kind: str, n: int, link_check: int = 0) -> dict:
     res = subprocess.run(
-        [sys.executable, __file__, "--child", kind, str(n)],
+        [sys.executable, __file__, "--child", kind, str(n), "--link-check", str(link_check)],
         cwd=ROOT,
         check=True,
         capture_output=True,
@@ -254,11 +295,19 @@ def main(argv=None) -> int:
     ap.add_argument("--no-stages", action="store_true", help="only the --mode-all part")
     ap.add_argument("--save", help="write the measurements of both lengths to this JSON file")
     ap.add_argument("--load", help="print the report of a --save file (nothing is run)")
+    ap.add_argument(
+        "--link-check",
+        type=int,
+        default=2000,
+        metavar="K",
+        help="--mode-all: compare the streamed links of the first K frames with in-memory "
+        "linking (default 2,000; 0: no check)",
+    )
     ap.add_argument("--child", nargs=2, metavar=("KIND", "N"), help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child:
         kind, n = a.child[0], int(a.child[1])
-        res = run_stages(n) if kind == "stages" else run_mode_all(n)
+        res = run_stages(n) if kind == "stages" else run_mode_all(n, a.link_check)
         print(json.dumps(res, default=float))
         return 0
     if a.load:
@@ -271,13 +320,20 @@ def main(argv=None) -> int:
             Path(a.save).write_text(json.dumps([short, long], default=float))
         print("\n".join(report(short, long)))
     if a.mode_all:
-        small, big = _child("all", a.mode_all // 2), _child("all", a.mode_all)
+        small = _child("all", a.mode_all // 2)
+        big = _child("all", a.mode_all, a.link_check)
         print(
             f"--mode all streamed (bimodal2d, 12 distinct frames cycled): "
             f"{small['frames']} frames {small['fps']:.2f} frames/s, peak {small['peak_mb']:.0f} MB,"
             f" {small['rows']} rows; {big['frames']} frames {big['fps']:.2f} frames/s, peak "
             f"{big['peak_mb']:.0f} MB, {big['rows']} rows"
         )
+        if "links_differ" in big:
+            print(
+                f"links of the first {big['link_check_frames']} frames "
+                f"({big['link_check_rows']} rows) linked again in memory: "
+                f"{big['links_differ']} rows with another track id"
+            )
     return 0
 
 

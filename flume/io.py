@@ -365,6 +365,7 @@ class Recording(FrameSequence):
         self._cap_next = 0
         self.native_fps = None
         self._files: Sequence[Path] | None = None
+        self._layout: _TiffLayout | None = None
         src = str(self.source)
         if any(ch in src for ch in "*?["):
             files = [p.name for p in self.source.parent.glob(self.source.name) if p.is_file()]
@@ -436,6 +437,9 @@ class Recording(FrameSequence):
         self.kind = "images"
         self._files = _FileList(folder, names)
         self._n = len(self._files)
+        first = self._files[0]
+        # the layout of the first file, parsed once per recording (None: not a plain layout)
+        self._layout = _TiffLayout.of(first) if first.suffix.lower() in (".tif", ".tiff") else None
 
     # -- basic access ------------------------------------------------------------------------------
 
@@ -485,6 +489,10 @@ class Recording(FrameSequence):
         twice as fast as ``cv2.imread`` (``benchmarks/bench_track.py`` measures both), and
         its ``TiffFile(...).pages[0]`` skips the series analysis of ``tifffile.imread``."""
         try:
+            if self._layout is not None:
+                img = self._layout.read(path)
+                if img is not None:
+                    return img
             with tifffile.TiffFile(path) as tif:
                 return _tifffile_as_cv(tif.pages[0].asarray())
         except FileNotFoundError:
@@ -549,6 +557,81 @@ class Recording(FrameSequence):
         return (
             f"Recording({str(self.source)!r}, kind={self.kind!r}, frames={self._n}, roi={self.roi})"
         )
+
+
+class _TiffLayout:
+    """The byte layout of an uncompressed single-page TIFF file, taken from the first file of a
+    folder and reused for every file with the same header.
+
+    Why by hand: tifffile parses the header and the tags of each file in Python (about 0.3 ms a
+    file, holding the GIL the tracking thread needs), and no library reuses a parsed layout
+    across files. A camera writes every frame of a recording with the same header, tags and
+    pixel offset; a file of the same size whose bytes outside the pixel data equal the first
+    file's has, byte for byte, the same layout, so its pixels are a view of the bytes read
+    (one ``readinto``, which releases the GIL). Any other file (another size, a changed tag, a
+    truncated file) goes through tifffile as before. The layout is taken only when decoding
+    the first file this way gives exactly what tifffile gives (``tests/test_io.py``).
+    """
+
+    def __init__(self, size: int, offset: int, nbytes: int, head: bytes, tail: bytes, dtype, shape):
+        self.size, self.offset, self.end = size, offset, offset + nbytes
+        self.head, self.tail = head, tail
+        self.dtype, self.shape = dtype, shape
+
+    @classmethod
+    def of(cls, path: Path) -> _TiffLayout | None:
+        """The layout of ``path``, or None when it is not one plain uncompressed page (or cannot
+        be read: the per-file path then reports the error)."""
+        try:
+            data = path.read_bytes()
+            with tifffile.TiffFile(path) as tif:
+                if len(tif.pages) != 1:
+                    return None
+                page = tif.pages[0]
+                plain = (
+                    page.compression == 1
+                    and page.predictor == 1
+                    and page.fillorder == 1
+                    and not page.is_tiled
+                    and (page.samplesperpixel == 1 or page.planarconfig == 1)
+                    and page.bitspersample in (8, 16)
+                    and page.dataoffsets
+                )
+                if not plain:
+                    return None
+                offsets = np.asarray(page.dataoffsets, dtype=np.int64)
+                counts = np.asarray(page.databytecounts, dtype=np.int64)
+                if not (offsets[1:] == offsets[:-1] + counts[:-1]).all():
+                    return None  # strips not stored one after the other
+                expected = page.asarray()
+                dtype = np.dtype(page.dtype).newbyteorder(tif.byteorder)
+        except Exception:  # a codec tifffile lacks, a damaged first file: no layout
+            return None
+        off, nbytes = int(offsets[0]), int(counts.sum())
+        if nbytes != expected.nbytes or off + nbytes > len(data):
+            return None
+        layout = cls(
+            len(data), off, nbytes, data[:off], data[off + nbytes :], dtype, expected.shape
+        )
+        got = layout.read(path)
+        if got is None or got.dtype != expected.dtype or not np.array_equal(got, expected):
+            return None
+        return layout
+
+    def read(self, path: Path) -> np.ndarray | None:
+        """The pixels of ``path`` when it has this layout, else None. A missing file raises
+        FileNotFoundError."""
+        buf = np.empty(self.size + 1, dtype=np.uint8)  # one byte more: a longer file differs
+        with open(path, "rb", buffering=0) as fh:
+            n = fh.readinto(buf)
+        if n != self.size:
+            return None
+        view = memoryview(buf)
+        if view[: self.offset] != self.head or view[self.end : self.size] != self.tail:
+            return None
+        img = buf[self.offset : self.end].view(self.dtype).reshape(self.shape)
+        # tifffile hands big-endian samples over in the machine's order: so does this
+        return img if self.dtype.isnative else img.astype(self.dtype.newbyteorder("="))
 
 
 def _tifffile_as_cv(img: np.ndarray) -> np.ndarray:

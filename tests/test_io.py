@@ -204,6 +204,70 @@ def test_tiff_folder_decoded_by_tifffile_like_opencv(tmp_path):
         rec[4]
 
 
+@pytest.mark.parametrize(
+    "dtype, byteorder", [(np.uint8, "<"), (np.uint16, "<"), (np.uint16, ">"), (np.uint8, ">")]
+)
+def test_tiff_folder_layout_read_once_gives_tifffile_frames(tmp_path, dtype, byteorder):
+    """A folder of uncompressed TIFF files is read with the layout of its first file (parsed
+    once, then one read per file): the frames are tifffile's, bit for bit, and every file
+    whose bytes outside the pixels differ (another tag, size, compression, a damaged file)
+    goes through tifffile, with the same frames or the same named error."""
+    import tifffile
+
+    frames = _frames(8, shape=(30, 50), dtype=dtype, seed=3)
+    folder = tmp_path / "t"
+    folder.mkdir()
+    for i, f in enumerate(frames):
+        tifffile.imwrite(folder / f"img_{i:02d}.tif", f, byteorder=byteorder, rowsperstrip=7)
+    # frames the layout must not take: another description tag, a compressed file, a file one
+    # row taller (its pixel count differs)
+    tifffile.imwrite(folder / "img_05.tif", frames[5], byteorder=byteorder, description="x")
+    tifffile.imwrite(folder / "img_06.tif", frames[6], byteorder=byteorder, compression="zlib")
+    tall = np.vstack([frames[7], frames[7][:1]])
+    tifffile.imwrite(folder / "img_07.tif", tall, byteorder=byteorder)
+    rec = Recording(folder)
+    assert rec._layout is not None  # the first file's layout is reused
+
+    def tifffile_frame(i):
+        ref = tifffile.imread(folder / f"img_{i:02d}.tif")
+        if ref.dtype == np.uint16:  # the reader's grey conversion, on tifffile's frame
+            ref = np.clip(ref >> rec._bit_shift, 0, 255).astype(np.uint8)
+        return ref
+
+    for i in range(7):
+        np.testing.assert_array_equal(rec[i], tifffile_frame(i))
+    assert rec._layout.read(folder / "img_05.tif") is None  # a tag differs: tifffile reads it
+    assert rec._layout.read(folder / "img_06.tif") is None
+    with pytest.raises(FrameReadError, match=r"frame 7 .*img_07\.tif.* is 50x31 px"):
+        rec[7]
+    data = (folder / "img_03.tif").read_bytes()
+    (folder / "img_03.tif").write_bytes(data[:-5])  # truncated in its last bytes
+    with pytest.raises(FrameReadError, match=r"frame 3 .*img_03\.tif.* cannot be read"):
+        rec[3]
+    (folder / "img_04.tif").write_bytes(data + b"\0")  # one byte longer: not the layout
+    assert rec._layout.read(folder / "img_04.tif") is None
+    np.testing.assert_array_equal(rec[4], tifffile_frame(4))  # tifffile read it
+    (folder / "img_02.tif").unlink()
+    with pytest.raises(FrameReadError, match=r"frame 2 .*img_02\.tif.* is missing"):
+        rec[2]
+
+
+def test_tiff_folder_without_a_plain_layout_is_read_by_tifffile(tmp_path):
+    """A first file that is compressed (or tiled, or multi-page) gives no layout: every file is
+    decoded by tifffile as before."""
+    import tifffile
+
+    frames = _frames(3, shape=(20, 30))
+    folder = tmp_path / "z"
+    folder.mkdir()
+    for i, f in enumerate(frames):
+        tifffile.imwrite(folder / f"img_{i}.tif", f, compression="zlib")
+    rec = Recording(folder)
+    assert rec._layout is None
+    for i, f in enumerate(frames):
+        np.testing.assert_array_equal(rec[i], f)
+
+
 def test_real_ccitt_frames_fall_back_to_opencv(real_frame_glob):
     """Some real camera files are CCITT-compressed (a codec tifffile lacks without imagecodecs):
     they are decoded by OpenCV, identically."""
