@@ -341,3 +341,63 @@ def test_mode_all_stage_streams_the_same_links_as_in_memory(tmp_path, no_lines):
     assert _done(run_pq, "track")
     with pytest.raises(OutputExistsError, match=r"tracks\.parquet"):
         run(exp, run_pq, mode="all", progress=False, figures=False)
+
+
+def test_one_per_frame_linking_is_trackpys():
+    """The intruder's linking without trackpy (one detection per frame at most): the same
+    table and ids as trackpy's Crocker-Grier linking, over random walks with jumps, gaps,
+    strides and memories (a jump beyond the search range starts a track, a gap longer than
+    the memory too, and a track seen within the memory is continued)."""
+    from flume.tracking.linking import link_detections
+    from flume.tracking.tracks import link_one_per_frame
+
+    rng = np.random.default_rng(1)
+    new_tracks = 0
+    for _ in range(60):
+        n = int(rng.integers(1, 60))
+        step = int(rng.integers(1, 4))
+        frames = np.sort(rng.choice(np.arange(0, 150 * step, step), size=n, replace=False))
+        pos = np.cumsum(rng.normal(0, 3, size=(n, 2)), axis=0) + 100
+        jumps = rng.random(n) < 0.15
+        pos[jumps] += rng.normal(0, 40, size=(int(jumps.sum()), 2))
+        det = pd.DataFrame(
+            {"frame": frames, "x_px": pos[:, 0], "y_px": pos[:, 1], "diameter_px": 20.0}
+        )
+        sr, mem = float(rng.uniform(3, 30)), int(rng.integers(0, 4))
+        got = link_one_per_frame(det, search_range_px=sr, memory=mem)
+        want = link_detections(det, search_range_px=sr, memory=mem, predict=False)
+        pd.testing.assert_frame_equal(got, want)
+        new_tracks += int(got["particle"].max())
+    assert new_tracks > 100  # the cases did split tracks
+    empty = pd.DataFrame({"frame": [], "x_px": [], "y_px": []})
+    assert link_one_per_frame(empty, search_range_px=5.0)["particle"].dtype == np.int64
+    with pytest.raises(ValueError, match="at most one detection per frame"):
+        link_one_per_frame(pd.concat([det, det]), search_range_px=5.0)
+
+
+def test_intruder_mode_imports_neither_trackpy_nor_matplotlib_without_figures(tmp_path):
+    """The track stage in intruder mode links without trackpy (its import is a third of a
+    short run's fixed cost) and, with --no-figures, draws nothing (no matplotlib): the whole
+    measurement of a recording, in a fresh interpreter."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    scene = data_synthetic.Scene(data_synthetic.preset("Sh1W1r1", n_frames=6, width_px=320))
+    toml = data_synthetic.write_recording(scene, tmp_path / "rec", progress=False)
+    code = (
+        "import sys\n"
+        "from flume.config import load_experiment\n"
+        "from flume.io import open_recording\n"
+        "from flume.tracking.tracks import measure_tracks\n"
+        f"exp = load_experiment({str(toml)!r})\n"
+        "with open_recording(exp) as rec:\n"
+        "    res = measure_tracks(rec, exp, bed_row_px=None, mode='intruder')\n"
+        "assert len(res.intruder) == 6 and res.tracks['particle'].nunique() == 1, res.tracks\n"
+        "print(sorted(m for m in ('trackpy', 'matplotlib') if m in sys.modules))\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=root, capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == "[]"

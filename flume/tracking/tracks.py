@@ -11,6 +11,7 @@ stage writes and draws is carried by the :class:`TrackResult`.
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -30,7 +31,7 @@ from flume.tracking.linking import (
     select_intruder,
 )
 
-__all__ = ["MODES", "TrackResult", "measure_tracks"]
+__all__ = ["MODES", "TrackResult", "link_one_per_frame", "measure_tracks"]
 
 log = logging.getLogger(__name__)
 
@@ -143,9 +144,12 @@ def measure_tracks(
         searches = None
     else:
         det, seen = _detect(recording, exp, mode, every, search_px, progress)
-        tracks = link_detections(
-            det, search_range_px=search_px, memory=settings.memory, predict=predict
-        )
+        if mode == "intruder" and det["frame"].is_unique:
+            tracks = link_one_per_frame(det, search_range_px=search_px, memory=settings.memory)
+        else:
+            tracks = link_detections(
+                det, search_range_px=search_px, memory=settings.memory, predict=predict
+            )
         intruder = select_intruder(tracks, exp.d_l_px, max_jump_px=search_px)
         tracks_out, intruder_out = _physical(exp, tracks, intruder, seen["full_width"], bed_row_px)
         counts = (
@@ -173,6 +177,67 @@ def measure_tracks(
         "searches": searches,
     }
     return TrackResult(tracks_out, intruder_out, summary, seen["sample_frames"], options, messages)
+
+
+def link_one_per_frame(
+    det: pd.DataFrame, *, search_range_px: float, memory: int = 0
+) -> pd.DataFrame:
+    """:func:`flume.tracking.linking.link_detections` (``predict=False``) for at most one
+    detection per frame, as the intruder tracker gives: the same table, the same ids.
+
+    Why by hand: trackpy's import costs about 0.6-1.3 s, a third of a short ``flume track``
+    run, and with one detection per frame its linking (Crocker-Grier with ``memory``) reduces
+    to a few lines: a detection joins the nearest track seen within the last ``memory + 1``
+    strides closer than ``search_range_px`` (any other choice costs more in trackpy's sum of
+    squared displacements, where an unlinked track costs ``search_range_px`` squared), else it
+    starts a new track, numbered in order. ``tests/test_track.py`` checks it against trackpy.
+
+    Parameters
+    ----------
+    det : DataFrame
+        Detections with ``frame`` (each at most once), ``x_px``, ``y_px`` [px].
+    search_range_px : float
+        Largest displacement between two linked strides [px].
+    memory : int
+        Strides a track may miss and keep its identity.
+
+    Returns
+    -------
+    DataFrame
+        A copy of ``det`` sorted by frame with an integer ``particle`` column.
+    """
+    if not np.isfinite(search_range_px) or search_range_px <= 0:
+        raise ValueError(
+            f"search_range_px = {search_range_px!r}; expected a positive distance in px"
+        )
+    out = det.reset_index(drop=True).copy()
+    out["frame"] = out["frame"].astype(np.int64)
+    if not out["frame"].is_unique:
+        raise ValueError("link_one_per_frame takes at most one detection per frame")
+    out = out.sort_values("frame", kind="stable").reset_index(drop=True)
+    frames = out["frame"].to_numpy()
+    # strides as trackpy counts them (link_detections relabels a strided table 0, 1, 2, ...)
+    step = int(np.gcd.reduce(np.diff(frames))) if len(frames) > 1 else 1
+    t = (frames - (frames[0] if len(frames) else 0)) // max(step, 1)
+    xs, ys = out["x_px"].to_numpy(float), out["y_px"].to_numpy(float)
+    ids = np.empty(len(out), dtype=np.int64)
+    alive: list[list] = []  # [id, last stride, x, y] of the tracks that may still continue
+    n_tracks = 0
+    for i in range(len(out)):
+        alive = [a for a in alive if t[i] - a[1] - 1 <= memory]
+        best, best_d = None, search_range_px
+        for a in alive:
+            d = math.hypot(xs[i] - a[2], ys[i] - a[3])
+            if d < best_d:
+                best, best_d = a, d
+        if best is None:  # a new track, numbered in order of appearance like trackpy's
+            best = [n_tracks, 0, 0.0, 0.0]
+            n_tracks += 1
+            alive.append(best)
+        best[1:] = [t[i], xs[i], ys[i]]
+        ids[i] = best[0]
+    out["particle"] = ids
+    return out
 
 
 def resolve_mode(exp: Experiment, mode: str | None, every: int | None) -> tuple[str, int]:
