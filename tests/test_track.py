@@ -401,3 +401,53 @@ def test_intruder_mode_imports_neither_trackpy_nor_matplotlib_without_figures(tm
         [sys.executable, "-c", code], cwd=root, capture_output=True, text=True, check=True
     )
     assert out.stdout.strip() == "[]"
+
+
+def test_overlay_is_drawn_on_the_frame_pixels_and_the_trajectory_decimated(tmp_path):
+    """The overlay crop is the frame's own pixels (enlarged, nearest) with the intruder's circle
+    in blue where the fit is; a long trajectory is drawn from at most MAX_POINTS positions per
+    curve, the first and the last among them."""
+    import cv2
+
+    from flume.plots.tracking import MAX_POINTS, _decimated, plot_overlay, plot_trajectory
+
+    rng = np.random.default_rng(0)
+    frame = rng.integers(100, 200, size=(300, 500)).astype(np.uint8)
+    det = pd.DataFrame(
+        {
+            "x_px": [250.0, 40.0],
+            "y_px": [150.0, 30.0],
+            "diameter_px": [20.0, 10.0],
+            "reliable": [True, False],
+            "particle": [0, 1],
+        }
+    )
+    (path,) = plot_overlay(frame, det, tmp_path / "ov", intruder=det.iloc[:1], crop_px=40.0)
+    img = cv2.imread(str(path))
+    band = img.shape[0] - img.shape[1]  # the crop is square (81 px), the title band above it
+    scale = min(4, 600 // 81)
+    assert img.shape[1] == 81 * scale and band > 0
+    crop = img[band:]
+    # the crop's pixels are the frame's, where nothing is drawn (a corner)
+    np.testing.assert_array_equal(crop[0, 0], [frame[110, 210]] * 3)
+    # the intruder's circle passes 10 px right of its centre (column 250 -> crop column 40)
+    ring = crop[40 * scale + scale // 2, (50 * scale) - 2 : (50 * scale) + scale + 2]
+    assert (np.abs(ring.astype(int) - [255, 191, 0]).sum(axis=1) < 60).any()
+
+    n = 3 * MAX_POINTS + 7
+    keep = _decimated(np.arange(n), n, MAX_POINTS)
+    assert len(keep) <= MAX_POINTS + 1 and keep[0] == 0 and keep[-1] == n - 1
+    frames = np.r_[np.arange(n // 2), np.arange(n // 2, n) + 50]  # a gap of 50 frames
+    traj = pd.DataFrame(
+        {
+            "frame": frames,
+            "t_s": frames / 260.0,
+            "x_mm": frames * 0.01,
+            "z_mm": -3.0,
+            "y_px": 100.0,
+            "sigma_px": 0.05,
+            "reliable": True,
+        }
+    )
+    (png,) = plot_trajectory(traj, tmp_path / "traj", mm_per_px=0.1)
+    assert png.suffix == ".png" and png.stat().st_size > 1000

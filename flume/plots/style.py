@@ -40,7 +40,12 @@ def new_figure(*args, **kwargs):
 
 
 def save_figure(
-    fig, path_without_suffix: str | Path, formats: tuple[str, ...] = ("png", "pdf")
+    fig,
+    path_without_suffix: str | Path,
+    formats: tuple[str, ...] = ("png", "pdf"),
+    *,
+    dpi: float | None = None,
+    tight: bool = True,
 ) -> list[Path]:
     """Save ``fig`` as PNG and PDF next to each other, atomically, then close it.
 
@@ -49,6 +54,13 @@ def save_figure(
     fig : matplotlib.figure.Figure
     path_without_suffix : str or Path
         e.g. ``RUN/figures/trajectory_z_t``; the suffixes are added.
+    formats : tuple of str
+        The formats written.
+    dpi : float, optional
+        Resolution of the raster formats [dots/inch] (default ``STYLE["savefig.dpi"]``).
+    tight : bool
+        Crop the margins to the drawn artists (``bbox_inches="tight"``: one more drawing pass
+        per format); False keeps the figure's own layout, for a figure laid out by hand.
 
     Returns
     -------
@@ -67,7 +79,10 @@ def save_figure(
                 )
                 os.close(fd)
                 try:
-                    fig.savefig(tmp, format=fmt)
+                    kw = {} if dpi is None else {"dpi": dpi}
+                    if not tight:
+                        kw["bbox_inches"] = None
+                    fig.savefig(tmp, format=fmt, **kw)
                     os.replace(tmp, target)
                 except BaseException:
                     with contextlib.suppress(FileNotFoundError):
