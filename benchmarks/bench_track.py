@@ -13,13 +13,17 @@ TIFF files, like the real recordings, then, in the same process:
    over all ``n``; the marginal rate ``(n - n/2) / (t(n) - t(n/2))`` leaves out the start-up.
 
 It prints frames/s of each, ``reader/bare`` and ``marginal/bare`` (target >= 0.6), the process
-CPU time per frame (the machine may be shared: wall-clock rates then depend on the other load),
+CPU time per frame, over the whole run and over the marginal frames, and that of the tracking
+thread alone (the machine may be shared: wall-clock rates then depend on the other load),
 how many frames took the fast path / a window search / a full-frame search, and the centre error
 against the truth on fully visible frames. With ``--fixed``, the wall time of a ``python -m flume
 track`` run on 200 frames beyond interpreter start-up and those frames' marginal cost (target
-< 1.5 s), with and without figures. Accuracy per preset: ``benchmarks/bench_track_accuracy.py``.
+< 1.5 s), with and without figures, in wall time and in CPU time. Accuracy per preset: ``benchmarks/bench_track_accuracy.py``.
 
-Run: ``python benchmarks/bench_track.py [--frames N] [--presets NAME ...] [--fixed]``.
+Every timed loop and command is the best of ``--repeats`` runs (default 3), the bare read as
+the rest.
+
+Run: ``python benchmarks/bench_track.py [--frames N] [--presets NAME ...] [--fixed] [--repeats R]``.
 """
 
 from __future__ import annotations
@@ -76,15 +80,21 @@ def _render_key(p) -> str:
     return hashlib.sha1((json.dumps(p.to_dict(), sort_keys=True) + src).encode()).hexdigest()[:10]
 
 
-def _track_time(rec, d_px: float, stop: int) -> tuple[float, float, object]:
+def _track_time(rec, d_px: float, stop: int) -> tuple[float, float, float, object]:
+    """Wall time, process CPU time, CPU time of the tracking (calling) thread alone [s]."""
     from flume.tracking.intruder import track_intruder
 
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0, c0, h0 = time.perf_counter(), time.process_time(), time.thread_time()
     det = track_intruder(rec, diameter_px=d_px, stop=stop, progress=False)
-    return time.perf_counter() - t0, time.process_time() - c0, det
+    return time.perf_counter() - t0, time.process_time() - c0, time.thread_time() - h0, det
 
 
-def bench(preset_name: str, n_frames: int) -> dict:
+def _best(runs: list[tuple]) -> tuple:
+    """The run of least wall time among repeats (the one the other load disturbed least)."""
+    return min(runs, key=lambda r: r[0])
+
+
+def bench(preset_name: str, n_frames: int, repeats: int = 3) -> dict:
     from bare_read import bare_read, fastest
 
     from flume.io import Recording
@@ -96,16 +106,19 @@ def bench(preset_name: str, n_frames: int) -> dict:
     # warm the page cache once so that every pass reads from memory, not from the disk
     for _ in rec.iter_frames(0, n):
         pass
-    bare = bare_read(files)
+    bare = bare_read(files, repeats=repeats)
     bare_name, bare_fps = fastest(bare)
-    t0 = time.perf_counter()
-    for _ in rec.iter_frames(0, n):
-        pass
-    t_read = time.perf_counter() - t0
+    t_read = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in rec.iter_frames(0, n):
+            pass
+        t_read = min(t_read, time.perf_counter() - t0)
     # the marginal cost: a run of n frames minus a run of n / 2 (the start-up, the first
-    # full-frame search and the thread start are in both)
-    t_half, _, _ = _track_time(rec, d_px, n // 2)
-    t_track, c_track, det = _track_time(rec, d_px, n)
+    # full-frame search and the thread start are in both); each the best of the repeats, as
+    # the bare read, so that a burst of other load on a shared machine is left out of both
+    t_half, c_half, h_half, _ = _best([_track_time(rec, d_px, n // 2) for _ in range(repeats)])
+    t_track, c_track, h_track, det = _best([_track_time(rec, d_px, n) for _ in range(repeats)])
     marginal_fps = (n - n // 2) / max(t_track - t_half, 1e-9)
     m = truth.merge(det, on="frame", how="left", suffixes=("_t", ""))
     err = np.hypot(m["x_px"] - m["x_px_t"], m["y_px"] - m["y_px_t"])
@@ -124,6 +137,9 @@ def bench(preset_name: str, n_frames: int) -> dict:
         "marginal_fps": round(marginal_fps),
         "marginal/bare": round(marginal_fps / bare_fps, 2),
         "track_cpu_ms": round(1e3 * c_track / n, 3),
+        # CPU per frame of the marginal frames: both threads, and the tracking thread alone
+        "marg_cpu_ms": round(1e3 * (c_track - c_half) / (n - n // 2), 3),
+        "marg_thread_ms": round(1e3 * (h_track - h_half) / (n - n // 2), 3),
         "fast/window/full": "/".join(str(v) for v in det.attrs["searches"].values()),
         "found_free": f"{int((free & found).sum())}/{int(free.sum())}",
         "med_px": round(float(np.median(e)), 3) if len(e) else np.nan,
@@ -131,7 +147,9 @@ def bench(preset_name: str, n_frames: int) -> dict:
     }
 
 
-def fixed_cost(preset_name: str, n_frames: int, marginal_fps: float, figures: bool) -> dict:
+def fixed_cost(
+    preset_name: str, n_frames: int, marginal_fps: float, marginal_cpu_ms: float, figures: bool
+) -> dict:
     """Wall time of ``python -m flume track`` on the first frames of the bench recording
     beyond interpreter start-up and the frames' marginal cost: imports, set-up, figures."""
     import shutil
@@ -158,18 +176,18 @@ def fixed_cost(preset_name: str, n_frames: int, marginal_fps: float, figures: bo
         run = Path(tmp) / "run"
         cmd = [sys.executable, "-m", "flume", "-q"]
         subprocess.run([*cmd, "lines", str(toml), "--out", str(run)], cwd=root, check=True)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _children_cpu()
         subprocess.run([sys.executable, "-c", "pass"], check=True)
-        t_python = time.perf_counter() - t0
+        t_python, c_python = time.perf_counter() - t0, _children_cpu() - c0
         extra = [] if figures else ["--no-figures"]
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _children_cpu()
         subprocess.run(
             [*cmd, "track", str(toml), "--out", str(run), "--mode", "intruder", *extra],
             cwd=root,
             check=True,
             stdout=subprocess.DEVNULL,
         )
-        t_run = time.perf_counter() - t0
+        t_run, c_run = time.perf_counter() - t0, _children_cpu() - c0
     fixed = t_run - t_python - n_short / marginal_fps
     return {
         "figures": figures,
@@ -177,7 +195,17 @@ def fixed_cost(preset_name: str, n_frames: int, marginal_fps: float, figures: bo
         "python_s": round(t_python, 2),
         "frames": n_short,
         "fixed_s": round(fixed, 2),
+        # the same in CPU time (user + system of the child), which the other load disturbs less
+        "fixed_cpu_s": round(c_run - c_python - n_short * marginal_cpu_ms * 1e-3, 2),
     }
+
+
+def _children_cpu() -> float:
+    """User + system CPU time [s] of the finished child processes so far."""
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def main(argv=None) -> int:
@@ -185,8 +213,14 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=3000)
     ap.add_argument("--presets", nargs="+", default=["Sh1W1r2.5", "Sh2W2r2.5", "sweep0"])
     ap.add_argument("--fixed", action="store_true", help="also time a `flume track` run")
+    ap.add_argument(
+        "--repeats",
+        type=int,
+        default=3,
+        help="best of this many runs of every timed loop and command (default 3)",
+    )
     args = ap.parse_args(argv)
-    rows = [bench(name, args.frames) for name in args.presets]
+    rows = [bench(name, args.frames, args.repeats) for name in args.presets]
     pd.set_option("display.width", 250)
     pd.set_option("display.max_columns", 30)
     print(pd.DataFrame(rows).to_string(index=False))
@@ -197,7 +231,11 @@ def main(argv=None) -> int:
     if args.fixed:
         r = rows[-1]
         for figures in (True, False):
-            fc = fixed_cost(r["preset"], args.frames, r["marginal_fps"], figures)
+            runs = [
+                fixed_cost(r["preset"], args.frames, r["marginal_fps"], r["marg_cpu_ms"], figures)
+                for _ in range(args.repeats)
+            ]
+            fc = min(runs, key=lambda f: f["fixed_s"])
             print("fixed cost of `flume track` beyond python start-up:", fc, "(target < 1.5 s)")
     return 0
 

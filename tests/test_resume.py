@@ -4,7 +4,9 @@ unreadable frame is a gap with ``bad_frames = "skip"``."""
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
+import logging
 import os
 import signal
 from pathlib import Path
@@ -54,7 +56,7 @@ def reference_run(short_recording):
 
 @pytest.mark.slow
 def test_sigterm_during_velocity_then_the_same_command_resumes(
-    short_recording, reference_run, monkeypatch
+    short_recording, reference_run, monkeypatch, caplog
 ):
     from flume import pipeline
     from flume.io import FrameSequence
@@ -95,13 +97,29 @@ def test_sigterm_during_velocity_then_the_same_command_resumes(
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handler is given back
     monkeypatch.undo()
 
-    kept = {f: (run / f).stat().st_mtime_ns for f in ("lines.json", "tracks.csv", "intruder.csv")}
+    def state(name: str) -> tuple[int, str]:
+        """Modification time and content hash: a file rewritten with the same bytes changes
+        the first, one rewritten in the same nanosecond the second."""
+        path = run / name
+        return path.stat().st_mtime_ns, hashlib.sha256(path.read_bytes()).hexdigest()
+
+    finished = ("lines.json", "tracks.csv", "intruder.csv")
+    kept = {f: state(f) for f in finished}
+    # the finished stages' files are the uninterrupted run's (the interruption damaged none)
+    for f in finished:
+        assert (run / f).read_bytes() == (reference / f).read_bytes()
     calls = []
     for name in ("lines", "track"):
         monkeypatch.setattr(STAGES[name], "run", lambda *a, _n=name, **k: calls.append(_n) or {})
-    pipeline.process(toml, run, progress=False)  # the same command again
+    with caplog.at_level(logging.INFO):
+        pipeline.process(toml, run, progress=False)  # the same command again
     assert calls == []  # lines and track not recomputed
-    assert {f: (run / f).stat().st_mtime_ns for f in kept} == kept
+    assert {f: state(f) for f in kept} == kept
+    said = caplog.text
+    assert "lines kept (finished" in said and "track kept (finished" in said
+    assert "velocity kept" not in said  # the interrupted stage ran again
+    assert (run / "velocity_profile.csv").exists() and (run / "report.html").exists()
+    # every CSV and JSON value equals the uninterrupted run's (compare_runs exits 1 otherwise)
     assert _compare_runs().main([str(reference), str(run)]) == 0
 
 
