@@ -1,8 +1,11 @@
-"""Figures by subject (matplotlib, Agg backend), and the one registry of figures and captions.
+"""Figures by subject (matplotlib, Agg backend; OpenCV for the track overlays), and the one
+registry of figures and captions.
 
-Each module holds the figures of one subject (``lines``, ``trajectory``, ``profile``, ``stats``,
-``campaign``; the model's figures are drawn by :mod:`model`); every figure is written as PNG and PDF under a file stem listed in :data:`FIGURES`,
-which the report (:mod:`flume.report`) takes its captions and its order from.
+Each module holds the figures of one subject (``lines``, ``tracking``, ``profile``,
+``statistics``, ``campaign``; the model's figures are drawn by :mod:`model`); every figure is
+written as PNG, and as PDF too where it is meant for print (the track stage's overlays and its
+trajectory check are PNG only), under a file stem listed in :data:`FIGURES`, which the report
+(:mod:`flume.report`) takes its captions and its order from.
 """
 
 from __future__ import annotations
