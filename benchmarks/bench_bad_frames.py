@@ -42,7 +42,7 @@ def make_recording(
 ) -> Path:
     """The demo configuration on ``n_frames`` frames with the demo's statistics settings."""
     import data_synthetic
-    from flume.pipeline import DEMO_PRESET
+    from flume.pipeline import DEMO_PRESET, demo_stats_settings
 
     p = data_synthetic.preset(
         DEMO_PRESET,
@@ -53,12 +53,7 @@ def make_recording(
     )
     toml = data_synthetic.write_recording(p, root / "rec", fmt="png", progress=False)
     with open(toml, "a", encoding="utf-8") as fh:
-        fh.write(
-            "\n[processing.stats]\n"
-            f"position_step_s = {5.0 / p.fps!r}\n"
-            f"initial_window_s = {10.0 / p.fps!r}\n"
-            "approach_window_s = 1.0\n"
-        )
+        fh.write(demo_stats_settings(p.fps))
     return Path(toml)
 
 

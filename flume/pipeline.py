@@ -31,6 +31,7 @@ __all__ = [
     "DEMO_PRESET",
     "StageInterrupted",
     "demo",
+    "demo_stats_settings",
     "format_demo",
     "process",
     "resolve",
@@ -341,6 +342,25 @@ def process(
     return run.read_json("summary.json")
 
 
+def demo_stats_settings(fps: float) -> str:
+    """The ``[processing.stats]`` table of the demo (TOML text to append to its experiment
+    file): a demo lasts seconds, not the tens of minutes of a real ascent, so the positions are
+    analysed every 5 frames instead of the thesis' 0.5 s, and the plateau and the rise hold
+    enough points.
+
+    Parameters
+    ----------
+    fps : float
+        Frame rate of the recording [frames/s].
+    """
+    return (
+        "\n[processing.stats]\n"
+        f"position_step_s = {5.0 / fps!r}\n"
+        f"initial_window_s = {10.0 / fps!r}\n"
+        "approach_window_s = 1.0\n"
+    )
+
+
 def demo(
     out_dir: str | Path = "flume-demo",
     *,
@@ -362,15 +382,8 @@ def demo(
         raise OutputExistsError(f"{out} holds a previous demo; use --force to redo it")
     params = data_synthetic.preset(DEMO_PRESET, n_frames=n_frames, seed=seed)
     toml = data_synthetic.write_recording(params, rec_dir, fmt="png", progress=progress, force=True)
-    # The demo lasts seconds, not the tens of minutes of a real ascent: analyse the positions every
-    # 5 frames instead of the thesis' 0.5 s, so that the plateau and the rise hold enough points.
     with open(toml, "a", encoding="utf-8") as fh:
-        fh.write(
-            "\n[processing.stats]\n"
-            f"position_step_s = {5.0 / params.fps!r}\n"
-            f"initial_window_s = {10.0 / params.fps!r}\n"
-            "approach_window_s = 1.0\n"
-        )
+        fh.write(demo_stats_settings(params.fps))
     summary = process(toml, out / "run", force=True, progress=progress)
     result: dict[str, Any] = {"summary": summary, "run_dir": str(out / "run")}
     from model.intruder import predict_run  # lazy: model builds on flume; only the demo runs it
