@@ -182,3 +182,25 @@ def test_one_truncated_frame_skipped_as_a_gap(short_recording, reference_run):
     # two of the ~47 pairs per gap left out: u(z) within a few per cent of its surface value
     u_scale = float(u_ref["u_m_s"].abs().max())
     assert np.nanmax(np.abs(u_ref["u_m_s"] - u_bad["u_m_s"])) < 0.05 * u_scale
+
+
+@pytest.mark.slow
+def test_200_frames_with_frame_100_truncated_give_the_intact_statistics(tmp_path):
+    """``benchmarks/bench_bad_frames.py``: 200 frames, frame 100 truncated. The default policy
+    fails naming the frame; ``skip`` finishes, names it in settings, summary and report, and
+    gives the intact run's tan(alpha) within its standard error, the same t_end and u(z) within
+    the noise of one frame."""
+    spec = importlib.util.spec_from_file_location(
+        "bench_bad_frames", ROOT / "benchmarks" / "bench_bad_frames.py"
+    )
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    r = bench.compare(200, 100, 0, tmp_path)
+    assert r["intact_finished"] and r["default_policy_failed"] and r["default_error_names_frame"]
+    assert r["skip_finished"] and not r["skip_errors"]
+    assert r["bad_frames_summary"]["frames"] == [100]
+    assert r["named_in_settings"] and r["named_in_report"]
+    assert not r["bad_frame_has_position"] and r["max_dz_mm"] < 0.05
+    assert r["tan_alpha_intact"] is not None and r["tan_alpha_diff_in_se"] < 1.0
+    assert r["t_end_s_skip"] == pytest.approx(r["t_end_s_intact"], abs=1.0 / 260.0)
+    assert r["max_du_m_s"] < 0.01 * r["u_surface_m_s"]
