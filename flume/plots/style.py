@@ -71,7 +71,9 @@ def save_figure(
     base.parent.mkdir(parents=True, exist_ok=True)
     written = []
     try:
-        with plt.rc_context(STYLE):
+        # savefig(bbox_inches=None) falls back on the rc value: "standard" is matplotlib's
+        # "no tight box"
+        with plt.rc_context(STYLE if tight else {**STYLE, "savefig.bbox": "standard"}):
             for fmt in formats:
                 target = base.with_name(base.name + "." + fmt)
                 fd, tmp = tempfile.mkstemp(
@@ -79,10 +81,7 @@ def save_figure(
                 )
                 os.close(fd)
                 try:
-                    kw = {} if dpi is None else {"dpi": dpi}
-                    if not tight:
-                        kw["bbox_inches"] = None
-                    fig.savefig(tmp, format=fmt, **kw)
+                    fig.savefig(tmp, format=fmt, **({} if dpi is None else {"dpi": dpi}))
                     os.replace(tmp, target)
                 except BaseException:
                     with contextlib.suppress(FileNotFoundError):
