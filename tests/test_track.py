@@ -451,3 +451,24 @@ def test_overlay_is_drawn_on_the_frame_pixels_and_the_trajectory_decimated(tmp_p
     )
     (png,) = plot_trajectory(traj, tmp_path / "traj", mm_per_px=0.1)
     assert png.suffix == ".png" and png.stat().st_size > 1000
+
+
+@pytest.mark.slow
+def test_mode_all_streamed_links_equal_in_memory_on_40_frames(tmp_path, no_lines):
+    """The streamed ``--mode all`` on 40 frames of ``bimodal2d`` (chunks of 50 frames, so the
+    end of the stream flushes a partial chunk; beads entering and leaving, new ids throughout):
+    the same tracks.csv as linking the whole recording in memory
+    (``benchmarks/bench_long.py --mode-all`` checks 2,000 cycled frames the same way)."""
+    import io
+
+    from flume.io import open_recording
+    from flume.tracking.tracks import measure_tracks
+
+    exp, _ = _recording(tmp_path, "bimodal2d", n_frames=40, seed=1, width_px=320)
+    run(exp, RunDir(tmp_path / "run"), mode="all", progress=False, figures=False)
+    streamed = pd.read_csv(tmp_path / "run" / "tracks.csv")
+    with open_recording(exp) as rec:
+        whole = measure_tracks(rec, exp, bed_row_px=None, mode="all")
+    expected = pd.read_csv(io.StringIO(whole.tracks.to_csv(index=False)))
+    pd.testing.assert_frame_equal(streamed, expected)
+    assert streamed["frame"].nunique() == 40 and streamed["particle"].nunique() > 20
