@@ -458,7 +458,8 @@ def test_mode_all_streamed_links_equal_in_memory_on_40_frames(tmp_path, no_lines
     """The streamed ``--mode all`` on 40 frames of ``bimodal2d`` (chunks of 50 frames, so the
     end of the stream flushes a partial chunk; beads entering and leaving, new ids throughout):
     the same tracks.csv as linking the whole recording in memory
-    (``benchmarks/bench_long.py --mode-all`` checks 2,000 cycled frames the same way)."""
+    (``benchmarks/bench_long.py --mode-all`` checks 2,000 cycled frames the same way), and the
+    same intruder.csv as select_intruder on the whole table."""
     import io
 
     from flume.io import open_recording
@@ -472,3 +473,37 @@ def test_mode_all_streamed_links_equal_in_memory_on_40_frames(tmp_path, no_lines
     expected = pd.read_csv(io.StringIO(whole.tracks.to_csv(index=False)))
     pd.testing.assert_frame_equal(streamed, expected)
     assert streamed["frame"].nunique() == 40 and streamed["particle"].nunique() > 20
+    intruder = pd.read_csv(tmp_path / "run" / "intruder.csv")
+    want = pd.read_csv(io.StringIO(whole.intruder.to_csv(index=False)))
+    pd.testing.assert_frame_equal(intruder, want)
+    assert len(intruder) >= 30
+
+
+def test_streamed_intruder_selection_is_select_intruders():
+    """StreamedIntruder (summaries of finished tracks, rows on disk) chooses what
+    select_intruder chooses on the whole table: random segments of several sizes, lengths and
+    gaps, chained or not, fed in chunks of frames."""
+    from flume.tracking.linking import select_intruder
+    from flume.tracking.tracks import StreamedIntruder
+
+    rng = np.random.default_rng(4)
+    D = 20.0
+    for trial in range(40):
+        rows, pid = [], 0
+        for _ in range(int(rng.integers(1, 12))):
+            f0 = int(rng.integers(0, 300))
+            n = int(rng.integers(1, 80))
+            d = D * float(rng.choice([0.7, 0.97, 1.0, 1.03, 1.4]))
+            x0, y0 = rng.uniform(0, 200, size=2)
+            for k in range(n):
+                rows.append((f0 + k, x0 + 2 * k, y0, d + rng.normal(0, 0.3), pid))
+            pid += 1
+        df = pd.DataFrame(rows, columns=["frame", "x_px", "y_px", "diameter_px", "particle"])
+        df = df.sort_values(["frame", "particle"]).reset_index(drop=True)
+        jump = None if trial % 4 == 0 else float(rng.uniform(1, 30))
+        want = select_intruder(df, D, max_jump_px=jump)
+        picker = StreamedIntruder(D, 0.1, close_after=3)
+        for a in range(0, int(df["frame"].max()) + 1, 37):
+            picker.add(df[(df["frame"] >= a) & (df["frame"] < a + 37)].reset_index(drop=True))
+        got = picker.select(max_jump_px=jump)
+        pd.testing.assert_frame_equal(got, want.reset_index(drop=True), check_dtype=False)

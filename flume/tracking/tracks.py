@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import logging
 import math
+from array import array
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
@@ -318,8 +320,8 @@ def _stream_all(
 ) -> tuple[pd.DataFrame, pd.DataFrame, tuple[int, int], dict[str, Any]]:
     """Mode ``all`` as a stream: detect, link and convert frame by frame, append the tracks to
     ``writer`` every ``chunk_frames`` frames. What is held besides the chunk: the rows of the
-    overlay frames and the rows whose own diameter is near the intruder's (the input of
-    :func:`select_intruder`, about one row per frame like ``intruder.csv`` itself).
+    overlay frames, the diameters of the tracks still open and one summary per finished track
+    of the intruder's size (:class:`StreamedIntruder`; their rows wait on disk).
 
     Returns ``(overlay-frame tracks, intruder, (frames detected, tracks), seen)``."""
     settings = exp.processing.track
@@ -345,6 +347,7 @@ def _stream_all(
     near = 2.0 * settings.size_tolerance * D
     cal = _calibration(exp, rec.frame_shape[1], bed_row)
     first = mid = last = None  # (frame, physical rows) for the overlays
+    picker = StreamedIntruder(D, settings.size_tolerance, (settings.memory + 2) * every)
     cand: list[pd.DataFrame] = []
     buf: list[pd.DataFrame] = []
     n_frames = 0
@@ -365,18 +368,19 @@ def _stream_all(
         buf.append(phys)
         if len(buf) >= chunk_frames:
             writer.write(pd.concat(buf, ignore_index=True))
-            buf = []
+            picker.add(pd.concat(cand, ignore_index=True))
+            buf, cand = [], []
     if buf:
         writer.write(pd.concat(buf, ignore_index=True))
-    if not cand:  # no bead anywhere: empty tables in the output columns
-        cand = [pd.DataFrame(columns=["frame", *DETECTION_COLUMNS, "particle"])]
-    intruder = select_intruder(pd.concat(cand, ignore_index=True), D, max_jump_px=search_px)
+    if cand:
+        picker.add(pd.concat(cand, ignore_index=True))
+    intruder = picker.select(max_jump_px=search_px)
     intruder_out = _score_dropped(to_physical(intruder, cal if len(intruder) else None))
     samples = dict(s for s in (first, mid, last) if s is not None)
     overlay = (
         pd.concat(list(samples.values()), ignore_index=True)
         if samples
-        else _tracks_columns(to_physical(cand[0], None))
+        else _tracks_columns(to_physical(intruder, None))
     )
     seen = {
         "frames_searched": len(idx),
@@ -387,6 +391,126 @@ def _stream_all(
         "sample_frames": _read_frames(rec, sorted(samples) or [0]),
     }
     return overlay, intruder_out, (n_frames, n_tracks), seen
+
+
+class StreamedIntruder:
+    """:func:`flume.tracking.linking.select_intruder` on a stream of linked rows, with memory
+    bounded by the open tracks, not by the recording.
+
+    ``select_intruder`` needs, of each track, its median diameter, its length, its first and
+    last rows, and the rows of the tracks it chooses. Here a track's diameters are held while
+    it is open (seen within the last ``close_after`` frames: trackpy cannot continue it after
+    its memory), then it is reduced to that summary, kept only when its median is of the
+    intruder's size; the rows themselves go to temporary files, chunk by chunk, and only the
+    chosen tracks' rows are read back. The choice (longest track of the size, then the
+    segments chained greedily by the smallest gap) is ``select_intruder``'s, step for step, so
+    the result is its result (``tests/test_track.py`` compares the two).
+
+    Parameters
+    ----------
+    diameter_px : float
+        Intruder diameter [px].
+    size_tolerance : float
+        Relative tolerance on a track's median diameter.
+    close_after : int
+        Frames after its last row after which a track cannot continue [frames].
+    """
+
+    def __init__(self, diameter_px: float, size_tolerance: float, close_after: int) -> None:
+        import tempfile
+
+        self.D, self.tol, self.close_after = diameter_px, size_tolerance, close_after
+        self._dir = tempfile.TemporaryDirectory(prefix="flume_intruder_")
+        self._chunks: list[Path] = []
+        self._open: dict[int, list] = {}  # id -> [diameters, n, first (f, x, y), last (f, x, y)]
+        self._done: dict[int, tuple] = {}  # id -> (median, n, first, last), of the right size
+        self._columns: list[str] | None = None
+
+    def add(self, rows: pd.DataFrame) -> None:
+        """Linked rows (``frame``, ``particle``, ``x_px``, ``y_px``, ``diameter_px``, ...) of
+        the next frames, in frame order."""
+        if rows.empty:
+            return
+        self._columns = list(rows.columns)
+        path = Path(self._dir.name) / f"chunk_{len(self._chunks):06d}.pkl"
+        rows.to_pickle(path)
+        self._chunks.append(path)
+        fr = rows["frame"].to_numpy()
+        pid = rows["particle"].to_numpy()
+        xs, ys = rows["x_px"].to_numpy(), rows["y_px"].to_numpy()
+        ds = rows["diameter_px"].to_numpy()
+        for k in range(len(rows)):
+            t = self._open.get(int(pid[k]))
+            row = (int(fr[k]), float(xs[k]), float(ys[k]))
+            if t is None:
+                self._open[int(pid[k])] = [array("d", [ds[k]]), 1, row, row]
+            else:
+                t[0].append(ds[k])
+                t[1] += 1
+                t[3] = row
+        self._close(int(fr[-1]) - self.close_after)
+
+    def _close(self, before: float) -> None:
+        """Reduce the tracks last seen before frame ``before`` to their summaries."""
+        for p in [p for p, t in self._open.items() if t[3][0] < before]:
+            d, n, first, last = self._open.pop(p)
+            med = float(np.median(np.frombuffer(d)))
+            if abs(med - self.D) <= self.tol * self.D:
+                self._done[p] = (med, n, first, last)
+
+    def select(self, *, max_jump_px: float | None) -> pd.DataFrame:
+        """The intruder's rows, as ``select_intruder(all rows, D, max_jump_px=...)``."""
+        self._close(float("inf"))
+        try:
+            return self._select(max_jump_px)
+        finally:
+            self._dir.cleanup()
+
+    def _select(self, max_jump_px: float | None) -> pd.DataFrame:
+        columns = self._columns or ["frame", *DETECTION_COLUMNS, "particle"]
+        if not self._done:
+            if self._columns is not None:
+                log.warning(
+                    "no track has the intruder diameter %.1f px (+-%.0f %%)",
+                    self.D,
+                    100 * self.tol,
+                )
+            return pd.DataFrame(columns=columns)
+        ids = sorted(self._done)  # select_intruder's groupby order
+        length = pd.Series([self._done[p][1] for p in ids], index=ids, dtype=np.int64)
+        main = int(length.sort_values(ascending=False).index[0])
+        used = [main]
+        if max_jump_px is not None:
+            (_, _, first, last) = self._done[main]
+            while True:  # linking._chain on the summaries
+                best = None
+                for p in ids:
+                    if p in used:
+                        continue
+                    _, _, g_first, g_last = self._done[p]
+                    if g_first[0] > last[0]:
+                        gap, a, b = g_first[0] - last[0], last, g_first
+                    elif g_last[0] < first[0]:
+                        gap, a, b = first[0] - g_last[0], g_last, first
+                    else:
+                        continue
+                    dist = math.hypot(a[1] - b[1], a[2] - b[2])
+                    if dist <= max_jump_px * gap and (best is None or gap < best[0]):
+                        best = (gap, p)
+                if best is None:
+                    break
+                used.append(best[1])
+                _, _, g_first, g_last = self._done[best[1]]
+                first = g_first if g_first[0] < first[0] else first
+                last = g_last if g_last[0] > last[0] else last
+        keep = set(used)
+        parts = []
+        for path in self._chunks:
+            rows = pd.read_pickle(path)
+            parts.append(rows[rows["particle"].isin(keep)])
+        out = pd.concat(parts).sort_values("frame").copy()
+        out["particle"] = main
+        return out.reset_index(drop=True)
 
 
 def _calibration(exp: Experiment, full_width: int, bed_row: float | None) -> Calibration | None:
