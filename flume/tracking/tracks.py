@@ -423,7 +423,10 @@ class StreamedIntruder:
         self._dir = tempfile.TemporaryDirectory(prefix="flume_intruder_")
         self._chunks: list[Path] = []
         self._open: dict[int, list] = {}  # id -> [diameters, n, first (f, x, y), last (f, x, y)]
-        self._done: dict[int, tuple] = {}  # id -> (median, n, first, last), of the right size
+        # finished tracks of the right size, one entry each in parallel arrays (72 bytes a
+        # track): id, length, first and last row (frame, x, y)
+        self._ids = array("q")
+        self._done = {k: array("d") for k in ("n", "f0", "x0", "y0", "f1", "x1", "y1")}
         self._columns: list[str] | None = None
 
     def add(self, rows: pd.DataFrame) -> None:
@@ -456,7 +459,9 @@ class StreamedIntruder:
             d, n, first, last = self._open.pop(p)
             med = float(np.median(np.frombuffer(d)))
             if abs(med - self.D) <= self.tol * self.D:
-                self._done[p] = (med, n, first, last)
+                self._ids.append(p)
+                for key, v in zip(self._done, (n, *first, *last)):
+                    self._done[key].append(v)
 
     def select(self, *, max_jump_px: float | None) -> pd.DataFrame:
         """The intruder's rows, as ``select_intruder(all rows, D, max_jump_px=...)``."""
@@ -468,7 +473,7 @@ class StreamedIntruder:
 
     def _select(self, max_jump_px: float | None) -> pd.DataFrame:
         columns = self._columns or ["frame", *DETECTION_COLUMNS, "particle"]
-        if not self._done:
+        if not len(self._ids):
             if self._columns is not None:
                 log.warning(
                     "no track has the intruder diameter %.1f px (+-%.0f %%)",
@@ -476,33 +481,39 @@ class StreamedIntruder:
                     100 * self.tol,
                 )
             return pd.DataFrame(columns=columns)
-        ids = sorted(self._done)  # select_intruder's groupby order
-        length = pd.Series([self._done[p][1] for p in ids], index=ids, dtype=np.int64)
+        order = np.argsort(np.frombuffer(self._ids, dtype=np.int64), kind="stable")
+        ids = np.frombuffer(self._ids, dtype=np.int64)[order]  # select_intruder's groupby order
+        t = {k: np.frombuffer(v)[order] for k, v in self._done.items()}
+        length = pd.Series(t["n"].astype(np.int64), index=ids)
         main = int(length.sort_values(ascending=False).index[0])
         used = [main]
         if max_jump_px is not None:
-            (_, _, first, last) = self._done[main]
-            while True:  # linking._chain on the summaries
-                best = None
-                for p in ids:
-                    if p in used:
-                        continue
-                    _, _, g_first, g_last = self._done[p]
-                    if g_first[0] > last[0]:
-                        gap, a, b = g_first[0] - last[0], last, g_first
-                    elif g_last[0] < first[0]:
-                        gap, a, b = first[0] - g_last[0], g_last, first
-                    else:
-                        continue
-                    dist = math.hypot(a[1] - b[1], a[2] - b[2])
-                    if dist <= max_jump_px * gap and (best is None or gap < best[0]):
-                        best = (gap, p)
-                if best is None:
+            # linking._chain on the summaries: the segment that starts after the chosen end
+            # (or ends before its start) within max_jump_px per frame of gap, the smallest gap
+            # first (the first in id order among equal gaps), until none is left
+            free = ids != main
+            m = int(np.flatnonzero(ids == main)[0])
+            first = (t["f0"][m], t["x0"][m], t["y0"][m])
+            last = (t["f1"][m], t["x1"][m], t["y1"][m])
+            while free.any():
+                after = free & (t["f0"] > last[0])
+                before = free & ~after & (t["f1"] < first[0])
+                gap = np.where(after, t["f0"] - last[0], first[0] - t["f1"])
+                dist = np.where(
+                    after,
+                    np.hypot(last[1] - t["x0"], last[2] - t["y0"]),
+                    np.hypot(t["x1"] - first[1], t["y1"] - first[2]),
+                )
+                ok = (after | before) & (dist <= max_jump_px * gap)
+                if not ok.any():
                     break
-                used.append(best[1])
-                _, _, g_first, g_last = self._done[best[1]]
-                first = g_first if g_first[0] < first[0] else first
-                last = g_last if g_last[0] > last[0] else last
+                j = int(np.flatnonzero(ok)[np.argmin(gap[ok])])
+                used.append(int(ids[j]))
+                free[j] = False
+                if after[j]:
+                    last = (t["f1"][j], t["x1"][j], t["y1"][j])
+                else:
+                    first = (t["f0"][j], t["x0"][j], t["y0"][j])
         keep = set(used)
         parts = []
         for path in self._chunks:
