@@ -4,7 +4,9 @@ unreadable frame is a gap with ``bad_frames = "skip"``."""
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
+import logging
 import os
 import signal
 from pathlib import Path
@@ -27,18 +29,13 @@ def _compare_runs():
 def short_recording(tmp_path_factory):
     """48 frames of the demo configuration, with the demo's statistics settings."""
     import data_synthetic
-    from flume.pipeline import DEMO_PRESET
+    from flume.pipeline import DEMO_PRESET, demo_stats_settings
 
     root = tmp_path_factory.mktemp("resume")
     p = data_synthetic.preset(DEMO_PRESET, n_frames=48, seed=3)
     toml = data_synthetic.write_recording(p, root / "rec", fmt="png", progress=False)
     with open(toml, "a", encoding="utf-8") as fh:
-        fh.write(
-            "\n[processing.stats]\n"
-            f"position_step_s = {5.0 / p.fps!r}\n"
-            f"initial_window_s = {10.0 / p.fps!r}\n"
-            "approach_window_s = 1.0\n"
-        )
+        fh.write(demo_stats_settings(p.fps))
     return root, Path(toml)
 
 
@@ -54,7 +51,7 @@ def reference_run(short_recording):
 
 @pytest.mark.slow
 def test_sigterm_during_velocity_then_the_same_command_resumes(
-    short_recording, reference_run, monkeypatch
+    short_recording, reference_run, monkeypatch, caplog
 ):
     from flume import pipeline
     from flume.io import FrameSequence
@@ -95,13 +92,29 @@ def test_sigterm_during_velocity_then_the_same_command_resumes(
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handler is given back
     monkeypatch.undo()
 
-    kept = {f: (run / f).stat().st_mtime_ns for f in ("lines.json", "tracks.csv", "intruder.csv")}
+    def state(name: str) -> tuple[int, str]:
+        """Modification time and content hash: a file rewritten with the same bytes changes
+        the first, one rewritten in the same nanosecond the second."""
+        path = run / name
+        return path.stat().st_mtime_ns, hashlib.sha256(path.read_bytes()).hexdigest()
+
+    finished = ("lines.json", "tracks.csv", "intruder.csv")
+    kept = {f: state(f) for f in finished}
+    # the finished stages' files are the uninterrupted run's (the interruption damaged none)
+    for f in finished:
+        assert (run / f).read_bytes() == (reference / f).read_bytes()
     calls = []
     for name in ("lines", "track"):
         monkeypatch.setattr(STAGES[name], "run", lambda *a, _n=name, **k: calls.append(_n) or {})
-    pipeline.process(toml, run, progress=False)  # the same command again
+    with caplog.at_level(logging.INFO):
+        pipeline.process(toml, run, progress=False)  # the same command again
     assert calls == []  # lines and track not recomputed
-    assert {f: (run / f).stat().st_mtime_ns for f in kept} == kept
+    assert {f: state(f) for f in kept} == kept
+    said = caplog.text
+    assert "lines kept (finished" in said and "track kept (finished" in said
+    assert "velocity kept" not in said  # the interrupted stage ran again
+    assert (run / "velocity_profile.csv").exists() and (run / "report.html").exists()
+    # every CSV and JSON value equals the uninterrupted run's (compare_runs exits 1 otherwise)
     assert _compare_runs().main([str(reference), str(run)]) == 0
 
 
@@ -169,3 +182,25 @@ def test_one_truncated_frame_skipped_as_a_gap(short_recording, reference_run):
     # two of the ~47 pairs per gap left out: u(z) within a few per cent of its surface value
     u_scale = float(u_ref["u_m_s"].abs().max())
     assert np.nanmax(np.abs(u_ref["u_m_s"] - u_bad["u_m_s"])) < 0.05 * u_scale
+
+
+@pytest.mark.slow
+def test_200_frames_with_frame_100_truncated_give_the_intact_statistics(tmp_path):
+    """``benchmarks/bench_bad_frames.py``: 200 frames, frame 100 truncated. The default policy
+    fails naming the frame; ``skip`` finishes, names it in settings, summary and report, and
+    gives the intact run's tan(alpha) within its standard error, the same t_end and u(z) within
+    the noise of one frame."""
+    spec = importlib.util.spec_from_file_location(
+        "bench_bad_frames", ROOT / "benchmarks" / "bench_bad_frames.py"
+    )
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    r = bench.compare(200, 100, 0, tmp_path)
+    assert r["intact_finished"] and r["default_policy_failed"] and r["default_error_names_frame"]
+    assert r["skip_finished"] and not r["skip_errors"]
+    assert r["bad_frames_summary"]["frames"] == [100]
+    assert r["named_in_settings"] and r["named_in_report"]
+    assert not r["bad_frame_has_position"] and r["max_dz_mm"] < 0.05
+    assert r["tan_alpha_intact"] is not None and r["tan_alpha_diff_in_se"] < 1.0
+    assert r["t_end_s_skip"] == pytest.approx(r["t_end_s_intact"], abs=1.0 / 260.0)
+    assert r["max_du_m_s"] < 0.01 * r["u_surface_m_s"]

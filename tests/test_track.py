@@ -341,3 +341,169 @@ def test_mode_all_stage_streams_the_same_links_as_in_memory(tmp_path, no_lines):
     assert _done(run_pq, "track")
     with pytest.raises(OutputExistsError, match=r"tracks\.parquet"):
         run(exp, run_pq, mode="all", progress=False, figures=False)
+
+
+def test_one_per_frame_linking_is_trackpys():
+    """The intruder's linking without trackpy (one detection per frame at most): the same
+    table and ids as trackpy's Crocker-Grier linking, over random walks with jumps, gaps,
+    strides and memories (a jump beyond the search range starts a track, a gap longer than
+    the memory too, and a track seen within the memory is continued)."""
+    from flume.tracking.linking import link_detections
+    from flume.tracking.tracks import link_one_per_frame
+
+    rng = np.random.default_rng(1)
+    new_tracks = 0
+    for _ in range(60):
+        n = int(rng.integers(1, 60))
+        step = int(rng.integers(1, 4))
+        frames = np.sort(rng.choice(np.arange(0, 150 * step, step), size=n, replace=False))
+        pos = np.cumsum(rng.normal(0, 3, size=(n, 2)), axis=0) + 100
+        jumps = rng.random(n) < 0.15
+        pos[jumps] += rng.normal(0, 40, size=(int(jumps.sum()), 2))
+        det = pd.DataFrame(
+            {"frame": frames, "x_px": pos[:, 0], "y_px": pos[:, 1], "diameter_px": 20.0}
+        )
+        sr, mem = float(rng.uniform(3, 30)), int(rng.integers(0, 4))
+        got = link_one_per_frame(det, search_range_px=sr, memory=mem)
+        want = link_detections(det, search_range_px=sr, memory=mem, predict=False)
+        pd.testing.assert_frame_equal(got, want)
+        new_tracks += int(got["particle"].max())
+    assert new_tracks > 100  # the cases did split tracks
+    empty = pd.DataFrame({"frame": [], "x_px": [], "y_px": []})
+    assert link_one_per_frame(empty, search_range_px=5.0)["particle"].dtype == np.int64
+    with pytest.raises(ValueError, match="at most one detection per frame"):
+        link_one_per_frame(pd.concat([det, det]), search_range_px=5.0)
+
+
+def test_intruder_mode_imports_neither_trackpy_nor_matplotlib_without_figures(tmp_path):
+    """The track stage in intruder mode links without trackpy (its import is a third of a
+    short run's fixed cost) and, with --no-figures, draws nothing (no matplotlib): the whole
+    measurement of a recording, in a fresh interpreter."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    scene = data_synthetic.Scene(data_synthetic.preset("Sh1W1r1", n_frames=6, width_px=320))
+    toml = data_synthetic.write_recording(scene, tmp_path / "rec", progress=False)
+    code = (
+        "import sys\n"
+        "from flume.config import load_experiment\n"
+        "from flume.io import open_recording\n"
+        "from flume.tracking.tracks import measure_tracks\n"
+        f"exp = load_experiment({str(toml)!r})\n"
+        "with open_recording(exp) as rec:\n"
+        "    res = measure_tracks(rec, exp, bed_row_px=None, mode='intruder')\n"
+        "assert len(res.intruder) == 6 and res.tracks['particle'].nunique() == 1, res.tracks\n"
+        "print(sorted(m for m in ('trackpy', 'matplotlib') if m in sys.modules))\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=root, capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == "[]"
+
+
+def test_overlay_is_drawn_on_the_frame_pixels_and_the_trajectory_decimated(tmp_path):
+    """The overlay crop is the frame's own pixels (enlarged, nearest) with the intruder's circle
+    in blue where the fit is; a long trajectory is drawn from at most MAX_POINTS positions per
+    curve, the first and the last among them."""
+    import cv2
+
+    from flume.plots.tracking import MAX_POINTS, _decimated, plot_overlay, plot_trajectory
+
+    rng = np.random.default_rng(0)
+    frame = rng.integers(100, 200, size=(300, 500)).astype(np.uint8)
+    det = pd.DataFrame(
+        {
+            "x_px": [250.0, 40.0],
+            "y_px": [150.0, 30.0],
+            "diameter_px": [20.0, 10.0],
+            "reliable": [True, False],
+            "particle": [0, 1],
+        }
+    )
+    (path,) = plot_overlay(frame, det, tmp_path / "ov", intruder=det.iloc[:1], crop_px=40.0)
+    img = cv2.imread(str(path))
+    band = img.shape[0] - img.shape[1]  # the crop is square (81 px), the title band above it
+    scale = min(4, 600 // 81)
+    assert img.shape[1] == 81 * scale and band > 0
+    crop = img[band:]
+    # the crop's pixels are the frame's, where nothing is drawn (a corner)
+    np.testing.assert_array_equal(crop[0, 0], [frame[110, 210]] * 3)
+    # the intruder's circle passes 10 px right of its centre (column 250 -> crop column 40)
+    ring = crop[40 * scale + scale // 2, (50 * scale) - 2 : (50 * scale) + scale + 2]
+    assert (np.abs(ring.astype(int) - [255, 191, 0]).sum(axis=1) < 60).any()
+
+    n = 3 * MAX_POINTS + 7
+    keep = _decimated(np.arange(n), n, MAX_POINTS)
+    assert len(keep) <= MAX_POINTS + 1 and keep[0] == 0 and keep[-1] == n - 1
+    frames = np.r_[np.arange(n // 2), np.arange(n // 2, n) + 50]  # a gap of 50 frames
+    traj = pd.DataFrame(
+        {
+            "frame": frames,
+            "t_s": frames / 260.0,
+            "x_mm": frames * 0.01,
+            "z_mm": -3.0,
+            "y_px": 100.0,
+            "sigma_px": 0.05,
+            "reliable": True,
+        }
+    )
+    (png,) = plot_trajectory(traj, tmp_path / "traj", mm_per_px=0.1)
+    assert png.suffix == ".png" and png.stat().st_size > 1000
+
+
+@pytest.mark.slow
+def test_mode_all_streamed_links_equal_in_memory_on_40_frames(tmp_path, no_lines):
+    """The streamed ``--mode all`` on 40 frames of ``bimodal2d`` (chunks of 50 frames, so the
+    end of the stream flushes a partial chunk; beads entering and leaving, new ids throughout):
+    the same tracks.csv as linking the whole recording in memory
+    (``benchmarks/bench_long.py --mode-all`` checks 2,000 cycled frames the same way), and the
+    same intruder.csv as select_intruder on the whole table."""
+    import io
+
+    from flume.io import open_recording
+    from flume.tracking.tracks import measure_tracks
+
+    exp, _ = _recording(tmp_path, "bimodal2d", n_frames=40, seed=1, width_px=320)
+    run(exp, RunDir(tmp_path / "run"), mode="all", progress=False, figures=False)
+    streamed = pd.read_csv(tmp_path / "run" / "tracks.csv")
+    with open_recording(exp) as rec:
+        whole = measure_tracks(rec, exp, bed_row_px=None, mode="all")
+    expected = pd.read_csv(io.StringIO(whole.tracks.to_csv(index=False)))
+    pd.testing.assert_frame_equal(streamed, expected)
+    assert streamed["frame"].nunique() == 40 and streamed["particle"].nunique() > 20
+    intruder = pd.read_csv(tmp_path / "run" / "intruder.csv")
+    want = pd.read_csv(io.StringIO(whole.intruder.to_csv(index=False)))
+    pd.testing.assert_frame_equal(intruder, want)
+    assert len(intruder) >= 30
+
+
+def test_streamed_intruder_selection_is_select_intruders():
+    """StreamedIntruder (summaries of finished tracks, rows on disk) chooses what
+    select_intruder chooses on the whole table: random segments of several sizes, lengths and
+    gaps, chained or not, fed in chunks of frames."""
+    from flume.tracking.linking import select_intruder
+    from flume.tracking.tracks import StreamedIntruder
+
+    rng = np.random.default_rng(4)
+    D = 20.0
+    for trial in range(40):
+        rows, pid = [], 0
+        for _ in range(int(rng.integers(1, 12))):
+            f0 = int(rng.integers(0, 300))
+            n = int(rng.integers(1, 80))
+            d = D * float(rng.choice([0.7, 0.97, 1.0, 1.03, 1.4]))
+            x0, y0 = rng.uniform(0, 200, size=2)
+            for k in range(n):
+                rows.append((f0 + k, x0 + 2 * k, y0, d + rng.normal(0, 0.3), pid))
+            pid += 1
+        df = pd.DataFrame(rows, columns=["frame", "x_px", "y_px", "diameter_px", "particle"])
+        df = df.sort_values(["frame", "particle"]).reset_index(drop=True)
+        jump = None if trial % 4 == 0 else float(rng.uniform(1, 30))
+        want = select_intruder(df, D, max_jump_px=jump)
+        picker = StreamedIntruder(D, 0.1, close_after=3)
+        for a in range(0, int(df["frame"].max()) + 1, 37):
+            picker.add(df[(df["frame"] >= a) & (df["frame"] < a + 37)].reset_index(drop=True))
+        got = picker.select(max_jump_px=jump)
+        pd.testing.assert_frame_equal(got, want.reset_index(drop=True), check_dtype=False)

@@ -11,7 +11,10 @@ stage writes and draws is carried by the :class:`TrackResult`.
 from __future__ import annotations
 
 import logging
+import math
+from array import array
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
@@ -30,7 +33,7 @@ from flume.tracking.linking import (
     select_intruder,
 )
 
-__all__ = ["MODES", "TrackResult", "measure_tracks"]
+__all__ = ["MODES", "TrackResult", "link_one_per_frame", "measure_tracks"]
 
 log = logging.getLogger(__name__)
 
@@ -143,9 +146,12 @@ def measure_tracks(
         searches = None
     else:
         det, seen = _detect(recording, exp, mode, every, search_px, progress)
-        tracks = link_detections(
-            det, search_range_px=search_px, memory=settings.memory, predict=predict
-        )
+        if mode == "intruder" and det["frame"].is_unique:
+            tracks = link_one_per_frame(det, search_range_px=search_px, memory=settings.memory)
+        else:
+            tracks = link_detections(
+                det, search_range_px=search_px, memory=settings.memory, predict=predict
+            )
         intruder = select_intruder(tracks, exp.d_l_px, max_jump_px=search_px)
         tracks_out, intruder_out = _physical(exp, tracks, intruder, seen["full_width"], bed_row_px)
         counts = (
@@ -173,6 +179,67 @@ def measure_tracks(
         "searches": searches,
     }
     return TrackResult(tracks_out, intruder_out, summary, seen["sample_frames"], options, messages)
+
+
+def link_one_per_frame(
+    det: pd.DataFrame, *, search_range_px: float, memory: int = 0
+) -> pd.DataFrame:
+    """:func:`flume.tracking.linking.link_detections` (``predict=False``) for at most one
+    detection per frame, as the intruder tracker gives: the same table, the same ids.
+
+    Why by hand: trackpy's import costs about 0.6-1.3 s, a third of a short ``flume track``
+    run, and with one detection per frame its linking (Crocker-Grier with ``memory``) reduces
+    to a few lines: a detection joins the nearest track seen within the last ``memory + 1``
+    strides closer than ``search_range_px`` (any other choice costs more in trackpy's sum of
+    squared displacements, where an unlinked track costs ``search_range_px`` squared), else it
+    starts a new track, numbered in order. ``tests/test_track.py`` checks it against trackpy.
+
+    Parameters
+    ----------
+    det : DataFrame
+        Detections with ``frame`` (each at most once), ``x_px``, ``y_px`` [px].
+    search_range_px : float
+        Largest displacement between two linked strides [px].
+    memory : int
+        Strides a track may miss and keep its identity.
+
+    Returns
+    -------
+    DataFrame
+        A copy of ``det`` sorted by frame with an integer ``particle`` column.
+    """
+    if not np.isfinite(search_range_px) or search_range_px <= 0:
+        raise ValueError(
+            f"search_range_px = {search_range_px!r}; expected a positive distance in px"
+        )
+    out = det.reset_index(drop=True).copy()
+    out["frame"] = out["frame"].astype(np.int64)
+    if not out["frame"].is_unique:
+        raise ValueError("link_one_per_frame takes at most one detection per frame")
+    out = out.sort_values("frame", kind="stable").reset_index(drop=True)
+    frames = out["frame"].to_numpy()
+    # strides as trackpy counts them (link_detections relabels a strided table 0, 1, 2, ...)
+    step = int(np.gcd.reduce(np.diff(frames))) if len(frames) > 1 else 1
+    t = (frames - (frames[0] if len(frames) else 0)) // max(step, 1)
+    xs, ys = out["x_px"].to_numpy(float), out["y_px"].to_numpy(float)
+    ids = np.empty(len(out), dtype=np.int64)
+    alive: list[list] = []  # [id, last stride, x, y] of the tracks that may still continue
+    n_tracks = 0
+    for i in range(len(out)):
+        alive = [a for a in alive if t[i] - a[1] - 1 <= memory]
+        best, best_d = None, search_range_px
+        for a in alive:
+            d = math.hypot(xs[i] - a[2], ys[i] - a[3])
+            if d < best_d:
+                best, best_d = a, d
+        if best is None:  # a new track, numbered in order of appearance like trackpy's
+            best = [n_tracks, 0, 0.0, 0.0]
+            n_tracks += 1
+            alive.append(best)
+        best[1:] = [t[i], xs[i], ys[i]]
+        ids[i] = best[0]
+    out["particle"] = ids
+    return out
 
 
 def resolve_mode(exp: Experiment, mode: str | None, every: int | None) -> tuple[str, int]:
@@ -253,8 +320,8 @@ def _stream_all(
 ) -> tuple[pd.DataFrame, pd.DataFrame, tuple[int, int], dict[str, Any]]:
     """Mode ``all`` as a stream: detect, link and convert frame by frame, append the tracks to
     ``writer`` every ``chunk_frames`` frames. What is held besides the chunk: the rows of the
-    overlay frames and the rows whose own diameter is near the intruder's (the input of
-    :func:`select_intruder`, about one row per frame like ``intruder.csv`` itself).
+    overlay frames, the diameters of the tracks still open and one summary per finished track
+    of the intruder's size (:class:`StreamedIntruder`; their rows wait on disk).
 
     Returns ``(overlay-frame tracks, intruder, (frames detected, tracks), seen)``."""
     settings = exp.processing.track
@@ -280,6 +347,7 @@ def _stream_all(
     near = 2.0 * settings.size_tolerance * D
     cal = _calibration(exp, rec.frame_shape[1], bed_row)
     first = mid = last = None  # (frame, physical rows) for the overlays
+    picker = StreamedIntruder(D, settings.size_tolerance, (settings.memory + 2) * every)
     cand: list[pd.DataFrame] = []
     buf: list[pd.DataFrame] = []
     n_frames = 0
@@ -300,18 +368,19 @@ def _stream_all(
         buf.append(phys)
         if len(buf) >= chunk_frames:
             writer.write(pd.concat(buf, ignore_index=True))
-            buf = []
+            picker.add(pd.concat(cand, ignore_index=True))
+            buf, cand = [], []
     if buf:
         writer.write(pd.concat(buf, ignore_index=True))
-    if not cand:  # no bead anywhere: empty tables in the output columns
-        cand = [pd.DataFrame(columns=["frame", *DETECTION_COLUMNS, "particle"])]
-    intruder = select_intruder(pd.concat(cand, ignore_index=True), D, max_jump_px=search_px)
+    if cand:
+        picker.add(pd.concat(cand, ignore_index=True))
+    intruder = picker.select(max_jump_px=search_px)
     intruder_out = _score_dropped(to_physical(intruder, cal if len(intruder) else None))
     samples = dict(s for s in (first, mid, last) if s is not None)
     overlay = (
         pd.concat(list(samples.values()), ignore_index=True)
         if samples
-        else _tracks_columns(to_physical(cand[0], None))
+        else _tracks_columns(to_physical(intruder, None))
     )
     seen = {
         "frames_searched": len(idx),
@@ -322,6 +391,137 @@ def _stream_all(
         "sample_frames": _read_frames(rec, sorted(samples) or [0]),
     }
     return overlay, intruder_out, (n_frames, n_tracks), seen
+
+
+class StreamedIntruder:
+    """:func:`flume.tracking.linking.select_intruder` on a stream of linked rows, with memory
+    bounded by the open tracks, not by the recording.
+
+    ``select_intruder`` needs, of each track, its median diameter, its length, its first and
+    last rows, and the rows of the tracks it chooses. Here a track's diameters are held while
+    it is open (seen within the last ``close_after`` frames: trackpy cannot continue it after
+    its memory), then it is reduced to that summary, kept only when its median is of the
+    intruder's size; the rows themselves go to temporary files, chunk by chunk, and only the
+    chosen tracks' rows are read back. The choice (longest track of the size, then the
+    segments chained greedily by the smallest gap) is ``select_intruder``'s, step for step, so
+    the result is its result (``tests/test_track.py`` compares the two).
+
+    Parameters
+    ----------
+    diameter_px : float
+        Intruder diameter [px].
+    size_tolerance : float
+        Relative tolerance on a track's median diameter.
+    close_after : int
+        Frames after its last row after which a track cannot continue [frames].
+    """
+
+    def __init__(self, diameter_px: float, size_tolerance: float, close_after: int) -> None:
+        import tempfile
+
+        self.D, self.tol, self.close_after = diameter_px, size_tolerance, close_after
+        self._dir = tempfile.TemporaryDirectory(prefix="flume_intruder_")
+        self._chunks: list[Path] = []
+        self._open: dict[int, list] = {}  # id -> [diameters, n, first (f, x, y), last (f, x, y)]
+        # finished tracks of the right size, one entry each in parallel arrays (72 bytes a
+        # track): id, length, first and last row (frame, x, y)
+        self._ids = array("q")
+        self._done = {k: array("d") for k in ("n", "f0", "x0", "y0", "f1", "x1", "y1")}
+        self._columns: list[str] | None = None
+
+    def add(self, rows: pd.DataFrame) -> None:
+        """Linked rows (``frame``, ``particle``, ``x_px``, ``y_px``, ``diameter_px``, ...) of
+        the next frames, in frame order."""
+        if rows.empty:
+            return
+        self._columns = list(rows.columns)
+        path = Path(self._dir.name) / f"chunk_{len(self._chunks):06d}.pkl"
+        rows.to_pickle(path)
+        self._chunks.append(path)
+        fr = rows["frame"].to_numpy()
+        pid = rows["particle"].to_numpy()
+        xs, ys = rows["x_px"].to_numpy(), rows["y_px"].to_numpy()
+        ds = rows["diameter_px"].to_numpy()
+        for k in range(len(rows)):
+            t = self._open.get(int(pid[k]))
+            row = (int(fr[k]), float(xs[k]), float(ys[k]))
+            if t is None:
+                self._open[int(pid[k])] = [array("d", [ds[k]]), 1, row, row]
+            else:
+                t[0].append(ds[k])
+                t[1] += 1
+                t[3] = row
+        self._close(int(fr[-1]) - self.close_after)
+
+    def _close(self, before: float) -> None:
+        """Reduce the tracks last seen before frame ``before`` to their summaries."""
+        for p in [p for p, t in self._open.items() if t[3][0] < before]:
+            d, n, first, last = self._open.pop(p)
+            med = float(np.median(np.frombuffer(d)))
+            if abs(med - self.D) <= self.tol * self.D:
+                self._ids.append(p)
+                for key, v in zip(self._done, (n, *first, *last)):
+                    self._done[key].append(v)
+
+    def select(self, *, max_jump_px: float | None) -> pd.DataFrame:
+        """The intruder's rows, as ``select_intruder(all rows, D, max_jump_px=...)``."""
+        self._close(float("inf"))
+        try:
+            return self._select(max_jump_px)
+        finally:
+            self._dir.cleanup()
+
+    def _select(self, max_jump_px: float | None) -> pd.DataFrame:
+        columns = self._columns or ["frame", *DETECTION_COLUMNS, "particle"]
+        if not len(self._ids):
+            if self._columns is not None:
+                log.warning(
+                    "no track has the intruder diameter %.1f px (+-%.0f %%)",
+                    self.D,
+                    100 * self.tol,
+                )
+            return pd.DataFrame(columns=columns)
+        order = np.argsort(np.frombuffer(self._ids, dtype=np.int64), kind="stable")
+        ids = np.frombuffer(self._ids, dtype=np.int64)[order]  # select_intruder's groupby order
+        t = {k: np.frombuffer(v)[order] for k, v in self._done.items()}
+        length = pd.Series(t["n"].astype(np.int64), index=ids)
+        main = int(length.sort_values(ascending=False).index[0])
+        used = [main]
+        if max_jump_px is not None:
+            # linking._chain on the summaries: the segment that starts after the chosen end
+            # (or ends before its start) within max_jump_px per frame of gap, the smallest gap
+            # first (the first in id order among equal gaps), until none is left
+            free = ids != main
+            m = int(np.flatnonzero(ids == main)[0])
+            first = (t["f0"][m], t["x0"][m], t["y0"][m])
+            last = (t["f1"][m], t["x1"][m], t["y1"][m])
+            while free.any():
+                after = free & (t["f0"] > last[0])
+                before = free & ~after & (t["f1"] < first[0])
+                gap = np.where(after, t["f0"] - last[0], first[0] - t["f1"])
+                dist = np.where(
+                    after,
+                    np.hypot(last[1] - t["x0"], last[2] - t["y0"]),
+                    np.hypot(t["x1"] - first[1], t["y1"] - first[2]),
+                )
+                ok = (after | before) & (dist <= max_jump_px * gap)
+                if not ok.any():
+                    break
+                j = int(np.flatnonzero(ok)[np.argmin(gap[ok])])
+                used.append(int(ids[j]))
+                free[j] = False
+                if after[j]:
+                    last = (t["f1"][j], t["x1"][j], t["y1"][j])
+                else:
+                    first = (t["f0"][j], t["x0"][j], t["y0"][j])
+        keep = set(used)
+        parts = []
+        for path in self._chunks:
+            rows = pd.read_pickle(path)
+            parts.append(rows[rows["particle"].isin(keep)])
+        out = pd.concat(parts).sort_values("frame").copy()
+        out["particle"] = main
+        return out.reset_index(drop=True)
 
 
 def _calibration(exp: Experiment, full_width: int, bed_row: float | None) -> Calibration | None:
