@@ -31,7 +31,7 @@ from flume.tracking.candidates import (
     estimate_levels,
 )
 from flume.tracking.refine import RayGeometry, refine_bead
-from flume.tracking.refine_batch import refine_beads_batch
+from flume.tracking.refine_frame import FRAME_FIT_COLUMNS, refine_frame
 
 if TYPE_CHECKING:
     from flume.io import FrameSequence
@@ -111,9 +111,9 @@ def detect_opaque_beads(
     rays : RayGeometry, optional
         Precomputed ray geometry (built from ``diameter_px`` when omitted).
     batched : bool
-        Refine all the candidates of the frame together (:func:`refine_beads_batch`, with
-        :func:`refine_bead` for the beads it leaves: cut by the border, a consensus fit);
-        the centres are those of bead-by-bead refinement (``False``) to float32 round-off.
+        Refine all the candidates of the frame together (:func:`refine_frame`, beads cut by
+        the border and consensus fits included); the results are those of bead-by-bead
+        refinement (``False``, :func:`refine_bead`) to floating-point round-off.
 
     Returns
     -------
@@ -151,33 +151,27 @@ def detect_opaque_beads(
         max_transmission=max_transmission,
         batched=batched,
     )
-    rows = []
-    if len(peaks):
-        found = refine(peaks[:, 1].astype(float), peaks[:, 0].astype(float), R0, 0.1, 2)
-        for (r, c), res in zip(peaks, found):
-            # an opaque bead blocks the backlight: its interior must be as dark as the
-            # recording's opaque level allows (dense overlaps of transparent-bead rims are dark)
-            if res is None or res["interior_transmission"] > max_transmission:
-                continue
-            res["score"] = float(dist[r, c]) / R0
-            rows.append(res)
-    df = pd.DataFrame(rows) if rows else _empty()
-    if df.empty:
+    if not len(peaks):
         return _empty()
+    fits = refine(peaks[:, 1].astype(float), peaks[:, 0].astype(float), R0, 0.1, 2)
+    fits["score"] = dist[peaks[:, 0], peaks[:, 1]].astype(float) / R0
+    # an opaque bead blocks the backlight: its interior must be as dark as the recording's
+    # opaque level allows (dense overlaps of transparent-bead rims are dark)
+    keep = fits.pop("found") & (fits["interior_transmission"] <= max_transmission)
     # Second pass with the apparent radius of this frame (median of well-seen beads) as a strong
     # prior, so partly seen beads are fitted with the right size.
-    df = df[(df["diameter_px"] - diameter_px).abs() <= size_tolerance * diameter_px]
-    good = df[(df["arc_fraction"] > 0.5) & df["reliable"]]
-    if len(good) >= 1:
-        r_app = float(good["diameter_px"].median()) / 2
-        out = []
-        found = refine(df["x_px"].to_numpy(float), df["y_px"].to_numpy(float), r_app, 0.03, 1)
-        for score, res in zip(df["score"].to_numpy(), found):
-            if res is None:
-                continue
-            res["score"] = float(score)
-            out.append(res)
-        df = pd.DataFrame(out) if out else _empty()
+    keep &= np.abs(fits["diameter_px"] - diameter_px) <= size_tolerance * diameter_px
+    fits = {k: v[keep] for k, v in fits.items()}
+    good = (fits["arc_fraction"] > 0.5) & fits["reliable"]
+    if not good.any():
+        df = pd.DataFrame(fits)
+    else:
+        r_app = float(np.median(fits["diameter_px"][good])) / 2
+        score = fits["score"]
+        fits = refine(fits["x_px"], fits["y_px"], r_app, 0.03, 1)
+        fits["score"] = score
+        found = fits.pop("found")
+        df = pd.DataFrame({k: v[found] for k, v in fits.items()})
     if df.empty:
         return _empty()
     df = _deduplicate(df, 0.5 * diameter_px)
@@ -208,12 +202,14 @@ def _refine_many(
     min_visible_fraction: float,
     max_transmission: float,
     batched: bool,
-) -> list[dict | None]:
-    """:func:`refine_bead` at every start ``(x, y)`` of one frame: the clean cases in one batch
-    (:func:`refine_beads_batch`, the frame passed once per bead), the others bead by bead.
+) -> dict[str, np.ndarray]:
+    """:func:`refine_bead` at every start ``(x, y)`` of one frame, as the arrays of
+    :func:`refine_frame` (``found`` and :data:`FRAME_FIT_COLUMNS`): all the candidates at once
+    (``batched``), or bead by bead.
 
-    Why: bead by bead, a dense 2D frame (~700 candidates) costs ~130 small NumPy calls per fit,
-    about a second per frame; batched, each step is one call over all the candidates' rays."""
+    Why: bead by bead, a dense 2D frame (~350 candidates, three passes) costs ~130 small NumPy
+    calls per fit, about a second per frame; batched, each step is one call over the rays of
+    all the candidates."""
     kw = dict(
         rays=rays,
         levels=levels,
@@ -221,26 +217,15 @@ def _refine_many(
         radius_prior_sigma=radius_prior_sigma,
         min_visible_fraction=min_visible_fraction,
         max_transmission=max_transmission,
+        iterations=iterations,
     )
-    n = len(x)
-    out: list[dict | None] = [None] * n
-    # OpenCV's remap takes maps of fewer than 32,767 rows: beads x rays per call below that
-    chunk = max(1, 30_000 // rays.n_rays)
-    for a in range(0, n if batched and n > 1 else 0, chunk):
-        out[a : a + chunk] = refine_beads_batch(
-            [img] * len(x[a : a + chunk]),
-            x[a : a + chunk],
-            y[a : a + chunk],
-            iterations=iterations,
-            keep_transmissive=True,
-            **kw,
-        )
-    for j in range(n):
-        if out[j] is None:
-            out[j] = refine_bead(img, float(x[j]), float(y[j]), iterations=iterations, **kw)
-        else:
-            out[j].pop("start_x")
-            out[j].pop("start_y")
+    if batched:
+        return refine_frame(img, x, y, **kw)
+    fits = [refine_bead(img, float(a), float(b), **kw) for a, b in zip(x, y)]
+    out = {"found": np.array([f is not None for f in fits], dtype=bool)}
+    for k in FRAME_FIT_COLUMNS:
+        dtype = bool if k in ("reliable", "well_fitted") else int if k == "n_edge" else float
+        out[k] = np.array([f[k] if f is not None else 0 for f in fits], dtype=dtype)
     return out
 
 

@@ -249,11 +249,15 @@ def _batch_pass(
     return {**fit, "fine": fine, "n_ok": n_ok, "dark": dark}
 
 
-def _edge_points_batch(prof, rays: RayGeometry, dark, noise, radius_px: float, B: int):
-    """:func:`_edge_points` (default settings, every sample in the frame) on the rays of B
-    frames stacked, ``prof`` (B N, K), with the interior level ``dark`` and ``noise`` [grey] of
-    each frame (B,). Returns the edge radii [px] and validity, (B N,), and per frame whether
-    the first pass found 5 clean edges (where not, :func:`_edge_points` keeps that pass).
+def _edge_points_batch(
+    prof, rays: RayGeometry, dark, noise, radius_px: float, B: int, nan_rays=None
+):
+    """:func:`_edge_points` (default settings) on the rays of B frames stacked, ``prof``
+    (B N, K), with the interior level ``dark`` and ``noise`` [grey] of each frame (B,). Every
+    sample is in the frame, except on the rays ``nan_rays`` (B N,) bool, if given, which may
+    leave it (NaN samples; ``inside=False`` there). Returns the edge radii [px] and validity,
+    (B N,), and per frame whether the first pass found 5 clean edges (where not,
+    :func:`_edge_points` keeps that pass).
 
     The per-frame scalars of :func:`_edge_points` are per-ray arrays here; they are compared
     with the float32 samples in float32, as NumPy casts a Python float to the array's type."""
@@ -307,6 +311,13 @@ def _edge_points_batch(prof, rays: RayGeometry, dark, noise, radius_px: float, B
         shift = np.maximum(0, np.round((np.nan_to_num(w_med) - outer_px[0]) / step)).astype(int)
         k_ref = k + np.repeat(shift, N)
     ok &= clean
+    if nan_rays is not None and nan_rays.any():
+        # a NaN before the crossing means the ray left the frame: the edge there is not seen
+        rr = np.flatnonzero(nan_rays)
+        isnan = np.isnan(seg[rr])
+        last = np.minimum(k[rr] + max(2, round(outer_px[1] / step)), tb.n_seg - 1)
+        first_nan = np.where(isnan.any(axis=1), isnan.argmax(axis=1), tb.n_seg)
+        ok[rr] &= first_nan > last
     ok &= np.isfinite(r_edge) & (np.abs(r_edge - radius_px) < 0.3 * radius_px)
     return r_edge, ok, enough
 
