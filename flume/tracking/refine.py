@@ -451,26 +451,34 @@ def _leave_opaque(
     """
     K = seg.shape[1]
     above = seg > (tau[:, None] if np.ndim(tau) else tau)
-    # run starts: a sample above after one that is not
-    start = np.empty_like(above)
-    start[:, 0] = above[:, 0]
-    np.greater(above[:, 1:], above[:, :-1], out=start[:, 1:])
-    k1 = start.argmax(axis=1)  # the first run: the first sample above tau
-    su = start.view(np.uint8)
-    total = np.add.reduce(su, axis=1, dtype=np.int16)
+    rows = np.arange(above.shape[0])
+    k1 = above.argmax(axis=1)  # the first run: the first sample above tau
+    has = above.reshape(-1).take(rows * K + k1)
     k_back = min(max(k_back, 0), K)
     if k_back == 0:
-        return k1, total > 0
+        return k1, has
     # runs over before k_back (the one holding sample k_back - 1 is not); one is skipped only
-    # when another follows it
-    ended = np.add.reduce(su[:, :k_back], axis=1, dtype=np.int16) - above[:, k_back - 1]
-    skips = np.minimum(np.where(total > ended, ended, ended - 1), 2)
+    # when another follows it, i.e. when a sample from k_back - 1 on is above. Only the first
+    # k_back samples' run starts are counted: whole-row counts cost as much as the search
+    head = above[:, :k_back]
+    ended = np.add.reduce(head[:, :1], axis=1, dtype=np.int16)
+    if k_back > 1:
+        ended += np.add.reduce(
+            np.greater(head[:, 1:], head[:, :-1]).view(np.uint8), axis=1, dtype=np.int16
+        )
+    ended -= head[:, -1]
+    more = above[:, k_back - 1 :].any(axis=1)
+    skips = np.minimum(np.where(more, ended, ended - 1), 2)
     redo = np.flatnonzero(skips > 0)
     if redo.size:
         # run numbers on those rays only (a cumulative sum is costly per row)
-        run = np.cumsum(start[redo], axis=1, dtype=np.int16)
+        a = above[redo]
+        start = np.empty_like(a)
+        start[:, 0] = a[:, 0]
+        np.greater(a[:, 1:], a[:, :-1], out=start[:, 1:])
+        run = np.cumsum(start, axis=1, dtype=np.int16)
         k1[redo] = (run > skips[redo, None]).argmax(axis=1)
-    return k1, total > 0
+    return k1, has
 
 
 def _clean_edges(

@@ -13,6 +13,7 @@ import math
 
 import cv2
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 from flume.config import TrackSettings
 from flume.tracking.candidates import Levels
@@ -265,10 +266,11 @@ def _edge_points_batch(
     tb = rays.tables
     outer_px = tb.outer_px
     step = tb.step
+    span = tb.span
+    n_seg = tb.n_seg
     BN, K = prof.shape
     rows = np.arange(BN)
     row_off = (rows * K + tb.start)[:, None]
-    row_seg = rows * tb.n_seg
     dark_r = np.repeat(dark.astype(np.float32), N)
     noise_r = np.repeat(noise, N)
     seg = prof[:, tb.start :]
@@ -277,19 +279,40 @@ def _edge_points_batch(
     k_back = int(np.searchsorted(tb.radii, radius_px - 2.0))
     k1, has = _leave_opaque(seg, tau, k_back)
     k0 = np.maximum(k1 - round(1.5 / step), 1)
-    from_k0 = tb.cols >= k0[:, None]
+    # The search segments with ``span`` samples before and ``pad`` after them repeating their
+    # end samples: a window of it is the index-clipped gather of :func:`_edge_points`, taken as
+    # a strided view per ray rather than an index table per sample (the whole-row searches cost
+    # several times the work near the edge)
+    pad = max(span, _CROSS_WINDOW)
+    P = np.empty((BN, span + n_seg + pad), dtype=prof.dtype)
+    P[:, span : span + n_seg] = seg
+    P[:, :span] = seg[:, :1]
+    P[:, span + n_seg :] = seg[:, -1:]
+    # the crossing is searched from k0 on: first in the _CROSS_WINDOW samples from k0 (a window
+    # running past the end holds the last sample, so its first hit is a real sample), then
+    # beyond it on the rays that have none there
+    cross = sliding_window_view(P, _CROSS_WINDOW, axis=1)[rows, span + k0]
+    near_all = sliding_window_view(P, 2 * span, axis=1)
     k_ref = k1
     for p in range(2):
         idx = k_ref[:, None] + tb.outer_win
-        np.minimum(idx, tb.n_seg - 1, out=idx)
+        np.minimum(idx, n_seg - 1, out=idx)
         idx += row_off
         outside = np.add.reduce(flat.take(idx), axis=1)
         np.true_divide(outside, tb.n_outer, out=outside, casting="unsafe")
         half = 0.5 * (dark_r + outside)
-        above = seg >= half[:, None]
-        above &= from_k0
-        k = above.argmax(axis=1)
-        has2 = above.reshape(-1).take(row_seg + k)
+        above = cross >= half[:, None]
+        j = above.argmax(axis=1)
+        has2 = above.reshape(-1).take(rows * _CROSS_WINDOW + j)
+        k = k0 + j
+        rest = np.flatnonzero(~has2 & (k0 + _CROSS_WINDOW < n_seg))
+        if rest.size:
+            far = seg[rest] >= half[rest, None]
+            far &= tb.cols >= (k0[rest] + _CROSS_WINDOW)[:, None]
+            jf = far.argmax(axis=1)
+            has2[rest] = far.reshape(-1).take(np.arange(rest.size) * n_seg + jf)
+            k[rest] = jf
+        k[~has2] = 0  # no crossing: argmax's 0, as the whole-row search gives
         np.maximum(k, 1, out=k)
         kk = row_off[:, 0] + k
         v0 = flat.take(kk - 1)
@@ -300,7 +323,8 @@ def _edge_points_batch(
         np.minimum(frac, 1.0, out=frac)
         r_edge = tb.radii[0] + (k - 1 + frac) * step
         ok = has & has2
-        clean, width = _clean_edges_batch(flat, tb, row_off, k, dark_r, outside, noise_r, ok, B)
+        near = near_all[rows, k]  # samples k - span .. k + span - 1, index-clipped
+        clean, width = _clean_edges_batch(near, tb, dark_r, outside, noise_r, ok, B)
         if p == 1:
             break
         good = (ok & clean).reshape(B, N)
@@ -315,27 +339,31 @@ def _edge_points_batch(
         # a NaN before the crossing means the ray left the frame: the edge there is not seen
         rr = np.flatnonzero(nan_rays)
         isnan = np.isnan(seg[rr])
-        last = np.minimum(k[rr] + max(2, round(outer_px[1] / step)), tb.n_seg - 1)
-        first_nan = np.where(isnan.any(axis=1), isnan.argmax(axis=1), tb.n_seg)
+        last = np.minimum(k[rr] + max(2, round(outer_px[1] / step)), n_seg - 1)
+        first_nan = np.where(isnan.any(axis=1), isnan.argmax(axis=1), n_seg)
         ok[rr] &= first_nan > last
     ok &= np.isfinite(r_edge) & (np.abs(r_edge - radius_px) < 0.3 * radius_px)
     return r_edge, ok, enough
 
 
-def _clean_edges_batch(flat, tb: _RayTables, row_off, k, dark_r, outside, noise_r, usable, B):
+#: samples searched for the half-level crossing from 1.5 px before the leaving point before
+#: the rest of the ray (4 px at the quarter-pixel step: ~97 % of the crossings of a real frame)
+_CROSS_WINDOW = 16
+
+
+def _clean_edges_batch(near, tb: _RayTables, dark_r, outside, noise_r, usable, B):
     """:func:`_clean_edges` (default settings) with per-ray levels and the median rise width
-    taken per frame."""
+    taken per frame; ``near`` (B N, 2 span): each ray's samples ``span`` before and after its
+    crossing."""
     rise = outside - dark_r
     ok = rise > (8.0 * noise_r).astype(np.float32)
     span = tb.span
-    idx = k[:, None] + tb.around
-    np.maximum(idx, 0, out=idx)
-    np.minimum(idx, tb.n_seg - 1, out=idx)
-    idx += row_off
-    near = flat.take(idx)
-    hit = np.ones((k.size, 2 * span + 2), dtype=bool)
-    np.greater_equal(near[:, :span], (dark_r + 0.75 * rise)[:, None], out=hit[:, :span])
-    np.less_equal(near[:, span:], (dark_r + 0.25 * rise)[:, None], out=hit[:, span + 1 : -1])
+    hit = np.ones((near.shape[0], 2 * span + 2), dtype=bool)
+    np.greater_equal(near[:, span:], (dark_r + 0.75 * rise)[:, None], out=hit[:, :span])
+    # backwards from the sample before the crossing
+    np.less_equal(
+        near[:, span - 1 :: -1], (dark_r + 0.25 * rise)[:, None], out=hit[:, span + 1 : -1]
+    )
     kf = hit[:, : span + 1].argmax(axis=1)
     kb = hit[:, span + 1 :].argmax(axis=1)
     width = (kf + kb + 1) * tb.step
@@ -350,8 +378,10 @@ def _clean_edges_batch(flat, tb: _RayTables, row_off, k, dark_r, outside, noise_
 def _fit_circle_batch(z, m, c0, r_prior: float, r_sigma: float, rounds: int = 3) -> dict:
     """:func:`_fit_circle` on B point sets at once: ``z`` (B, N) complex points, ``m`` (B, N)
     the points each set holds, ``c0`` (B,) complex starts. Sums are masked sums, the 3x3 solves
-    Cramer's rule on arrays; a frame stops iterating (and rejecting outliers) when
-    :func:`_fit_circle` would. Returns per-frame arrays ``x, y, r, sigma, spread, n, fine``."""
+    Cramer's rule on arrays; a set stops iterating (and rejecting outliers) when
+    :func:`_fit_circle` would, and leaves the arrays then (most converge in two or three
+    Gauss-Newton steps: the later ones run on a few rows). Returns per-set arrays ``x, y, r,
+    sigma, spread, n, fine``."""
     B = z.shape[0]
     c = c0.astype(complex).copy()
     r = np.full(B, float(r_prior))
@@ -360,63 +390,32 @@ def _fit_circle_batch(z, m, c0, r_prior: float, r_sigma: float, rounds: int = 3)
     fine = np.count_nonzero(m, axis=1) >= 5
     rnd_active = fine.copy()
     for rnd in range(rounds):
-        w = keep.astype(float)
-        n = w.sum(axis=1)
-        wp2 = (sigma_e / r_sigma) ** 2
-        gn_active = rnd_active.copy()
-        for _ in range(6):
-            t = z - c[:, None]
-            d = np.abs(t)
-            np.maximum(d, 1e-9, out=d)
-            t /= d
-            d -= r[:, None]
-            tw = t * w
-            s1 = tw.sum(axis=1)
-            s2 = (tw * t).sum(axis=1)
-            sd = (tw * d).sum(axis=1)
-            sdd = (w * d).sum(axis=1)
-            a = 0.5 * (n + s2.real)
-            b_ = 0.5 * s2.imag
-            cc = s1.real
-            e = 0.5 * (n - s2.real)
-            f = s1.imag
-            i = n + wp2
-            u, v, ww = sd.real, sd.imag, sdd - wp2 * (r - r_prior)
-            q0 = e * i - f * f
-            q1 = cc * f - b_ * i
-            q2 = b_ * f - cc * e
-            det = a * q0 + b_ * q1 + cc * q2
-            sing = ~(np.abs(det) > 1e-12 * np.maximum(np.abs(a * e * i), 1e-300))
-            fine &= ~(sing & gn_active)
-            gn_active &= ~sing
-            det = np.where(sing, 1.0, det)
-            d0 = (q0 * u + q1 * v + q2 * ww) / det
-            d1 = (q1 * u + (a * i - cc * cc) * v + (b_ * cc - a * f) * ww) / det
-            d2 = (q2 * u + (b_ * cc - a * f) * v + (a * e - b_ * b_) * ww) / det
-            c = np.where(gn_active, c + (d0 + 1j * d1), c)
-            r = np.where(gn_active, r + d2, r)
-            gn_active &= ~(np.maximum(np.maximum(np.abs(d0), np.abs(d1)), np.abs(d2)) < 1e-3)
-            if not gn_active.any():
-                break
-        res_all = np.abs(z - c[:, None]) - r[:, None]
-        n_in = np.count_nonzero(keep, axis=1)
-        fine &= ~(rnd_active & (n_in < 5))
-        rnd_active &= n_in >= 5
-        rk = np.where(keep, res_all, 0.0)
-        sigma_new = np.maximum(np.sqrt((rk * rk).sum(axis=1) / np.maximum(n_in - 3, 1)), 0.02)
-        sigma_e = np.where(rnd_active, sigma_new, sigma_e)
-        if rnd == rounds - 1 or not rnd_active.any():
+        act = np.flatnonzero(rnd_active)
+        w = keep[act].astype(float)
+        zz = z[act]
+        wp2 = (sigma_e[act] / r_sigma) ** 2
+        c[act], r[act], sing = _gauss_newton(zz, w, c[act], r[act], wp2, r_prior)
+        fine[act[sing]] = False
+        res_all = np.abs(zz - c[act, None]) - r[act, None]
+        kk = keep[act]
+        n_in = np.count_nonzero(kk, axis=1)
+        fine[act[n_in < 5]] = False
+        go = n_in >= 5
+        rnd_active[act[~go]] = False
+        act, res_all, kk, n_in = act[go], res_all[go], kk[go], n_in[go]
+        rk = np.where(kk, res_all, 0.0)
+        sigma_e[act] = np.maximum(np.sqrt((rk * rk).sum(axis=1) / np.maximum(n_in - 3, 1)), 0.02)
+        if rnd == rounds - 1 or act.size == 0:
             break
-        med = _masked_median(res_all, keep)
-        mad = 1.4826 * _masked_median(np.abs(res_all - med[:, None]), keep)
+        med = _masked_median(res_all, kk)
+        mad = 1.4826 * _masked_median(np.abs(res_all - med[:, None]), kk)
         tol = np.maximum(3.0 * mad, 0.5)
-        new_keep = (np.abs(res_all) < tol[:, None]) & m
+        new_keep = (np.abs(res_all) < tol[:, None]) & m[act]
         n_new = np.count_nonzero(new_keep, axis=1)
-        same = (new_keep == keep).all(axis=1)
+        same = (new_keep == kk).all(axis=1)
         stop = (n_new < 5) | same
-        upd = rnd_active & ~stop
-        keep = np.where(upd[:, None], new_keep, keep)
-        rnd_active &= ~stop
+        keep[act[~stop]] = new_keep[~stop]
+        rnd_active[act[stop]] = False
     t = z - c[:, None]
     t /= np.maximum(np.abs(t), 1e-300)
     w = keep.astype(float)
@@ -443,6 +442,56 @@ def _fit_circle_batch(z, m, c0, r_prior: float, r_sigma: float, rounds: int = 3)
         "spread": spread,
         "fine": fine,
     }
+
+
+def _gauss_newton(z, w, c, r, wp2, r_prior: float, steps: int = 6):
+    """The Gauss-Newton steps of one round of :func:`_fit_circle` on the point sets ``z`` (M, N)
+    weighted by ``w`` (0 or 1), from the centres ``c`` and radii ``r`` (M,): a set stops when a
+    step moves it by less than 1e-3 px, or on a singular normal matrix (``sing``: no fit).
+    Returns the centres, radii and ``sing``."""
+    c = c.copy()
+    r = r.copy()
+    n = w.sum(axis=1)
+    sing_all = np.zeros(c.size, dtype=bool)
+    act = np.arange(c.size)
+    for _ in range(steps):
+        zz, ww, cc_, rr = z[act], w[act], c[act], r[act]
+        t = zz - cc_[:, None]
+        d = np.abs(t)
+        np.maximum(d, 1e-9, out=d)
+        t /= d
+        d -= rr[:, None]
+        tw = t * ww
+        s1 = tw.sum(axis=1)
+        s2 = (tw * t).sum(axis=1)
+        sd = (tw * d).sum(axis=1)
+        sdd = (ww * d).sum(axis=1)
+        nn = n[act]
+        a = 0.5 * (nn + s2.real)
+        b_ = 0.5 * s2.imag
+        cc = s1.real
+        e = 0.5 * (nn - s2.real)
+        f = s1.imag
+        i = nn + wp2[act]
+        u, v, wr = sd.real, sd.imag, sdd - wp2[act] * (rr - r_prior)
+        q0 = e * i - f * f
+        q1 = cc * f - b_ * i
+        q2 = b_ * f - cc * e
+        det = a * q0 + b_ * q1 + cc * q2
+        sing = ~(np.abs(det) > 1e-12 * np.maximum(np.abs(a * e * i), 1e-300))
+        sing_all[act[sing]] = True
+        det = np.where(sing, 1.0, det)
+        d0 = (q0 * u + q1 * v + q2 * wr) / det
+        d1 = (q1 * u + (a * i - cc * cc) * v + (b_ * cc - a * f) * wr) / det
+        d2 = (q2 * u + (b_ * cc - a * f) * v + (a * e - b_ * b_) * wr) / det
+        upd = ~sing
+        c[act[upd]] = (cc_ + (d0 + 1j * d1))[upd]
+        r[act[upd]] = (rr + d2)[upd]
+        more = upd & ~(np.maximum(np.maximum(np.abs(d0), np.abs(d1)), np.abs(d2)) < 1e-3)
+        act = act[more]
+        if act.size == 0:
+            break
+    return c, r, sing_all
 
 
 def _visible_fraction_batch(crops, x, y, r, threshold, edge_px: float = 1.5) -> np.ndarray:
