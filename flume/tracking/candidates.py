@@ -36,7 +36,14 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["DETECTION_COLUMNS", "Levels", "disc_peaks", "estimate_levels", "find_disc_cores"]
+__all__ = [
+    "DETECTION_COLUMNS",
+    "Levels",
+    "disc_peaks",
+    "estimate_levels",
+    "find_disc_cores",
+    "greedy_keep",
+]
 
 log = logging.getLogger(__name__)
 
@@ -156,18 +163,28 @@ def disc_peaks(dist: np.ndarray, min_value: float, min_distance: float) -> np.nd
     order = np.argsort(-dist[cand[:, 0], cand[:, 1]], kind="stable")
     cand = cand[order]
     # Plateaus and near-ties give several maxima per disc: suppress by distance, greedily in
-    # that order (a candidate is kept when no kept one is nearer than min_distance). The close
-    # pairs come from a KD-tree: a dense 2D frame has ~700 candidates, and comparing each with
-    # every kept one in Python cost half a second per frame
+    # that order
+    return cand[greedy_keep(cand, min_distance)]
+
+
+def greedy_keep(points: np.ndarray, min_distance: float) -> np.ndarray:
+    """Greedy suppression in the order of ``points`` (M, 2), best first: a point is kept when no
+    kept earlier one is nearer than ``min_distance`` (squared distances compared strictly, in
+    the points' own units). Returns the (M,) bool mask of the kept points.
+
+    The close pairs come from a KD-tree (searched a hair wider, then the exact test): a dense 2D
+    frame has ~700 candidates, and comparing each with every kept one in Python cost half a
+    second per frame."""
+    points = np.asarray(points)
     d2_min = min_distance**2
-    pairs = cKDTree(cand).query_pairs(min_distance, output_type="ndarray")
+    pairs = cKDTree(points).query_pairs(min_distance * (1 + 1e-9), output_type="ndarray")
     if len(pairs):
-        diff = cand[pairs[:, 0]] - cand[pairs[:, 1]]
+        diff = points[pairs[:, 0]] - points[pairs[:, 1]]
         pairs = pairs[(diff * diff).sum(axis=1) < d2_min]
-    neighbours: list[list[int]] = [[] for _ in range(len(cand))]
+    neighbours: list[list[int]] = [[] for _ in range(len(points))]
     for i, j in pairs.tolist():
         neighbours[max(i, j)].append(min(i, j))  # the later one is suppressed by the earlier
-    kept = np.zeros(len(cand), dtype=bool)
+    kept = np.zeros(len(points), dtype=bool)
     for i, earlier in enumerate(neighbours):
         kept[i] = not any(kept[j] for j in earlier)
-    return cand[kept]
+    return kept

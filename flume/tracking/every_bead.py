@@ -29,6 +29,7 @@ from flume.tracking.candidates import (
     as_float,
     disc_peaks,
     estimate_levels,
+    greedy_keep,
 )
 from flume.tracking.refine import RayGeometry, refine_bead
 from flume.tracking.refine_frame import FRAME_FIT_COLUMNS, refine_frame
@@ -163,30 +164,27 @@ def detect_opaque_beads(
     keep &= np.abs(fits["diameter_px"] - diameter_px) <= size_tolerance * diameter_px
     fits = {k: v[keep] for k, v in fits.items()}
     good = (fits["arc_fraction"] > 0.5) & fits["reliable"]
-    if not good.any():
-        df = pd.DataFrame(fits)
-    else:
+    if good.any():
         r_app = float(np.median(fits["diameter_px"][good])) / 2
         score = fits["score"]
         fits = refine(fits["x_px"], fits["y_px"], r_app, 0.03, 1)
         fits["score"] = score
         found = fits.pop("found")
-        df = pd.DataFrame({k: v[found] for k, v in fits.items()})
-    if df.empty:
+        fits = {k: v[found] for k, v in fits.items()}
+    if not len(fits["x_px"]):
         return _empty()
-    df = _deduplicate(df, 0.5 * diameter_px)
-    keep = df["visible_fraction"] >= 0.5 * min_visible_fraction
+    fits = _deduplicate(fits, 0.5 * diameter_px)
+    x, y = fits["x_px"], fits["y_px"]
+    keep = fits["visible_fraction"] >= 0.5 * min_visible_fraction
     if not keep_outside:
-        keep &= (df["x_px"] >= -0.5) & (df["x_px"] <= W - 0.5) & (df["y_px"] >= -0.5)
-        keep &= df["y_px"] <= H - 0.5
+        keep &= (x >= -0.5) & (x <= W - 0.5) & (y >= -0.5) & (y <= H - 0.5)
     if max_row is not None:
-        keep &= df["y_px"] <= max_row
-    if exclude is not None and len(df):
-        ri = np.clip(np.round(df["y_px"].to_numpy()).astype(int), 0, H - 1)
-        ci = np.clip(np.round(df["x_px"].to_numpy()).astype(int), 0, W - 1)
+        keep &= y <= max_row
+    if exclude is not None:
+        ri = np.clip(np.round(y).astype(int), 0, H - 1)
+        ci = np.clip(np.round(x).astype(int), 0, W - 1)
         keep &= ~exclude[ri, ci]
-    df = df[keep]
-    return df[DETECTION_COLUMNS].reset_index(drop=True)
+    return pd.DataFrame({c: fits[c][keep] for c in DETECTION_COLUMNS})
 
 
 def _refine_many(
@@ -229,19 +227,15 @@ def _refine_many(
     return out
 
 
-def _deduplicate(df: pd.DataFrame, min_dist: float) -> pd.DataFrame:
-    """Two candidates that converged onto the same bead: keep the better-seen one."""
-    if len(df) < 2:
-        return df
-    df = df.sort_values(["n_edge", "score"], ascending=False).reset_index(drop=True)
-    xy = df[["x_px", "y_px"]].to_numpy()
-    keep = np.ones(len(df), bool)
-    for i in range(len(df)):
-        if not keep[i]:
-            continue
-        d2 = ((xy[i + 1 :] - xy[i]) ** 2).sum(axis=1)
-        keep[i + 1 :][d2 < min_dist**2] = False
-    return df[keep].sort_values(["y_px", "x_px"]).reset_index(drop=True)
+def _deduplicate(fits: dict[str, np.ndarray], min_dist: float) -> dict[str, np.ndarray]:
+    """Two candidates that converged onto the same bead: keep the better-seen one (most edge
+    points, then the highest distance-map peak; the first of equals). Returns the kept ones in
+    row order (``y_px``, then ``x_px``)."""
+    order = np.lexsort((-fits["score"], -fits["n_edge"]))  # stable, as pandas' sort_values
+    xy = np.column_stack([fits["x_px"], fits["y_px"]])[order]
+    kept = order[greedy_keep(xy, min_dist)]
+    kept = kept[np.lexsort((fits["x_px"][kept], fits["y_px"][kept]))]
+    return {k: v[kept] for k, v in fits.items()}
 
 
 def _empty() -> pd.DataFrame:

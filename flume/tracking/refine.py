@@ -458,26 +458,30 @@ def _leave_opaque(
     if k_back == 0:
         return k1, has
     # runs over before k_back (the one holding sample k_back - 1 is not); one is skipped only
-    # when another follows it, i.e. when a sample from k_back - 1 on is above. Only the first
-    # k_back samples' run starts are counted: whole-row counts cost as much as the search
-    head = above[:, :k_back]
+    # when another follows it, i.e. when a sample from k_back - 1 on is above. A ray whose
+    # first run starts at k_back - 1 or later has none over before it: only the others (grey
+    # patches, early edges) are counted, on the first k_back samples
+    early = np.flatnonzero(has & (k1 < k_back - 1))
+    if early.size == 0:
+        return k1, has
+    a = above[early]
+    head = a[:, :k_back]
     ended = np.add.reduce(head[:, :1], axis=1, dtype=np.int16)
-    if k_back > 1:
-        ended += np.add.reduce(
-            np.greater(head[:, 1:], head[:, :-1]).view(np.uint8), axis=1, dtype=np.int16
-        )
+    ended += np.add.reduce(
+        np.greater(head[:, 1:], head[:, :-1]).view(np.uint8), axis=1, dtype=np.int16
+    )
     ended -= head[:, -1]
-    more = above[:, k_back - 1 :].any(axis=1)
+    more = a[:, k_back - 1 :].any(axis=1)
     skips = np.minimum(np.where(more, ended, ended - 1), 2)
     redo = np.flatnonzero(skips > 0)
     if redo.size:
         # run numbers on those rays only (a cumulative sum is costly per row)
-        a = above[redo]
+        a = a[redo]
         start = np.empty_like(a)
         start[:, 0] = a[:, 0]
         np.greater(a[:, 1:], a[:, :-1], out=start[:, 1:])
         run = np.cumsum(start, axis=1, dtype=np.int16)
-        k1[redo] = (run > skips[redo, None]).argmax(axis=1)
+        k1[early[redo]] = (run > skips[redo, None]).argmax(axis=1)
     return k1, has
 
 

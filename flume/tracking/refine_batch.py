@@ -279,26 +279,16 @@ def _edge_points_batch(
     k_back = int(np.searchsorted(tb.radii, radius_px - 2.0))
     k1, has = _leave_opaque(seg, tau, k_back)
     k0 = np.maximum(k1 - round(1.5 / step), 1)
-    # The search segments with ``span`` samples before and ``pad`` after them repeating their
-    # end samples: a window of it is the index-clipped gather of :func:`_edge_points`, taken as
-    # a strided view per ray rather than an index table per sample (the whole-row searches cost
-    # several times the work near the edge)
-    pad = max(span, _CROSS_WINDOW)
-    P = np.empty((BN, span + n_seg + pad), dtype=prof.dtype)
-    P[:, span : span + n_seg] = seg
-    P[:, :span] = seg[:, :1]
-    P[:, span + n_seg :] = seg[:, -1:]
-    # the crossing is searched from k0 on: first in the _CROSS_WINDOW samples from k0 (a window
-    # running past the end holds the last sample, so its first hit is a real sample), then
-    # beyond it on the rays that have none there
-    cross = sliding_window_view(P, _CROSS_WINDOW, axis=1)[rows, span + k0]
-    near_all = sliding_window_view(P, 2 * span, axis=1)
+    # the crossing is searched from k0 on: first in the _CROSS_WINDOW samples from k0, then
+    # beyond them on the rays that have none there (the whole-row searches cost several times
+    # the work near the edge)
+    seg0 = rows * K + tb.start  # flat index of each ray's first search sample
+    cross = _seg_windows(flat, seg0, k0, _CROSS_WINDOW, n_seg)
     k_ref = k1
     for p in range(2):
-        idx = k_ref[:, None] + tb.outer_win
-        np.minimum(idx, n_seg - 1, out=idx)
-        idx += row_off
-        outside = np.add.reduce(flat.take(idx), axis=1)
+        outside = np.add.reduce(
+            _seg_windows(flat, seg0, k_ref + tb.outer_win[0, 0], tb.outer_win.size, n_seg), axis=1
+        )
         np.true_divide(outside, tb.n_outer, out=outside, casting="unsafe")
         half = 0.5 * (dark_r + outside)
         above = cross >= half[:, None]
@@ -323,7 +313,7 @@ def _edge_points_batch(
         np.minimum(frac, 1.0, out=frac)
         r_edge = tb.radii[0] + (k - 1 + frac) * step
         ok = has & has2
-        near = near_all[rows, k]  # samples k - span .. k + span - 1, index-clipped
+        near = _seg_windows(flat, seg0, k - span, 2 * span, n_seg)  # k - span .. k + span - 1
         clean, width = _clean_edges_batch(near, tb, dark_r, outside, noise_r, ok, B)
         if p == 1:
             break
@@ -344,6 +334,24 @@ def _edge_points_batch(
         ok[rr] &= first_nan > last
     ok &= np.isfinite(r_edge) & (np.abs(r_edge - radius_px) < 0.3 * radius_px)
     return r_edge, ok, enough
+
+
+def _seg_windows(flat, seg0, s, width: int, n_seg: int) -> np.ndarray:
+    """(B N, width) samples ``s .. s + width - 1`` (B N,) of each ray's search segment, the
+    indices clipped to the segment (its end samples repeated, as the index tables of
+    :func:`_edge_points` clip them). ``flat``: the ray profiles flattened; ``seg0``: the flat
+    index of each segment's first sample. Each window is one strided row of the flat profiles
+    (one copy per ray, not an index per sample); the few that cross a segment end are gathered
+    again by clipped indices."""
+    pos = seg0 + s
+    cut = np.flatnonzero((s < 0) | (s + width > n_seg))
+    if cut.size:
+        pos[cut] = seg0[cut]  # any window in the array; replaced below
+    out = sliding_window_view(flat, width)[pos]
+    if cut.size:
+        idx = np.clip(s[cut, None] + np.arange(width), 0, n_seg - 1)
+        out[cut] = flat.take(idx + seg0[cut, None])
+    return out
 
 
 #: samples searched for the half-level crossing from 1.5 px before the leaving point before

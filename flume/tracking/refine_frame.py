@@ -20,6 +20,7 @@ import math
 
 import cv2
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 from flume.config import TrackSettings
 from flume.tracking.candidates import Levels
@@ -316,6 +317,7 @@ def _visible_fraction_frame(img, x, y, r, threshold, edge_px: float = 1.5) -> np
     if B == 0:
         return np.zeros(0)
     r_int = math.ceil(float(r.max())) + 1
+    G = 2 * r_int + 1
     xi = np.round(x).astype(int)
     yi = np.round(y).astype(int)
     g = np.arange(-r_int, r_int + 1)
@@ -325,12 +327,23 @@ def _visible_fraction_frame(img, x, y, r, threshold, edge_px: float = 1.5) -> np
     disc = rho2 <= (r * r)[:, None, None]
     in_frame = ((gy >= 0) & (gy < H)) & ((gx >= 0) & (gx < W))
     r_in = np.maximum(r - edge_px, 1.0)
-    inner = (rho2 <= (r_in * r_in)[:, None, None]) & in_frame
-    pix = img[np.clip(gy, 0, H - 1), np.clip(gx, 0, W - 1)]
+    inner = rho2 <= (r_in * r_in)[:, None, None]
+    inner &= in_frame
+    # each disc's box of pixels as a window of the frame padded by the box size (a strided
+    # view: one contiguous row copy per box row, not an index per pixel); the padding is
+    # outside the frame, never counted
+    pad = np.full((H + 2 * G, W + 2 * G), np.inf, dtype=img.dtype)
+    pad[G : G + H, G : G + W] = img
+    oy = np.clip(yi - r_int + G, 0, H + G)
+    ox = np.clip(xi - r_int + G, 0, W + G)
+    pix = sliding_window_view(pad, (G, G))[oy, ox]
+    dark = pix < threshold[:, None, None]
+    dark &= inner
     n_disc = np.count_nonzero(disc, axis=(1, 2))
-    n_in_frame = np.count_nonzero(disc & in_frame, axis=(1, 2))
+    disc &= in_frame
+    n_in_frame = np.count_nonzero(disc, axis=(1, 2))
     n_inner = np.count_nonzero(inner, axis=(1, 2))
-    n_dark = np.count_nonzero(inner & (pix < threshold[:, None, None]), axis=(1, 2))
+    n_dark = np.count_nonzero(dark, axis=(1, 2))
     with np.errstate(invalid="ignore", divide="ignore"):
         vis = (n_in_frame / n_disc) * (n_dark / n_inner)
     return np.where((n_disc > 0) & (n_inner > 0), vis, 0.0)
