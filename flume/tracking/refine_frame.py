@@ -284,10 +284,10 @@ def _consensus_fit_batch(px, py, ok, x0, y0, r_prior: float, r_sigma: float, n_p
     cand_x = np.concatenate([mx + h * nx, mx - h * nx], axis=1)
     cand_y = np.concatenate([my + h * ny, my - h * ny], axis=1)
     cand_ok = np.concatenate([pair_ok, pair_ok], axis=1)
-    res = np.abs(
-        np.hypot(qx[:, None, :] - cand_x[:, :, None], qy[:, None, :] - cand_y[:, :, None]) - r_prior
+    on = _on_circle(
+        qx[:, None, :] - cand_x[:, :, None], qy[:, None, :] - cand_y[:, :, None], r_prior
     )
-    on = (res < _CONSENSUS_TOL_PX) & valid[:, None, :]
+    on &= valid[:, None, :]
     votes = np.where(cand_ok, np.count_nonzero(on, axis=2), -1)
     # most votes; among equals, the candidate nearest the start, then the first (np.lexsort)
     d0 = np.hypot(cand_x - x0[:, None], cand_y - y0[:, None])
@@ -303,6 +303,24 @@ def _consensus_fit_batch(px, py, ok, x0, y0, r_prior: float, r_sigma: float, n_p
     fit = _fit_circle_batch(qx + 1j * qy, keep, bx + 1j * by, r_prior, r_sigma)
     fit["fine"] &= fine
     return fit
+
+
+def _on_circle(dx: np.ndarray, dy: np.ndarray, r: float, rel: float = 1e-9) -> np.ndarray:
+    """``abs(np.hypot(dx, dy) - r) < _CONSENSUS_TOL_PX`` (the test of
+    :func:`flume.tracking.refine._consensus_fit`), decided on the squared distance wherever it is
+    more than ``rel`` (relative) away from the bounds ``(r -/+ tol)**2``, far above the rounding of
+    either form; the few points nearer a bound are tested as there. Why: on the (B, 4 N, N)
+    arrays of every candidate centre against every point, np.hypot costs ~15 times the squares."""
+    tol = _CONSENSUS_TOL_PX
+    d2 = dx * dx
+    d2 += dy * dy
+    lo = (r - tol) ** 2 if r > tol else -1.0
+    hi = (r + tol) ** 2
+    on = (d2 > lo * (1 + rel)) & (d2 < hi * (1 - rel))
+    near = (np.abs(d2 - lo) <= rel * abs(lo)) | (np.abs(d2 - hi) <= rel * hi)
+    if near.any():
+        on[near] = np.abs(np.hypot(dx[near], dy[near]) - r) < tol
+    return on
 
 
 def _visible_fraction_frame(img, x, y, r, threshold, edge_px: float = 1.5) -> np.ndarray:
