@@ -23,11 +23,14 @@ neither as missed nor, when detected, as false; detections matched to them are i
 Real frames (``--real DIR``, default the shared BeadTracking folder): prints detections per frame,
 number of tracks and tracks spanning every frame (no truth there: the counts are for eyeballing).
 
-Speed (``--speed``): frames/s of the detection on the 20 real frames, candidates refined in one
-batch per frame and bead by bead, against ``trackpy.locate`` on the same frames, and the
-largest centre difference between the two refinements.
+Speed (``--speed``): frames/s and CPU ms per frame of the detection on the 20 real frames (every
+candidate of a frame refined together) against ``trackpy.locate`` on the same frames in the same
+process, and on 3 of them the bead-by-bead refinement: its rate and the largest differences
+between the two. ``--stages``: CPU ms per frame of each stage (distance map, peaks, ray sampling,
+edges, circle fits, consensus fits, visible fraction, deduplication), under cProfile.
 
-Run: ``python benchmarks/bench_track_all.py [--frames 20] [--seeds 0 1 2] [--no-real] [--speed]``.
+Run: ``python benchmarks/bench_track_all.py [--frames 20] [--seeds 0 1 2] [--no-real] [--speed]
+[--stages]``.
 """
 
 from __future__ import annotations
@@ -250,11 +253,13 @@ def run_real(folder: Path, max_speed=None) -> dict:
     }
 
 
-def speed_real(folder: Path, n_frames: int = 20) -> dict:
-    """frames/s of ``--mode all`` detection on the real frames, the candidates of a frame
-    refined in one batch and bead by bead, against ``trackpy.locate`` (its default engine,
-    diameter the nearest odd number of pixels) on the same frames in the same process; and the
-    largest centre difference between the two refinements."""
+def speed_real(folder: Path, n_frames: int = 20, n_check: int = 3) -> dict:
+    """frames/s and CPU ms per frame of ``--mode all`` detection on the real frames (every
+    candidate of a frame refined together) against ``trackpy.locate`` (its default engine,
+    diameter the nearest odd number of pixels) on the same frames in the same process; and,
+    on the first ``n_check`` frames, the same detection bead by bead (the scalar
+    :func:`flume.tracking.refine.refine_bead`): its rate, and the largest differences of the
+    two (same rows, centres, sizes, flags)."""
     import cv2
     import trackpy
 
@@ -267,34 +272,89 @@ def speed_real(folder: Path, n_frames: int = 20) -> dict:
     base = cv2.imread(str(folder / "sequence_base_mask.tif"), cv2.IMREAD_GRAYSCALE)
     base_top = int(np.argmax((base > 0).any(axis=1))) if base is not None else None
     out: dict = {"frames": len(frames)}
-    dets = {}
-    for batched in (True, False):
-        t0 = time.perf_counter()
-        dets[batched] = detect_all(
-            ArrayRecording(frames),
-            diameter_px=d,
-            max_row=base_top,
-            progress=False,
-            batched=batched,
+
+    def detect(fr, batched=True):
+        return detect_all(
+            ArrayRecording(fr), diameter_px=d, max_row=base_top, progress=False, batched=batched
         )
-        out["batched_fps" if batched else "bead_by_bead_fps"] = len(frames) / (
-            time.perf_counter() - t0
-        )
+
+    detect(frames[:1])  # imports, first-call costs
+    t0, c0 = time.perf_counter(), time.process_time()
+    det = detect(frames)
+    out["batched_fps"] = len(frames) / (time.perf_counter() - t0)
+    out["batched_cpu_ms_per_frame"] = 1e3 * (time.process_time() - c0) / len(frames)
+    out["detections_per_frame"] = len(det) / len(frames)
     trackpy.quiet()
     diam = round(d) | 1
-    t0 = time.perf_counter()
+    trackpy.locate(255 - frames[0], diam, engine="python")
+    t0, c0 = time.perf_counter(), time.process_time()
     for f in frames:
         trackpy.locate(255 - f, diam, engine="python")
     out["trackpy_locate_fps"] = len(frames) / (time.perf_counter() - t0)
-    a, b = dets[True], dets[False]
-    out["same_rows"] = len(a) == len(b)
-    if len(a) == len(b):
-        out["max_centre_diff_px"] = float(
-            np.hypot(a["x_px"] - b["x_px"], a["y_px"] - b["y_px"]).max()
-        )
+    out["trackpy_cpu_ms_per_frame"] = 1e3 * (time.process_time() - c0) / len(frames)
     out["batched/trackpy"] = out["batched_fps"] / out["trackpy_locate_fps"]
-    out["batched/bead_by_bead"] = out["batched_fps"] / out["bead_by_bead_fps"]
+    t0 = time.perf_counter()
+    one = detect(frames[:n_check], batched=False)
+    out["bead_by_bead_fps"] = n_check / (time.perf_counter() - t0)
+    a = det[det["frame"] < n_check].reset_index(drop=True)
+    out["check_frames"] = n_check
+    out["same_rows"] = len(a) == len(one) and bool((a["frame"] == one["frame"]).all())
+    if out["same_rows"]:
+        out["max_centre_diff_px"] = float(
+            np.hypot(a["x_px"] - one["x_px"], a["y_px"] - one["y_px"]).max()
+        )
+        out["max_diameter_diff_px"] = float((a["diameter_px"] - one["diameter_px"]).abs().max())
+        out["same_flags"] = bool((a["reliable"] == one["reliable"]).all())
     return {k: round(v, 3) if isinstance(v, float) else v for k, v in out.items()}
+
+
+#: the stages of ``--mode all`` detection timed by :func:`stages_real` (module, function)
+STAGES = (
+    ("cv2", "distanceTransform"),
+    ("flume.tracking.candidates", "disc_peaks"),
+    ("flume.tracking.refine_frame", "_profiles"),
+    ("flume.tracking.refine_frame", "_interior_levels"),
+    ("flume.tracking.refine_batch", "_edge_points_batch"),
+    ("flume.tracking.refine_batch", "_fit_circle_batch"),
+    ("flume.tracking.refine_frame", "_consensus_fit_batch"),
+    ("flume.tracking.refine_frame", "_visible_fraction_frame"),
+    ("flume.tracking.every_bead", "_deduplicate"),
+    ("flume.tracking.every_bead", "iter_detect_all"),
+)
+
+
+def stages_real(folder: Path, n_frames: int = 20) -> dict:
+    """CPU ms per frame of each stage of the detection on the real frames, under cProfile
+    (cumulative time per call site; the profiler adds a little to each call):
+    ``_fit_circle_batch`` includes the fits inside the consensus fit, ``iter_detect_all``
+    is the whole detection."""
+    import cProfile
+    import pstats
+
+    import cv2
+
+    from flume.io import ArrayRecording
+    from flume.tracking.every_bead import detect_all
+
+    files = sorted(folder.glob("BaumerBim*.tif"))[:n_frames]
+    frames = np.stack([cv2.imread(str(f), cv2.IMREAD_GRAYSCALE) for f in files])
+    d = 6.0 / 0.2056
+    detect_all(ArrayRecording(frames[:1]), diameter_px=d, progress=False)
+    prof = cProfile.Profile(timer=time.process_time)
+    prof.enable()
+    detect_all(ArrayRecording(frames), diameter_px=d, progress=False)
+    prof.disable()
+    st = pstats.Stats(prof).stats
+    out = {}
+    for mod, name in STAGES:
+        cum = sum(
+            v[3]
+            for (file, _, func), v in st.items()
+            if (func == name or f"cv2.{name}" in func)
+            and (mod == "cv2" or mod.replace(".", "/") in file)
+        )
+        out[f"{name}_ms"] = round(1e3 * cum / len(frames), 2)
+    return out
 
 
 def main(argv=None) -> int:
@@ -305,9 +365,15 @@ def main(argv=None) -> int:
     ap.add_argument("--real", type=Path, default=REAL_DIR)
     ap.add_argument("--no-real", action="store_true")
     ap.add_argument("--speed", action="store_true", help="only the real-frame speed comparison")
+    ap.add_argument(
+        "--stages", action="store_true", help="only the CPU per stage of the real-frame detection"
+    )
     a = ap.parse_args(argv)
     if a.speed:
         print("real frames, --mode all detection:", speed_real(a.real))
+        return 0
+    if a.stages:
+        print("real frames, CPU ms per frame and stage:", stages_real(a.real))
         return 0
     pd.set_option("display.width", 250)
     pd.set_option("display.max_columns", 40)

@@ -284,10 +284,12 @@ def _edge_points_batch(
     # the work near the edge)
     seg0 = rows * K + tb.start  # flat index of each ray's first search sample
     cross = _seg_windows(flat, seg0, k0, _CROSS_WINDOW, n_seg)
+    # the outside level of the first pass, just past the leaving point, lies in that window
+    win, win_start = cross, k0
     k_ref = k1
     for p in range(2):
-        outside = np.add.reduce(
-            _seg_windows(flat, seg0, k_ref + tb.outer_win[0, 0], tb.outer_win.size, n_seg), axis=1
+        outside = _window_sums(
+            win, win_start, k_ref + tb.outer_win[0, 0], tb.outer_win.size, flat, seg0, n_seg
         )
         np.true_divide(outside, tb.n_outer, out=outside, casting="unsafe")
         half = 0.5 * (dark_r + outside)
@@ -324,6 +326,7 @@ def _edge_points_batch(
         w_med = _masked_median(width.reshape(B, N), good)
         shift = np.maximum(0, np.round((np.nan_to_num(w_med) - outer_px[0]) / step)).astype(int)
         k_ref = k + np.repeat(shift, N)
+        win, win_start = near, k - span
     ok &= clean
     if nan_rays is not None and nan_rays.any():
         # a NaN before the crossing means the ray left the frame: the edge there is not seen
@@ -351,6 +354,21 @@ def _seg_windows(flat, seg0, s, width: int, n_seg: int) -> np.ndarray:
     if cut.size:
         idx = np.clip(s[cut, None] + np.arange(width), 0, n_seg - 1)
         out[cut] = flat.take(idx + seg0[cut, None])
+    return out
+
+
+def _window_sums(win, win_start, s, width: int, flat, seg0, n_seg: int) -> np.ndarray:
+    """``np.add.reduce`` of the index-clipped samples ``s .. s + width - 1`` (B N,) of each ray's
+    search segment, read from its window ``win`` (B N, L) of the consecutive samples from
+    ``win_start`` (:func:`_seg_windows`) for the rays at the most common offset (a strided view,
+    no copy), gathered for the others: the same samples in the same order, the same sums."""
+    col = s - win_start
+    inside = (col >= 0) & (col + width <= win.shape[1])
+    c = int(np.bincount(col[inside]).argmax()) if inside.any() else 0
+    out = np.add.reduce(win[:, c : c + width], axis=1)
+    other = np.flatnonzero(col != c)
+    if other.size:
+        out[other] = np.add.reduce(_seg_windows(flat, seg0[other], s[other], width, n_seg), axis=1)
     return out
 
 
