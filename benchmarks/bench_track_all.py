@@ -311,6 +311,7 @@ def speed_real(folder: Path, n_frames: int = 20, n_check: int = 3) -> dict:
 #: the stages of ``--mode all`` detection timed by :func:`stages_real` (module, function)
 STAGES = (
     ("cv2", "distanceTransform"),
+    ("cv2", "remap"),
     ("flume.tracking.candidates", "disc_peaks"),
     ("flume.tracking.refine_frame", "_profiles"),
     ("flume.tracking.refine_frame", "_interior_levels"),
@@ -350,8 +351,7 @@ def stages_real(folder: Path, n_frames: int = 20) -> dict:
         cum = sum(
             v[3]
             for (file, _, func), v in st.items()
-            if (func == name or f"cv2.{name}" in func)
-            and (mod == "cv2" or mod.replace(".", "/") in file)
+            if func in (name, f"<{name}>") and (mod == "cv2" or mod.replace(".", "/") in file)
         )
         out[f"{name}_ms"] = round(1e3 * cum / len(frames), 2)
     return out
