@@ -19,7 +19,8 @@ opaque beads in pixels is known from the experiment (``d_l_mm / mm_per_px``).
    bed is darker than the midpoint.
 
 The sub-pixel centre of a candidate is :mod:`flume.tracking.refine` (one bead) and
-:mod:`flume.tracking.refine_batch` (one bead in several frames at once); every bead of a frame,
+:mod:`flume.tracking.refine_batch` (one bead in several frames at once) and
+:mod:`flume.tracking.refine_frame` (every candidate of a frame at once); every bead of a frame,
 candidates and refinement together, is :func:`flume.tracking.every_bead.detect_opaque_beads`.
 
 Coordinates are those of the array passed in: ``x_px`` = column, ``y_px`` = row, origin at the

@@ -28,7 +28,8 @@ honest centre from the visible arc (the centre may lie outside the frame only if
 ``keep_outside`` is set) and a visible fraction below one.
 
 The candidates it starts from are :mod:`flume.tracking.candidates`; the same steps on one bead in
-several frames at once are :mod:`flume.tracking.refine_batch`.
+several frames at once are :mod:`flume.tracking.refine_batch`, on every candidate of one frame at
+once :mod:`flume.tracking.refine_frame`.
 
 Coordinates are those of the array passed in: ``x_px`` = column, ``y_px`` = row, origin at the
 centre of the top-left pixel.

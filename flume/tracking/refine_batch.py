@@ -4,7 +4,9 @@ at once.
 The intruder tracker's fast path fits the bead in several frames at once
 (:func:`refine_beads_batch`: the same steps, each one NumPy call over the rays of all frames),
 leaving to :func:`flume.tracking.refine.refine_bead` the cases it does not cover (rays outside
-the frame, the consensus fit).
+the frame, the consensus fit). Its edge search (:func:`_edge_points_batch`) and circle fit
+(:func:`_fit_circle_batch`) also serve :mod:`flume.tracking.refine_frame`, which refines every
+candidate of one frame at once, those cases included.
 """
 
 from __future__ import annotations
