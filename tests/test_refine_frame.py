@@ -151,3 +151,19 @@ def test_leave_opaque_is_the_whole_row_rule(rng):
         want = _leave_opaque_reference(seg, tau, k_back)
         np.testing.assert_array_equal(got[0], want[0])
         np.testing.assert_array_equal(got[1], want[1])
+
+
+def test_profiles_in_chunks_are_the_scalar_samples(rng):
+    """More rays than one remap call takes (32,767 rows): sampled in chunks, the same samples
+    to the last bit as bead by bead, NaN outside the frame."""
+    from flume.tracking.refine import _ray_profiles
+    from flume.tracking.refine_frame import _profiles
+
+    img = rng.uniform(0, 255, (90, 140)).astype(np.float32)
+    rays = RayGeometry.for_radius(6.0)
+    n = 40_000 // rays.n_rays
+    x, y = rng.uniform(-5, 145, n), rng.uniform(-5, 95, n)
+    prof = _profiles(img, x, y, rays).reshape(n, rays.n_rays, -1)
+    for b in rng.choice(n, 50, replace=False):
+        np.testing.assert_array_equal(prof[b], _ray_profiles(img, x[b], y[b], rays))
+    assert np.isnan(prof).any()
