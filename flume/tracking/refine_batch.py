@@ -49,8 +49,9 @@ def refine_beads_batch(
     keep_transmissive: bool = False,
 ) -> list[dict | None]:
     """:func:`refine_bead` (``iterations`` passes, ``converge_px`` as there) on B beads at
-    once (one in each of B frames, or several in one frame passed B times), for the common
-    case only: every ray inside the frame and a plain least-squares fit.
+    once, one in each of B frames (every candidate of one frame is
+    :func:`flume.tracking.refine_frame.refine_frame`), for the common case only: every ray
+    inside the frame and a plain least-squares fit.
 
     Why: a fit on one frame is ~130 NumPy calls on arrays of ~100 rays x 60 samples, each call
     costing about as much as its work; here every step is one call over the rays of the B
@@ -90,8 +91,6 @@ def refine_beads_batch(
     m = math.ceil(float(rays.radii[-1])) + 2
     S = 2 * m + 1
     out: list[dict | None] = [None] * B
-    # several beads of one float32 frame: sampled there (the same samples as refine_bead)
-    one_frame = frames[0].dtype == np.float32 and all(f is frames[0] for f in frames)
     todo = np.arange(B)
     final = np.zeros(B, dtype=bool)
     store: dict[str, np.ndarray] = {}
@@ -109,16 +108,7 @@ def refine_beads_batch(
         for j, b in enumerate(todo):
             crops[j] = frames[b][yi[j] - m : yi[j] + m + 1, xi[j] - m : xi[j] + m + 1]
         xa, ya = xi - m, yi - m
-        res = _batch_pass(
-            crops,
-            x[todo] - xa,
-            y[todo] - ya,
-            rays,
-            Rp,
-            r_sigma,
-            frame=frames[0] if one_frame else None,
-            frame_xy=(x[todo], y[todo]),
-        )
+        res = _batch_pass(crops, x[todo] - xa, y[todo] - ya, rays, Rp, r_sigma)
         res["x"] += xa
         res["y"] += ya
         fine = res["fine"]
@@ -187,16 +177,10 @@ def _masked_median(v: np.ndarray, m: np.ndarray) -> np.ndarray:
     return np.where(c > 0, med, np.nan)
 
 
-def _batch_pass(
-    crops, x, y, rays: RayGeometry, Rp: float, r_sigma: float, frame=None, frame_xy=None
-) -> dict:
+def _batch_pass(crops, x, y, rays: RayGeometry, Rp: float, r_sigma: float) -> dict:
     """One sampling pass of :func:`refine_beads_batch` over B crops: profiles, interior levels,
     edge points (the steps of :func:`_edge_points`, per-ray levels), circle fit. Returns per
-    frame arrays ``x, y, r, sigma, spread, n, n_ok, dark`` and ``fine`` (the fit stands).
-
-    With ``frame`` (every bead in that one frame) and ``frame_xy`` (the starts in its
-    coordinates), the rays are sampled in the frame itself, at the float32 positions of
-    :func:`_ray_profiles`: the same samples to the last bit."""
+    frame arrays ``x, y, r, sigma, spread, n, n_ok, dark`` and ``fine`` (the fit stands)."""
     B, S, _ = crops.shape
     N = rays.n_rays
     tb = rays.tables
@@ -206,17 +190,11 @@ def _batch_pass(
     # The positions carry the whole-crop offsets in float32: ~1e-4 px of rounding at B S ~ 2,000
     # rows, far below the 0.02-0.05 px scatter of the centre, but not the last bit of
     # :func:`_ray_profiles`
-    if frame is not None:
-        src = frame
-        mx = rays.off_x[None] + frame_xy[0].astype(np.float32)[:, None, None]
-        my = rays.off_y[None] + frame_xy[1].astype(np.float32)[:, None, None]
-    else:
-        src = crops.reshape(B * S, S)
-        yoff = (np.arange(B) * S).astype(np.float32)
-        mx = rays.off_x[None] + x.astype(np.float32)[:, None, None]
-        my = (rays.off_y[None] + y.astype(np.float32)[:, None, None]) + yoff[:, None, None]
+    yoff = (np.arange(B) * S).astype(np.float32)
+    mx = rays.off_x[None] + x.astype(np.float32)[:, None, None]
+    my = (rays.off_y[None] + y.astype(np.float32)[:, None, None]) + yoff[:, None, None]
     prof = cv2.remap(
-        src,
+        crops.reshape(B * S, S),
         mx.reshape(B * N, -1),
         my.reshape(B * N, -1),
         cv2.INTER_LINEAR,
