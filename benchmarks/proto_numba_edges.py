@@ -1,0 +1,413 @@
+"""Prototype (benchmarks only, not part of the package): the edge search of ``--mode all`` as a
+numba kernel, against the NumPy one (:func:`flume.tracking.refine_batch._edge_points_batch`).
+
+Why: the NumPy edge search costs ~13 ms per pass over the ~21,000 rays of a real frame's ~348
+candidates (about twenty array steps, each ~20 ns per ray whatever the ray's length); one loop
+per ray that stops at the first crossing reads a few samples of each ray instead. numba is no
+dependency of the project: this script decides whether it is worth an optional ``fast`` extra.
+Install it into the venv first (``pip install numba``).
+
+The kernel follows the NumPy steps one by one (the same float32 comparisons and sums in the
+same order, the median rise width per bead, the two passes) so that the edges are the same to
+the last bit; it prints
+
+- CPU ms per pass (min of ``--repeat`` runs) of the NumPy and the numba edge search on the
+  candidates of a real frame, and the largest difference of the edge radii and flags;
+- the whole ``--mode all`` detection on the real frames with the numba edge search patched in:
+  CPU ms per frame against the NumPy one in the same process, the largest centre / diameter
+  difference, and the frames/s that CPU time allows on one core.
+
+Run: ``python benchmarks/proto_numba_edges.py [--frames 20] [--repeat 15]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+
+REAL_DIR = Path("/work/shared/real/beadtracking-2d-flume")
+
+try:
+    import numba
+    from numba import njit
+except ImportError:  # pragma: no cover - the prototype needs it
+    numba = None
+
+
+if numba is not None:
+
+    @njit(cache=True, inline="always", error_model="numpy")
+    def _at(prof, r, start, n_seg, i):
+        # index-clipped sample i of ray r's search segment (the clipped index tables)
+        if i < 0:
+            i = 0
+        elif i > n_seg - 1:
+            i = n_seg - 1
+        return prof[r, start + i]
+
+    @njit(cache=True, inline="always", error_model="numpy")
+    def _outside(prof, r, start, n_seg, s, m):
+        # np.add.reduce over a row of m float32 samples: a plain float32 loop from the first
+        # (NumPy's order on these short rows, checked bit for bit)
+        tot = _at(prof, r, start, n_seg, s)
+        for i in range(1, m):
+            tot = np.float32(tot + _at(prof, r, start, n_seg, s + i))
+        return np.float32(tot / np.float32(m))
+
+    @njit(cache=True, error_model="numpy")
+    def _leave(prof, r, start, n_seg, tau, k_back):
+        # refine._leave_opaque on one ray
+        k1 = -1
+        for i in range(n_seg):
+            if prof[r, start + i] > tau:
+                k1 = i
+                break
+        if k1 < 0:
+            return 0, False
+        kb = min(max(k_back, 0), n_seg)
+        if kb == 0 or k1 >= kb - 1:
+            return k1, True
+        starts, _ = _runs(prof, r, start, kb, tau, -1)
+        ended = starts - (1 if prof[r, start + kb - 1] > tau else 0)
+        more = False
+        for i in range(kb - 1, n_seg):
+            if prof[r, start + i] > tau:
+                more = True
+                break
+        skips = ended if more else ended - 1
+        if skips > 2:
+            skips = 2
+        if skips <= 0:
+            return k1, True
+        # the start of run 1 + skips
+        return _runs(prof, r, start, n_seg, tau, skips + 1)[1], True
+
+    @njit(cache=True, error_model="numpy")
+    def _runs(prof, r, start, stop, tau, nth):
+        # runs of samples above tau in the first ``stop`` samples of ray r's search segment:
+        # how many start there, and where the ``nth`` starts (-1: not there, or not asked)
+        starts = 0
+        prev = False
+        for i in range(stop):
+            a = prof[r, start + i] > tau
+            if a and not prev:
+                starts += 1
+                if starts == nth:
+                    return starts, i
+            prev = a
+        return starts, -1
+
+    @njit(cache=True, error_model="numpy")
+    def _median_of(hist, n, step):
+        # refine_batch._masked_median of one row of rise widths (NaN when empty): the widths
+        # are whole numbers of samples, so the order statistics come from their histogram
+        # ``hist`` (a sort per bead and pass costs more than the rest of the search)
+        if n == 0:
+            return np.nan
+        want_lo, want_hi = (n - 1) // 2, n // 2
+        lo = hi = -1
+        seen = 0
+        for w in range(hist.size):
+            seen += hist[w]
+            if lo < 0 and seen > want_lo:
+                lo = w
+            if seen > want_hi:
+                hi = w
+                break
+        if n % 2 == 1:
+            return hi * step
+        return 0.5 * (lo * step + hi * step)
+
+    @njit(cache=True, error_model="numpy")
+    def _edges_kernel(
+        prof,
+        N,
+        dark,
+        noise,
+        radius_px,
+        start,
+        n_seg,
+        step,
+        radii0,
+        w0,
+        m,
+        span,
+        k_back,
+        k_back0,
+        outer0,
+        last_off,
+        nan_rays,
+    ):
+        BN = prof.shape[0]
+        B = BN // N
+        r_edge = np.empty(BN)
+        ok = np.zeros(BN, dtype=np.bool_)
+        enough = np.zeros(B, dtype=np.bool_)
+        k1 = np.empty(BN, dtype=np.int64)
+        k0 = np.empty(BN, dtype=np.int64)
+        has = np.zeros(BN, dtype=np.bool_)
+        k = np.empty(BN, dtype=np.int64)
+        usable = np.zeros(BN, dtype=np.bool_)
+        rise_ok = np.zeros(BN, dtype=np.bool_)
+        width = np.empty(BN)
+        iwidth = np.empty(BN, dtype=np.int64)
+        hist = np.zeros(2 * span + 2, dtype=np.int64)
+        shift = 0
+        for b in range(B):
+            dk = np.float32(dark[b])
+            tau = np.float32(dark[b] + 4.0 * noise[b])
+            thr8 = np.float32(8.0 * noise[b])
+            for p in range(2):
+                for q in range(N):
+                    r = b * N + q
+                    if p == 0:
+                        kk1, hh = _leave(prof, r, start, n_seg, tau, k_back)
+                        k1[r] = kk1
+                        has[r] = hh
+                        k0[r] = max(kk1 - k_back0, 1)
+                        kref = kk1
+                    else:
+                        kref = k[r] + shift
+                    out = _outside(prof, r, start, n_seg, kref + w0, m)
+                    half = np.float32(np.float32(0.5) * np.float32(dk + out))
+                    kc = -1
+                    for i in range(k0[r], n_seg):
+                        if prof[r, start + i] >= half:
+                            kc = i
+                            break
+                    has2 = kc >= 0
+                    kx = kc if kc >= 1 else 1
+                    k[r] = kx
+                    v0 = prof[r, start + kx - 1]
+                    v1 = prof[r, start + kx]
+                    frac = np.float32(np.float32(half - v0) / np.float32(v1 - v0))
+                    # np.maximum / np.minimum: NaN stays NaN
+                    if frac < 0.0:
+                        frac = np.float32(0.0)
+                    if frac > 1.0:
+                        frac = np.float32(1.0)
+                    r_edge[r] = radii0 + (np.float64(kx - 1) + np.float64(frac)) * step
+                    usable[r] = has[r] and has2
+                    # refine_batch._clean_edges_batch
+                    rise = np.float32(out - dk)
+                    rise_ok[r] = rise > thr8
+                    hi = np.float32(dk + np.float32(np.float32(0.75) * rise))
+                    lo = np.float32(dk + np.float32(np.float32(0.25) * rise))
+                    kf = span
+                    for i in range(span):
+                        if _at(prof, r, start, n_seg, kx + i) >= hi:
+                            kf = i
+                            break
+                    kb = span
+                    for i in range(span):
+                        if _at(prof, r, start, n_seg, kx - 1 - i) <= lo:
+                            kb = i
+                            break
+                    iwidth[r] = kf + kb + 1
+                    width[r] = (kf + kb + 1) * step
+                # the rise widths of the rays usable with a rise: their median limits the width
+                hist[:] = 0
+                n = 0
+                for q in range(N):
+                    r = b * N + q
+                    if rise_ok[r] and usable[r]:
+                        hist[iwidth[r]] += 1
+                        n += 1
+                lim = np.inf
+                if n >= 5:
+                    lim = 2.0 * max(_median_of(hist, n, step), step)
+                hist[:] = 0
+                n = 0
+                for q in range(N):
+                    r = b * N + q
+                    ok[r] = rise_ok[r] and width[r] <= lim and usable[r]
+                    if ok[r]:
+                        hist[iwidth[r]] += 1
+                        n += 1
+                if p == 0:
+                    enough[b] = n >= 5
+                    w_med = _median_of(hist, n, step)
+                    if w_med != w_med:
+                        w_med = 0.0
+                    shift = max(0, np.int64(np.rint((w_med - outer0) / step)))
+        for r in range(BN):
+            if nan_rays[r]:
+                last = min(k[r] + last_off, n_seg - 1)
+                first_nan = n_seg
+                for i in range(n_seg):
+                    if prof[r, start + i] != prof[r, start + i]:
+                        first_nan = i
+                        break
+                if not first_nan > last:
+                    ok[r] = False
+            e = r_edge[r]
+            if not (np.isfinite(e) and abs(e - radius_px) < 0.3 * radius_px):
+                ok[r] = False
+        return r_edge, ok, enough
+
+
+def edge_points_numba(prof, rays, dark, noise, radius_px, B, nan_rays=None):
+    """:func:`flume.tracking.refine_batch._edge_points_batch` (same arguments and results) by
+    the numba kernel."""
+    tb = rays.tables
+    step = tb.step
+    if nan_rays is None:
+        nan_rays = np.zeros(prof.shape[0], dtype=bool)
+    k_back = int(np.searchsorted(tb.radii, radius_px - 2.0))
+    return _edges_kernel(
+        prof,
+        rays.n_rays,
+        np.ascontiguousarray(dark, dtype=float),
+        np.ascontiguousarray(noise, dtype=float),
+        float(radius_px),
+        int(tb.start),
+        int(tb.n_seg),
+        float(step),
+        float(tb.radii[0]),
+        int(tb.outer_win[0, 0]),
+        int(tb.n_outer),
+        int(tb.span),
+        k_back,
+        round(1.5 / step),
+        float(tb.outer_px[0]),
+        max(2, round(tb.outer_px[1] / step)),
+        nan_rays,
+    )
+
+
+def _frame_inputs(frame_path):
+    """A real frame's candidates and the inputs of one edge search over them (first pass)."""
+    import cv2
+
+    from flume.tracking.candidates import disc_peaks, estimate_levels
+    from flume.tracking.refine import RayGeometry
+    from flume.tracking.refine_frame import _interior_levels, _profiles
+
+    img = cv2.imread(str(frame_path), cv2.IMREAD_GRAYSCALE).astype(np.float32)
+    d = 6.0 / 0.2056
+    levels = estimate_levels(img, diameter_px=d)
+    dist = cv2.distanceTransform(
+        (img < levels.threshold).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE
+    )
+    peaks = disc_peaks(dist, 0.55 * d / 2, 0.6 * d)
+    rays = RayGeometry.for_radius(d / 2)
+    x, y = peaks[:, 1].astype(float), peaks[:, 0].astype(float)
+    H, W = img.shape
+    N = rays.n_rays
+    r_max = float(rays.radii[-1])
+    prof = _profiles(img, x, y, rays)
+    B = x.size
+    inside = (r_max <= x) & (x <= W - 1 - r_max) & (r_max <= y) & (y <= H - 1 - r_max)
+    inner = prof.reshape(B, N, -1)[:, :, : rays.tables.n_inner].reshape(B, -1)
+    dark, noise, _ = _interior_levels(inner, inside)
+    return prof, rays, dark, noise, rays.radius_px, B, np.repeat(~inside, N)
+
+
+def _cpu_min(fn, repeat):
+    best = np.inf
+    for _ in range(repeat):
+        c0 = time.thread_time()
+        fn()
+        best = min(best, time.thread_time() - c0)
+    return 1e3 * best
+
+
+def per_pass(repeat: int) -> dict:
+    from flume.tracking.refine_batch import _edge_points_batch
+
+    files = sorted(REAL_DIR.glob("BaumerBim*.tif"))
+    out = {"load_avg_1min": os.getloadavg()[0]}
+    worst_r = 0.0
+    same_ok = True
+    for f in files[:3]:
+        args = _frame_inputs(f)
+        a = _edge_points_batch(*args[:-1], nan_rays=args[-1])
+        b = edge_points_numba(*args[:-1], nan_rays=args[-1])
+        same_ok &= bool((a[1] == b[1]).all() and (a[2] == b[2]).all())
+        m = a[1]
+        worst_r = max(worst_r, float(np.abs(a[0][m] - b[0][m]).max()))
+        # every ray, valid or not: the radii equal where finite (NaN where NaN)
+        same_ok &= bool(np.array_equal(a[0], b[0], equal_nan=True))
+    args = _frame_inputs(files[0])
+    out["rays"] = args[0].shape[0]
+    out["samples_per_ray"] = args[0].shape[1]
+    out["numpy_ms_per_pass"] = _cpu_min(
+        lambda: _edge_points_batch(*args[:-1], nan_rays=args[-1]), repeat
+    )
+    out["numba_ms_per_pass"] = _cpu_min(
+        lambda: edge_points_numba(*args[:-1], nan_rays=args[-1]), repeat
+    )
+    out["numpy/numba"] = out["numpy_ms_per_pass"] / out["numba_ms_per_pass"]
+    out["edges_bit_identical_3_frames"] = same_ok
+    out["max_edge_diff_px"] = worst_r
+    out["load_avg_1min_after"] = os.getloadavg()[0]
+    return {k: round(v, 3) if isinstance(v, float) else v for k, v in out.items()}
+
+
+def whole_detection(n_frames: int) -> dict:
+    """``--mode all`` detection on the real frames with the NumPy edge search, then with the
+    numba one patched into :mod:`flume.tracking.refine_frame` (same process, same frames)."""
+    import cv2
+
+    import flume.tracking.refine_frame as rf
+    from flume.io import ArrayRecording
+    from flume.tracking.every_bead import detect_all
+
+    files = sorted(REAL_DIR.glob("BaumerBim*.tif"))[:n_frames]
+    frames = np.stack([cv2.imread(str(f), cv2.IMREAD_GRAYSCALE) for f in files])
+    d = 6.0 / 0.2056
+    base = cv2.imread(str(REAL_DIR / "sequence_base_mask.tif"), cv2.IMREAD_GRAYSCALE)
+    base_top = int(np.argmax((base > 0).any(axis=1))) if base is not None else None
+
+    def detect():
+        detect_all(ArrayRecording(frames[:1]), diameter_px=d, max_row=base_top, progress=False)
+        c0, t0 = time.process_time(), time.perf_counter()
+        det = detect_all(ArrayRecording(frames), diameter_px=d, max_row=base_top, progress=False)
+        cpu = 1e3 * (time.process_time() - c0) / len(frames)
+        return det, cpu, len(frames) / (time.perf_counter() - t0)
+
+    out = {"load_avg_1min": os.getloadavg()[0], "frames": len(frames)}
+    numpy_edges = rf._edge_points_batch
+    a, out["numpy_cpu_ms_per_frame"], out["numpy_fps_wall"] = detect()
+    rf._edge_points_batch = edge_points_numba
+    try:
+        b, out["numba_cpu_ms_per_frame"], out["numba_fps_wall"] = detect()
+    finally:
+        rf._edge_points_batch = numpy_edges
+    out["numpy/numba_cpu"] = out["numpy_cpu_ms_per_frame"] / out["numba_cpu_ms_per_frame"]
+    out["numba_fps_one_core_from_cpu"] = 1e3 / out["numba_cpu_ms_per_frame"]
+    out["same_rows"] = len(a) == len(b) and bool((a["frame"].values == b["frame"].values).all())
+    if out["same_rows"]:
+        out["max_centre_diff_px"] = float(
+            np.hypot(a["x_px"] - b["x_px"], a["y_px"] - b["y_px"]).max()
+        )
+        out["max_diameter_diff_px"] = float((a["diameter_px"] - b["diameter_px"]).abs().max())
+        out["same_flags"] = bool((a["reliable"].values == b["reliable"].values).all())
+    out["load_avg_1min_after"] = os.getloadavg()[0]
+    return {k: round(v, 3) if isinstance(v, float) else v for k, v in out.items()}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--frames", type=int, default=20)
+    ap.add_argument("--repeat", type=int, default=15)
+    ap.add_argument("--no-detection", action="store_true", help="only the per-pass timing")
+    a = ap.parse_args(argv)
+    if numba is None:
+        print("numba is not installed: pip install numba")
+        return 1
+    print("edge search, one pass over a real frame's candidates:", per_pass(a.repeat))
+    if not a.no_detection:
+        print("whole --mode all detection, real frames:", whole_detection(a.frames))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
