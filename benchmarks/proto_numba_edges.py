@@ -351,7 +351,7 @@ def per_pass(repeat: int) -> dict:
     return {k: round(v, 3) if isinstance(v, float) else v for k, v in out.items()}
 
 
-def whole_detection(n_frames: int) -> dict:
+def whole_detection(n_frames: int, rounds: int = 3) -> dict:
     """``--mode all`` detection on the real frames with the NumPy edge search, then with the
     numba one patched into :mod:`flume.tracking.refine_frame` (same process, same frames)."""
     import cv2
@@ -373,14 +373,26 @@ def whole_detection(n_frames: int) -> dict:
         cpu = 1e3 * (time.process_time() - c0) / len(frames)
         return det, cpu, len(frames) / (time.perf_counter() - t0)
 
-    out = {"load_avg_1min": os.getloadavg()[0], "frames": len(frames)}
+    out = {"load_avg_1min": os.getloadavg()[0], "frames": len(frames), "rounds": rounds}
     numpy_edges = rf._edge_points_batch
-    a, out["numpy_cpu_ms_per_frame"], out["numpy_fps_wall"] = detect()
-    rf._edge_points_batch = edge_points_numba
-    try:
-        b, out["numba_cpu_ms_per_frame"], out["numba_fps_wall"] = detect()
-    finally:
-        rf._edge_points_batch = numpy_edges
+    cpu = {"numpy": [], "numba": []}
+    fps = {"numpy": [], "numba": []}
+    # alternated rounds, the least CPU of each: the load of the shared machine comes and goes
+    for _ in range(rounds):
+        a, c, f = detect()
+        cpu["numpy"].append(c)
+        fps["numpy"].append(f)
+        rf._edge_points_batch = edge_points_numba
+        try:
+            b, c, f = detect()
+        finally:
+            rf._edge_points_batch = numpy_edges
+        cpu["numba"].append(c)
+        fps["numba"].append(f)
+    for k in cpu:
+        out[f"{k}_cpu_ms_per_frame"] = min(cpu[k])
+        out[f"{k}_cpu_ms_per_frame_all"] = [round(v, 1) for v in cpu[k]]
+        out[f"{k}_fps_wall_best"] = max(fps[k])
     out["numpy/numba_cpu"] = out["numpy_cpu_ms_per_frame"] / out["numba_cpu_ms_per_frame"]
     out["numba_fps_one_core_from_cpu"] = 1e3 / out["numba_cpu_ms_per_frame"]
     out["same_rows"] = len(a) == len(b) and bool((a["frame"].values == b["frame"].values).all())
@@ -398,6 +410,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--frames", type=int, default=20)
     ap.add_argument("--repeat", type=int, default=15)
+    ap.add_argument("--rounds", type=int, default=3, help="rounds of the whole detection")
     ap.add_argument("--no-detection", action="store_true", help="only the per-pass timing")
     a = ap.parse_args(argv)
     if numba is None:
@@ -405,7 +418,7 @@ def main(argv=None) -> int:
         return 1
     print("edge search, one pass over a real frame's candidates:", per_pass(a.repeat))
     if not a.no_detection:
-        print("whole --mode all detection, real frames:", whole_detection(a.frames))
+        print("whole --mode all detection, real frames:", whole_detection(a.frames, a.rounds))
     return 0
 
 
