@@ -182,10 +182,16 @@ def greedy_keep(points: np.ndarray, min_distance: float) -> np.ndarray:
     if len(pairs):
         diff = points[pairs[:, 0]] - points[pairs[:, 1]]
         pairs = pairs[(diff * diff).sum(axis=1) < d2_min]
-    neighbours: list[list[int]] = [[] for _ in range(len(points))]
-    for i, j in pairs.tolist():
-        neighbours[max(i, j)].append(min(i, j))  # the later one is suppressed by the earlier
-    kept = np.zeros(len(points), dtype=bool)
-    for i, earlier in enumerate(neighbours):
-        kept[i] = not any(kept[j] for j in earlier)
-    return kept
+    kept = [True] * len(points)
+    if len(pairs):
+        # the later point of a pair is suppressed by the earlier one if that one is kept; the
+        # pairs taken by their later point in order, so that the earlier one is decided first.
+        # Why a loop on lists: the rule is sequential, and only the points of close pairs
+        # (a few hundred per frame) are visited (one NumPy scalar access each cost ~7 ms a frame)
+        later = pairs.max(axis=1)
+        earlier = pairs.min(axis=1)
+        order = np.argsort(later, kind="stable")
+        for i, j in zip(later[order].tolist(), earlier[order].tolist()):
+            if kept[j]:
+                kept[i] = False
+    return np.array(kept, dtype=bool)
