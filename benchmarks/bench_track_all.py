@@ -24,7 +24,8 @@ Real frames (``--real DIR``, default the shared BeadTracking folder): prints det
 number of tracks and tracks spanning every frame (no truth there: the counts are for eyeballing).
 
 Speed (``--speed``): frames/s and CPU ms per frame of the detection on the 20 real frames (every
-candidate of a frame refined together) against ``trackpy.locate`` on the same frames in the same
+candidate of a frame refined together; CPU also with the C allocator's default thresholds, before
+:func:`flume.memory.keep_freed_memory`) against ``trackpy.locate`` on the same frames in the same
 process, and on 3 of them the bead-by-bead refinement: its rate and the largest differences
 between the two. ``--stages``: CPU ms per frame of each stage (distance map, peaks, ray sampling,
 edges, circle fits, consensus fits, visible fraction, deduplication), under cProfile.
@@ -278,7 +279,20 @@ def speed_real(folder: Path, n_frames: int = 20, n_check: int = 3) -> dict:
             ArrayRecording(fr), diameter_px=d, max_row=base_top, progress=False, batched=batched
         )
 
-    detect(frames[:1])  # imports, first-call costs
+    # first with the C allocator's default thresholds (flume.memory.keep_freed_memory is
+    # process wide and cannot be undone), then as the package runs
+    import flume.tracking.every_bead as eb
+
+    keep = eb.keep_freed_memory
+    eb.keep_freed_memory = lambda: False
+    try:
+        detect(frames[:1])  # imports, first-call costs
+        c0 = time.process_time()
+        detect(frames)
+        out["default_malloc_cpu_ms_per_frame"] = 1e3 * (time.process_time() - c0) / len(frames)
+    finally:
+        eb.keep_freed_memory = keep
+    detect(frames[:1])
     t0, c0 = time.perf_counter(), time.process_time()
     det = detect(frames)
     out["batched_fps"] = len(frames) / (time.perf_counter() - t0)
@@ -293,6 +307,9 @@ def speed_real(folder: Path, n_frames: int = 20, n_check: int = 3) -> dict:
     out["trackpy_locate_fps"] = len(frames) / (time.perf_counter() - t0)
     out["trackpy_cpu_ms_per_frame"] = 1e3 * (time.process_time() - c0) / len(frames)
     out["batched/trackpy"] = out["batched_fps"] / out["trackpy_locate_fps"]
+    out["default_malloc/kept_cpu"] = (
+        out["default_malloc_cpu_ms_per_frame"] / out["batched_cpu_ms_per_frame"]
+    )
     t0 = time.perf_counter()
     one = detect(frames[:n_check], batched=False)
     out["bead_by_bead_fps"] = n_check / (time.perf_counter() - t0)

@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from flume.config import TrackSettings
+from flume.memory import keep_freed_memory
 from flume.progress import progress_bar
 from flume.tracking.candidates import (
     DETECTION_COLUMNS,
@@ -264,6 +265,9 @@ def iter_detect_all(
     policy yield nothing."""
     if every < 1:
         raise ValueError(f"every = {every!r}; expected a stride of at least 1 frame")
+    # the same few-MB temporaries for every frame: kept in the heap, not page-faulted again
+    # for each frame (~20 % of the detection on the real 2D frames; flume.memory)
+    keep_freed_memory()
     x_off, y_off = recording.roi_offset
     crop_max_row = None if max_row is None else max_row - y_off
     rays = RayGeometry.for_radius(0.5 * diameter_px)
