@@ -48,9 +48,11 @@ def _load(n_frames: int):
 def _setup(frames, base_top):
     """The per-recording state of :func:`flume.tracking.every_bead.iter_detect_all`: the levels
     of the first frame and the ray geometry (in each worker process once)."""
+    from flume.memory import keep_freed_memory
     from flume.tracking.candidates import estimate_levels
     from flume.tracking.refine import RayGeometry
 
+    keep_freed_memory()  # as iter_detect_all does
     _STATE.update(
         frames=frames,
         base_top=base_top,

@@ -13,7 +13,8 @@ the last bit; it prints
 
 - CPU ms per pass (min of ``--repeat`` runs) of the NumPy and the numba edge search on the
   candidates of a real frame, and the largest difference of the edge radii and flags;
-- the whole ``--mode all`` detection on the real frames with the numba edge search patched in:
+- the whole ``--mode all`` detection on the real frames with the numba edge search patched in
+  (the allocator thresholds of :func:`flume.memory.keep_freed_memory` set, as the package does):
   CPU ms per frame against the NumPy one in the same process, the largest centre / diameter
   difference, and the frames/s that CPU time allows on one core.
 
@@ -416,6 +417,9 @@ def main(argv=None) -> int:
     if numba is None:
         print("numba is not installed: pip install numba")
         return 1
+    from flume.memory import keep_freed_memory
+
+    keep_freed_memory()  # as the detection sets it, for the per-pass timings too
     print("edge search, one pass over a real frame's candidates:", per_pass(a.repeat))
     if not a.no_detection:
         print("whole --mode all detection, real frames:", whole_detection(a.frames, a.rounds))
