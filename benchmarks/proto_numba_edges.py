@@ -1,5 +1,6 @@
-"""Prototype (benchmarks only, not part of the package): the edge search of ``--mode all`` as a
-numba kernel, against the NumPy one (:func:`flume.tracking.refine_batch._edge_points_batch`).
+"""Prototype (benchmarks only, not part of the package): the edge search of ``--mode all`` (and
+the circle fits) as numba kernels, against the NumPy ones
+(:func:`flume.tracking.refine_batch._edge_points_batch`, ``_fit_circle_batch``).
 
 Why: the NumPy edge search costs ~13 ms per pass over the ~21,000 rays of a real frame's ~348
 candidates (about twenty array steps, each ~20 ns per ray whatever the ray's length); one loop
@@ -13,7 +14,11 @@ the last bit; it prints
 
 - CPU ms per pass (min of ``--repeat`` runs) of the NumPy and the numba edge search on the
   candidates of a real frame, and the largest difference of the edge radii and flags;
-- the whole ``--mode all`` detection on the real frames with the numba edge search patched in
+- the circle fits (Gauss-Newton with outlier rounds, ``_fit_circle_batch``) of a real frame's
+  first refinement as a numba loop per point set (sums in ray order, ``sqrt`` of the squares for
+  the distances: the same fits to round-off): CPU ms NumPy against numba, largest difference;
+- the whole ``--mode all`` detection on the real frames with the numba edge search (then the
+  edge search and the fits) patched in
   (the allocator thresholds of :func:`flume.memory.keep_freed_memory` set, as the package does):
   CPU ms per frame against the NumPy one in the same process, the largest centre / diameter
   difference, and the frames/s that CPU time allows on one core.
@@ -254,6 +259,161 @@ if numba is not None:
         return r_edge, ok, enough
 
 
+if numba is not None:
+
+    @njit(cache=True, error_model="numpy")
+    def _median_masked(v, m):
+        # refine_batch._masked_median of one row
+        vals = v[m]
+        n = vals.size
+        if n == 0:
+            return np.nan
+        srt = np.sort(vals)
+        hi = srt[n // 2]
+        if n % 2 == 1:
+            return hi
+        return 0.5 * (srt[(n - 1) // 2] + hi)
+
+    @njit(cache=True, error_model="numpy")
+    def _gauss_newton_one(z, w, c, r, wp2, r_prior, steps):
+        # refine_batch._gauss_newton on one point set: (c, r, singular)
+        N = z.size
+        n = 0.0
+        for q in range(N):
+            n += w[q]
+        for _ in range(steps):
+            s1 = 0j
+            s2 = 0j
+            sd = 0j
+            sdd = 0.0
+            for q in range(N):
+                t = z[q] - c
+                d = max(np.sqrt(t.real * t.real + t.imag * t.imag), 1e-9)
+                t = t / d
+                d -= r
+                tw = t * w[q]
+                s1 += tw
+                s2 += tw * t
+                sd += tw * d
+                sdd += w[q] * d
+            a = 0.5 * (n + s2.real)
+            b_ = 0.5 * s2.imag
+            cc = s1.real
+            e = 0.5 * (n - s2.real)
+            f = s1.imag
+            i = n + wp2
+            u, v, wr = sd.real, sd.imag, sdd - wp2 * (r - r_prior)
+            q0 = e * i - f * f
+            q1 = cc * f - b_ * i
+            q2 = b_ * f - cc * e
+            det = a * q0 + b_ * q1 + cc * q2
+            if not (abs(det) > 1e-12 * max(abs(a * e * i), 1e-300)):
+                return c, r, True
+            d0 = (q0 * u + q1 * v + q2 * wr) / det
+            d1 = (q1 * u + (a * i - cc * cc) * v + (b_ * cc - a * f) * wr) / det
+            d2 = (q2 * u + (b_ * cc - a * f) * v + (a * e - b_ * b_) * wr) / det
+            c = c + (d0 + 1j * d1)
+            r = r + d2
+            if max(max(abs(d0), abs(d1)), abs(d2)) < 1e-3:
+                break
+        return c, r, False
+
+    @njit(cache=True, error_model="numpy")
+    def _fit_kernel(z, m, c0, r_prior, r_sigma, rounds):
+        # refine_batch._fit_circle_batch, one point set at a time (sums in ray order: the same
+        # fits to round-off, not bit for bit, NumPy's sums being pairwise)
+        B, N = z.shape
+        X = np.empty(B)
+        Y = np.empty(B)
+        Rr = np.empty(B)
+        S = np.empty(B)
+        NN = np.empty(B, dtype=np.int64)
+        SP = np.empty(B)
+        F = np.zeros(B, dtype=np.bool_)
+        res = np.empty(N)
+        w = np.empty(N)
+        for b in range(B):
+            c = c0[b]
+            r = r_prior
+            keep = m[b].copy()
+            sigma_e = 0.3
+            fine = np.count_nonzero(m[b]) >= 5
+            active = fine
+            for rnd in range(rounds):
+                if not active:
+                    break
+                for q in range(N):
+                    w[q] = 1.0 if keep[q] else 0.0
+                wp2 = (sigma_e / r_sigma) ** 2
+                c, r, sing = _gauss_newton_one(z[b], w, c, r, wp2, r_prior, 6)
+                if sing:
+                    fine = False
+                n_in = 0
+                ss = 0.0
+                for q in range(N):
+                    t = z[b, q] - c
+                    res[q] = np.sqrt(t.real * t.real + t.imag * t.imag) - r
+                    if keep[q]:
+                        n_in += 1
+                        ss += res[q] * res[q]
+                if n_in < 5:
+                    fine = False
+                    break
+                sigma_e = max(np.sqrt(ss / max(n_in - 3, 1)), 0.02)
+                if rnd == rounds - 1:
+                    break
+                med = _median_masked(res, keep)
+                mad = 1.4826 * _median_masked(np.abs(res - med), keep)
+                tol = max(3.0 * mad, 0.5)
+                n_new = 0
+                same = True
+                new_keep = np.empty(N, dtype=np.bool_)
+                for q in range(N):
+                    new_keep[q] = abs(res[q]) < tol and m[b, q]
+                    n_new += new_keep[q]
+                    same &= new_keep[q] == keep[q]
+                if n_new < 5 or same:
+                    break
+                keep = new_keep
+            n = 0.0
+            s1 = 0j
+            s2 = 0j
+            for q in range(N):
+                if keep[q]:
+                    t = z[b, q] - c
+                    t = t / max(abs(t), 1e-300)
+                    n += 1.0
+                    s1 += t
+                    s2 += t * t
+            a, b_, cc = 0.5 * (n + s2.real), 0.5 * s2.imag, s1.real
+            e, f = 0.5 * (n - s2.real), s1.imag
+            i = n + (sigma_e / r_sigma) ** 2
+            det = a * (e * i - f * f) + b_ * (cc * f - b_ * i) + cc * (b_ * f - cc * e)
+            fine = fine and det > 0
+            if not det > 0:
+                det = 1.0
+            var_x = sigma_e**2 * (e * i - f * f) / det
+            var_y = sigma_e**2 * (a * i - cc * cc) / det
+            X[b] = c.real
+            Y[b] = c.imag
+            Rr[b] = r
+            S[b] = np.sqrt(max(0.5 * (var_x + var_y), 0.0))
+            NN[b] = np.int64(n)
+            SP[b] = np.hypot(cc, f) / max(n, 1.0)
+            F[b] = fine
+        return X, Y, Rr, S, NN, SP, F
+
+
+def fit_circle_numba(z, m, c0, r_prior, r_sigma, rounds=3):
+    """:func:`flume.tracking.refine_batch._fit_circle_batch` (same arguments and results) by
+    the numba kernel."""
+    z = np.ascontiguousarray(z, dtype=complex)
+    m = np.ascontiguousarray(m, dtype=bool)
+    c0 = np.ascontiguousarray(c0, dtype=complex)
+    out = _fit_kernel(z, m, c0, float(r_prior), float(r_sigma), rounds)
+    return dict(zip(("x", "y", "r", "sigma", "n", "spread", "fine"), out))
+
+
 def edge_points_numba(prof, rays, dark, noise, radius_px, B, nan_rays=None):
     """:func:`flume.tracking.refine_batch._edge_points_batch` (same arguments and results) by
     the numba kernel."""
@@ -352,6 +512,62 @@ def per_pass(repeat: int) -> dict:
     return {k: round(v, 3) if isinstance(v, float) else v for k, v in out.items()}
 
 
+def fits_per_frame(repeat: int) -> dict:
+    """The circle fits of one frame's refinement (every call of ``_fit_circle_batch`` that
+    ``refine_frame`` makes on frame 0's candidates, recorded, then replayed): CPU ms per frame
+    NumPy against numba, and the largest difference of the fitted centres."""
+    import cv2
+
+    import flume.tracking.refine_frame as rf
+    from flume.tracking.candidates import disc_peaks, estimate_levels
+    from flume.tracking.refine import RayGeometry
+
+    img = cv2.imread(str(sorted(REAL_DIR.glob("BaumerBim*.tif"))[0]), 0).astype(np.float32)
+    d = 6.0 / 0.2056
+    levels = estimate_levels(img, diameter_px=d)
+    dist = cv2.distanceTransform(
+        (img < levels.threshold).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE
+    )
+    peaks = disc_peaks(dist, 0.55 * d / 2, 0.6 * d)
+    calls = []
+    numpy_fit = rf._fit_circle_batch
+
+    def record(*args, **kw):
+        calls.append((args, kw))
+        return numpy_fit(*args, **kw)
+
+    rf._fit_circle_batch = record
+    try:
+        rf.refine_frame(
+            img,
+            peaks[:, 1] * 1.0,
+            peaks[:, 0] * 1.0,
+            rays=RayGeometry.for_radius(d / 2),
+            levels=levels,
+            radius_prior_px=d / 2,
+            radius_prior_sigma=0.1,
+        )
+    finally:
+        rf._fit_circle_batch = numpy_fit
+    out = {"load_avg_1min": os.getloadavg()[0], "calls": len(calls)}
+    out["sets"] = sum(a[0].shape[0] for a, _ in calls)
+    worst = 0.0
+    same_fine = True
+    for args, kw in calls:
+        a, b = numpy_fit(*args, **kw), fit_circle_numba(*args, **kw)
+        same_fine &= bool((a["fine"] == b["fine"]).all() and (a["n"] == b["n"]).all())
+        f = a["fine"]
+        worst = max(worst, float(np.abs(np.hypot(a["x"] - b["x"], a["y"] - b["y"])[f]).max()))
+    out["same_fine_and_n"] = same_fine
+    out["max_centre_diff_px"] = worst
+    for name, fn in (("numpy", numpy_fit), ("numba", fit_circle_numba)):
+        out[f"{name}_ms_per_2_passes"] = _cpu_min(
+            lambda fn=fn: [fn(*a, **k) for a, k in calls], repeat
+        )
+    out["numpy/numba"] = out["numpy_ms_per_2_passes"] / out["numba_ms_per_2_passes"]
+    return {k: round(v, 3) if isinstance(v, float) else v for k, v in out.items()}
+
+
 def whole_detection(n_frames: int, rounds: int = 3) -> dict:
     """``--mode all`` detection on the real frames with the NumPy edge search, then with the
     numba one patched into :mod:`flume.tracking.refine_frame` (same process, same frames)."""
@@ -375,25 +591,38 @@ def whole_detection(n_frames: int, rounds: int = 3) -> dict:
         return det, cpu, len(frames) / (time.perf_counter() - t0)
 
     out = {"load_avg_1min": os.getloadavg()[0], "frames": len(frames), "rounds": rounds}
-    numpy_edges = rf._edge_points_batch
-    cpu = {"numpy": [], "numba": []}
-    fps = {"numpy": [], "numba": []}
+    numpy_edges, numpy_fit = rf._edge_points_batch, rf._fit_circle_batch
+    variants = {
+        "numpy": (numpy_edges, numpy_fit),
+        "numba": (edge_points_numba, numpy_fit),
+        "numba_edges_fits": (edge_points_numba, fit_circle_numba),
+    }
+    cpu = {k: [] for k in variants}
+    fps = {k: [] for k in variants}
+    dets = {}
     # alternated rounds, the least CPU of each: the load of the shared machine comes and goes
     for _ in range(rounds):
-        a, c, f = detect()
-        cpu["numpy"].append(c)
-        fps["numpy"].append(f)
-        rf._edge_points_batch = edge_points_numba
-        try:
-            b, c, f = detect()
-        finally:
-            rf._edge_points_batch = numpy_edges
-        cpu["numba"].append(c)
-        fps["numba"].append(f)
+        for k, (edges, fit) in variants.items():
+            rf._edge_points_batch, rf._fit_circle_batch = edges, fit
+            try:
+                dets[k], c, f = detect()
+            finally:
+                rf._edge_points_batch, rf._fit_circle_batch = numpy_edges, numpy_fit
+            cpu[k].append(c)
+            fps[k].append(f)
+    a, b = dets["numpy"], dets["numba"]
     for k in cpu:
         out[f"{k}_cpu_ms_per_frame"] = min(cpu[k])
         out[f"{k}_cpu_ms_per_frame_all"] = [round(v, 1) for v in cpu[k]]
         out[f"{k}_fps_wall_best"] = max(fps[k])
+    c = dets["numba_edges_fits"]
+    if len(c) == len(a) and (c["frame"].values == a["frame"].values).all():
+        out["edges_fits_max_centre_diff_px"] = float(
+            np.hypot(a["x_px"] - c["x_px"], a["y_px"] - c["y_px"]).max()
+        )
+        out["edges_fits_same_flags"] = bool((a["reliable"].values == c["reliable"].values).all())
+    else:
+        out["edges_fits_same_rows"] = False
     out["numpy/numba_cpu"] = out["numpy_cpu_ms_per_frame"] / out["numba_cpu_ms_per_frame"]
     out["numba_fps_one_core_from_cpu"] = 1e3 / out["numba_cpu_ms_per_frame"]
     out["same_rows"] = len(a) == len(b) and bool((a["frame"].values == b["frame"].values).all())
@@ -421,6 +650,7 @@ def main(argv=None) -> int:
 
     keep_freed_memory()  # as the detection sets it, for the per-pass timings too
     print("edge search, one pass over a real frame's candidates:", per_pass(a.repeat))
+    print("circle fits of a real frame's first refinement:", fits_per_frame(a.repeat))
     if not a.no_detection:
         print("whole --mode all detection, real frames:", whole_detection(a.frames, a.rounds))
     return 0
