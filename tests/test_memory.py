@@ -4,6 +4,7 @@ wide)."""
 
 from __future__ import annotations
 
+import platform
 import subprocess
 import sys
 from pathlib import Path
@@ -40,7 +41,7 @@ def _faults(keep: bool) -> int:
     return int(out.stdout.split()[-1])
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+@pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc's mallopt")
 def test_freed_arrays_are_not_faulted_again():
     pages = 8_000_000 // 4096  # of one array
     default = _faults(False)
