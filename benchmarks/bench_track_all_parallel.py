@@ -12,7 +12,13 @@ one-thread run (``threads2/serial``, ``procs2/serial``) taken right before.
 The detections of every variant are checked against the serial ones (same rows, same centres
 to the last bit: each frame is detected by the same code, only the scheduling differs).
 
-Run: ``python benchmarks/bench_track_all_parallel.py [--frames 20] [--rounds 2]``.
+``--cv2-threads 1`` (OpenCV single-threaded in every process, to keep two processes from
+oversubscribing two cores) shows an OpenCV defect: ``cv2.distanceTransform`` with
+``DIST_MASK_PRECISE`` then returns maps that alternate by 1 ulp from call to call (OpenCV 5.1.0),
+the distance-map peaks and so the candidates change, and the detections are not the same from
+run to run (the check prints False).
+
+Run: ``python benchmarks/bench_track_all_parallel.py [--frames 20] [--rounds 2] [--cv2-threads N]``.
 """
 
 from __future__ import annotations
@@ -45,7 +51,7 @@ def _load(n_frames: int):
     return frames, base_top
 
 
-def _setup(frames, base_top):
+def _setup(frames, base_top, cv2_threads=None):
     """The per-recording state of :func:`flume.tracking.every_bead.iter_detect_all`: the levels
     of the first frame and the ray geometry (in each worker process once)."""
     from flume.memory import keep_freed_memory
@@ -53,6 +59,10 @@ def _setup(frames, base_top):
     from flume.tracking.refine import RayGeometry
 
     keep_freed_memory()  # as iter_detect_all does
+    if cv2_threads is not None:
+        import cv2
+
+        cv2.setNumThreads(cv2_threads)
     _STATE.update(
         frames=frames,
         base_top=base_top,
@@ -102,15 +112,18 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--frames", type=int, default=20)
     ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--cv2-threads", type=int, default=None, help="OpenCV threads per process")
     a = ap.parse_args(argv)
     frames, base_top = _load(a.frames)
-    _setup(frames, base_top)
+    _setup(frames, base_top, a.cv2_threads)
     idx = list(range(len(frames)))
     _detect(0)  # imports, first-call costs
-    print(f"cores: {os.cpu_count()}, frames: {len(frames)}")
+    print(f"cores: {os.cpu_count()}, frames: {len(frames)}, OpenCV threads: {a.cv2_threads}")
     with (
         ThreadPoolExecutor(2) as threads,
-        ProcessPoolExecutor(2, initializer=_setup, initargs=(frames, base_top)) as procs,
+        ProcessPoolExecutor(
+            2, initializer=_setup, initargs=(frames, base_top, a.cv2_threads)
+        ) as procs,
     ):
         list(procs.map(_detect, [0, 1]))  # start the workers, their imports
         for rnd in range(a.rounds):
