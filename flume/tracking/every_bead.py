@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from flume.config import TrackSettings
+from flume.memory import keep_freed_memory
 from flume.progress import progress_bar
 from flume.tracking.candidates import (
     DETECTION_COLUMNS,
@@ -29,9 +30,10 @@ from flume.tracking.candidates import (
     as_float,
     disc_peaks,
     estimate_levels,
+    greedy_keep,
 )
 from flume.tracking.refine import RayGeometry, refine_bead
-from flume.tracking.refine_batch import refine_beads_batch
+from flume.tracking.refine_frame import FRAME_FIT_COLUMNS, refine_frame
 
 if TYPE_CHECKING:
     from flume.io import FrameSequence
@@ -111,9 +113,9 @@ def detect_opaque_beads(
     rays : RayGeometry, optional
         Precomputed ray geometry (built from ``diameter_px`` when omitted).
     batched : bool
-        Refine all the candidates of the frame together (:func:`refine_beads_batch`, with
-        :func:`refine_bead` for the beads it leaves: cut by the border, a consensus fit);
-        the centres are those of bead-by-bead refinement (``False``) to float32 round-off.
+        Refine all the candidates of the frame together (:func:`refine_frame`, beads cut by
+        the border and consensus fits included); the results are those of bead-by-bead
+        refinement (``False``, :func:`refine_bead`) to floating-point round-off.
 
     Returns
     -------
@@ -151,48 +153,39 @@ def detect_opaque_beads(
         max_transmission=max_transmission,
         batched=batched,
     )
-    rows = []
-    if len(peaks):
-        found = refine(peaks[:, 1].astype(float), peaks[:, 0].astype(float), R0, 0.1, 2)
-        for (r, c), res in zip(peaks, found):
-            # an opaque bead blocks the backlight: its interior must be as dark as the
-            # recording's opaque level allows (dense overlaps of transparent-bead rims are dark)
-            if res is None or res["interior_transmission"] > max_transmission:
-                continue
-            res["score"] = float(dist[r, c]) / R0
-            rows.append(res)
-    df = pd.DataFrame(rows) if rows else _empty()
-    if df.empty:
+    if not len(peaks):
         return _empty()
+    fits = refine(peaks[:, 1].astype(float), peaks[:, 0].astype(float), R0, 0.1, 2)
+    fits["score"] = dist[peaks[:, 0], peaks[:, 1]].astype(float) / R0
+    # an opaque bead blocks the backlight: its interior must be as dark as the recording's
+    # opaque level allows (dense overlaps of transparent-bead rims are dark)
+    keep = fits.pop("found") & (fits["interior_transmission"] <= max_transmission)
     # Second pass with the apparent radius of this frame (median of well-seen beads) as a strong
     # prior, so partly seen beads are fitted with the right size.
-    df = df[(df["diameter_px"] - diameter_px).abs() <= size_tolerance * diameter_px]
-    good = df[(df["arc_fraction"] > 0.5) & df["reliable"]]
-    if len(good) >= 1:
-        r_app = float(good["diameter_px"].median()) / 2
-        out = []
-        found = refine(df["x_px"].to_numpy(float), df["y_px"].to_numpy(float), r_app, 0.03, 1)
-        for score, res in zip(df["score"].to_numpy(), found):
-            if res is None:
-                continue
-            res["score"] = float(score)
-            out.append(res)
-        df = pd.DataFrame(out) if out else _empty()
-    if df.empty:
+    keep &= np.abs(fits["diameter_px"] - diameter_px) <= size_tolerance * diameter_px
+    fits = {k: v[keep] for k, v in fits.items()}
+    good = (fits["arc_fraction"] > 0.5) & fits["reliable"]
+    if good.any():
+        r_app = float(np.median(fits["diameter_px"][good])) / 2
+        score = fits["score"]
+        fits = refine(fits["x_px"], fits["y_px"], r_app, 0.03, 1)
+        fits["score"] = score
+        found = fits.pop("found")
+        fits = {k: v[found] for k, v in fits.items()}
+    if not len(fits["x_px"]):
         return _empty()
-    df = _deduplicate(df, 0.5 * diameter_px)
-    keep = df["visible_fraction"] >= 0.5 * min_visible_fraction
+    fits = _deduplicate(fits, 0.5 * diameter_px)
+    x, y = fits["x_px"], fits["y_px"]
+    keep = fits["visible_fraction"] >= 0.5 * min_visible_fraction
     if not keep_outside:
-        keep &= (df["x_px"] >= -0.5) & (df["x_px"] <= W - 0.5) & (df["y_px"] >= -0.5)
-        keep &= df["y_px"] <= H - 0.5
+        keep &= (x >= -0.5) & (x <= W - 0.5) & (y >= -0.5) & (y <= H - 0.5)
     if max_row is not None:
-        keep &= df["y_px"] <= max_row
-    if exclude is not None and len(df):
-        ri = np.clip(np.round(df["y_px"].to_numpy()).astype(int), 0, H - 1)
-        ci = np.clip(np.round(df["x_px"].to_numpy()).astype(int), 0, W - 1)
+        keep &= y <= max_row
+    if exclude is not None:
+        ri = np.clip(np.round(y).astype(int), 0, H - 1)
+        ci = np.clip(np.round(x).astype(int), 0, W - 1)
         keep &= ~exclude[ri, ci]
-    df = df[keep]
-    return df[DETECTION_COLUMNS].reset_index(drop=True)
+    return pd.DataFrame({c: fits[c][keep] for c in DETECTION_COLUMNS})
 
 
 def _refine_many(
@@ -208,12 +201,14 @@ def _refine_many(
     min_visible_fraction: float,
     max_transmission: float,
     batched: bool,
-) -> list[dict | None]:
-    """:func:`refine_bead` at every start ``(x, y)`` of one frame: the clean cases in one batch
-    (:func:`refine_beads_batch`, the frame passed once per bead), the others bead by bead.
+) -> dict[str, np.ndarray]:
+    """:func:`refine_bead` at every start ``(x, y)`` of one frame, as the arrays of
+    :func:`refine_frame` (``found`` and :data:`FRAME_FIT_COLUMNS`): all the candidates at once
+    (``batched``), or bead by bead.
 
-    Why: bead by bead, a dense 2D frame (~700 candidates) costs ~130 small NumPy calls per fit,
-    about a second per frame; batched, each step is one call over all the candidates' rays."""
+    Why: bead by bead, a dense 2D frame (~350 candidates, three passes) costs ~130 small NumPy
+    calls per fit, about a second per frame; batched, each step is one call over the rays of
+    all the candidates."""
     kw = dict(
         rays=rays,
         levels=levels,
@@ -221,42 +216,27 @@ def _refine_many(
         radius_prior_sigma=radius_prior_sigma,
         min_visible_fraction=min_visible_fraction,
         max_transmission=max_transmission,
+        iterations=iterations,
     )
-    n = len(x)
-    out: list[dict | None] = [None] * n
-    # OpenCV's remap takes maps of fewer than 32,767 rows: beads x rays per call below that
-    chunk = max(1, 30_000 // rays.n_rays)
-    for a in range(0, n if batched and n > 1 else 0, chunk):
-        out[a : a + chunk] = refine_beads_batch(
-            [img] * len(x[a : a + chunk]),
-            x[a : a + chunk],
-            y[a : a + chunk],
-            iterations=iterations,
-            keep_transmissive=True,
-            **kw,
-        )
-    for j in range(n):
-        if out[j] is None:
-            out[j] = refine_bead(img, float(x[j]), float(y[j]), iterations=iterations, **kw)
-        else:
-            out[j].pop("start_x")
-            out[j].pop("start_y")
+    if batched:
+        return refine_frame(img, x, y, **kw)
+    fits = [refine_bead(img, float(a), float(b), **kw) for a, b in zip(x, y)]
+    out = {"found": np.array([f is not None for f in fits], dtype=bool)}
+    for k in FRAME_FIT_COLUMNS:
+        dtype = bool if k in ("reliable", "well_fitted") else int if k == "n_edge" else float
+        out[k] = np.array([f[k] if f is not None else 0 for f in fits], dtype=dtype)
     return out
 
 
-def _deduplicate(df: pd.DataFrame, min_dist: float) -> pd.DataFrame:
-    """Two candidates that converged onto the same bead: keep the better-seen one."""
-    if len(df) < 2:
-        return df
-    df = df.sort_values(["n_edge", "score"], ascending=False).reset_index(drop=True)
-    xy = df[["x_px", "y_px"]].to_numpy()
-    keep = np.ones(len(df), bool)
-    for i in range(len(df)):
-        if not keep[i]:
-            continue
-        d2 = ((xy[i + 1 :] - xy[i]) ** 2).sum(axis=1)
-        keep[i + 1 :][d2 < min_dist**2] = False
-    return df[keep].sort_values(["y_px", "x_px"]).reset_index(drop=True)
+def _deduplicate(fits: dict[str, np.ndarray], min_dist: float) -> dict[str, np.ndarray]:
+    """Two candidates that converged onto the same bead: keep the better-seen one (most edge
+    points, then the highest distance-map peak; the first of equals). Returns the kept ones in
+    row order (``y_px``, then ``x_px``)."""
+    order = np.lexsort((-fits["score"], -fits["n_edge"]))  # stable, as pandas' sort_values
+    xy = np.column_stack([fits["x_px"], fits["y_px"]])[order]
+    kept = order[greedy_keep(xy, min_dist)]
+    kept = kept[np.lexsort((fits["x_px"][kept], fits["y_px"][kept]))]
+    return {k: v[kept] for k, v in fits.items()}
 
 
 def _empty() -> pd.DataFrame:
@@ -285,6 +265,9 @@ def iter_detect_all(
     policy yield nothing."""
     if every < 1:
         raise ValueError(f"every = {every!r}; expected a stride of at least 1 frame")
+    # the same few-MB temporaries for every frame: kept in the heap, not page-faulted again
+    # for each frame (~20 % of the detection on the real 2D frames; flume.memory)
+    keep_freed_memory()
     x_off, y_off = recording.roi_offset
     crop_max_row = None if max_row is None else max_row - y_off
     rays = RayGeometry.for_radius(0.5 * diameter_px)

@@ -4,7 +4,9 @@ at once.
 The intruder tracker's fast path fits the bead in several frames at once
 (:func:`refine_beads_batch`: the same steps, each one NumPy call over the rays of all frames),
 leaving to :func:`flume.tracking.refine.refine_bead` the cases it does not cover (rays outside
-the frame, the consensus fit).
+the frame, the consensus fit). Its edge search (:func:`_edge_points_batch`) and circle fit
+(:func:`_fit_circle_batch`) also serve :mod:`flume.tracking.refine_frame`, which refines every
+candidate of one frame at once, those cases included.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import math
 
 import cv2
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 from flume.config import TrackSettings
 from flume.tracking.candidates import Levels
@@ -46,8 +49,9 @@ def refine_beads_batch(
     keep_transmissive: bool = False,
 ) -> list[dict | None]:
     """:func:`refine_bead` (``iterations`` passes, ``converge_px`` as there) on B beads at
-    once (one in each of B frames, or several in one frame passed B times), for the common
-    case only: every ray inside the frame and a plain least-squares fit.
+    once, one in each of B frames (every candidate of one frame is
+    :func:`flume.tracking.refine_frame.refine_frame`), for the common case only: every ray
+    inside the frame and a plain least-squares fit.
 
     Why: a fit on one frame is ~130 NumPy calls on arrays of ~100 rays x 60 samples, each call
     costing about as much as its work; here every step is one call over the rays of the B
@@ -87,8 +91,6 @@ def refine_beads_batch(
     m = math.ceil(float(rays.radii[-1])) + 2
     S = 2 * m + 1
     out: list[dict | None] = [None] * B
-    # several beads of one float32 frame: sampled there (the same samples as refine_bead)
-    one_frame = frames[0].dtype == np.float32 and all(f is frames[0] for f in frames)
     todo = np.arange(B)
     final = np.zeros(B, dtype=bool)
     store: dict[str, np.ndarray] = {}
@@ -106,16 +108,7 @@ def refine_beads_batch(
         for j, b in enumerate(todo):
             crops[j] = frames[b][yi[j] - m : yi[j] + m + 1, xi[j] - m : xi[j] + m + 1]
         xa, ya = xi - m, yi - m
-        res = _batch_pass(
-            crops,
-            x[todo] - xa,
-            y[todo] - ya,
-            rays,
-            Rp,
-            r_sigma,
-            frame=frames[0] if one_frame else None,
-            frame_xy=(x[todo], y[todo]),
-        )
+        res = _batch_pass(crops, x[todo] - xa, y[todo] - ya, rays, Rp, r_sigma)
         res["x"] += xa
         res["y"] += ya
         fine = res["fine"]
@@ -184,16 +177,10 @@ def _masked_median(v: np.ndarray, m: np.ndarray) -> np.ndarray:
     return np.where(c > 0, med, np.nan)
 
 
-def _batch_pass(
-    crops, x, y, rays: RayGeometry, Rp: float, r_sigma: float, frame=None, frame_xy=None
-) -> dict:
+def _batch_pass(crops, x, y, rays: RayGeometry, Rp: float, r_sigma: float) -> dict:
     """One sampling pass of :func:`refine_beads_batch` over B crops: profiles, interior levels,
     edge points (the steps of :func:`_edge_points`, per-ray levels), circle fit. Returns per
-    frame arrays ``x, y, r, sigma, spread, n, n_ok, dark`` and ``fine`` (the fit stands).
-
-    With ``frame`` (every bead in that one frame) and ``frame_xy`` (the starts in its
-    coordinates), the rays are sampled in the frame itself, at the float32 positions of
-    :func:`_ray_profiles`: the same samples to the last bit."""
+    frame arrays ``x, y, r, sigma, spread, n, n_ok, dark`` and ``fine`` (the fit stands)."""
     B, S, _ = crops.shape
     N = rays.n_rays
     tb = rays.tables
@@ -203,17 +190,11 @@ def _batch_pass(
     # The positions carry the whole-crop offsets in float32: ~1e-4 px of rounding at B S ~ 2,000
     # rows, far below the 0.02-0.05 px scatter of the centre, but not the last bit of
     # :func:`_ray_profiles`
-    if frame is not None:
-        src = frame
-        mx = rays.off_x[None] + frame_xy[0].astype(np.float32)[:, None, None]
-        my = rays.off_y[None] + frame_xy[1].astype(np.float32)[:, None, None]
-    else:
-        src = crops.reshape(B * S, S)
-        yoff = (np.arange(B) * S).astype(np.float32)
-        mx = rays.off_x[None] + x.astype(np.float32)[:, None, None]
-        my = (rays.off_y[None] + y.astype(np.float32)[:, None, None]) + yoff[:, None, None]
+    yoff = (np.arange(B) * S).astype(np.float32)
+    mx = rays.off_x[None] + x.astype(np.float32)[:, None, None]
+    my = (rays.off_y[None] + y.astype(np.float32)[:, None, None]) + yoff[:, None, None]
     prof = cv2.remap(
-        src,
+        crops.reshape(B * S, S),
         mx.reshape(B * N, -1),
         my.reshape(B * N, -1),
         cv2.INTER_LINEAR,
@@ -249,11 +230,15 @@ def _batch_pass(
     return {**fit, "fine": fine, "n_ok": n_ok, "dark": dark}
 
 
-def _edge_points_batch(prof, rays: RayGeometry, dark, noise, radius_px: float, B: int):
-    """:func:`_edge_points` (default settings, every sample in the frame) on the rays of B
-    frames stacked, ``prof`` (B N, K), with the interior level ``dark`` and ``noise`` [grey] of
-    each frame (B,). Returns the edge radii [px] and validity, (B N,), and per frame whether
-    the first pass found 5 clean edges (where not, :func:`_edge_points` keeps that pass).
+def _edge_points_batch(
+    prof, rays: RayGeometry, dark, noise, radius_px: float, B: int, nan_rays=None
+):
+    """:func:`_edge_points` (default settings) on the rays of B frames stacked, ``prof``
+    (B N, K), with the interior level ``dark`` and ``noise`` [grey] of each frame (B,). Every
+    sample is in the frame, except on the rays ``nan_rays`` (B N,) bool, if given, which may
+    leave it (NaN samples; ``inside=False`` there). Returns the edge radii [px] and validity,
+    (B N,), and per frame whether the first pass found 5 clean edges (where not,
+    :func:`_edge_points` keeps that pass).
 
     The per-frame scalars of :func:`_edge_points` are per-ray arrays here; they are compared
     with the float32 samples in float32, as NumPy casts a Python float to the array's type."""
@@ -261,10 +246,11 @@ def _edge_points_batch(prof, rays: RayGeometry, dark, noise, radius_px: float, B
     tb = rays.tables
     outer_px = tb.outer_px
     step = tb.step
+    span = tb.span
+    n_seg = tb.n_seg
     BN, K = prof.shape
     rows = np.arange(BN)
     row_off = (rows * K + tb.start)[:, None]
-    row_seg = rows * tb.n_seg
     dark_r = np.repeat(dark.astype(np.float32), N)
     noise_r = np.repeat(noise, N)
     seg = prof[:, tb.start :]
@@ -273,19 +259,32 @@ def _edge_points_batch(prof, rays: RayGeometry, dark, noise, radius_px: float, B
     k_back = int(np.searchsorted(tb.radii, radius_px - 2.0))
     k1, has = _leave_opaque(seg, tau, k_back)
     k0 = np.maximum(k1 - round(1.5 / step), 1)
-    from_k0 = tb.cols >= k0[:, None]
+    # the crossing is searched from k0 on: first in the _CROSS_WINDOW samples from k0, then
+    # beyond them on the rays that have none there (the whole-row searches cost several times
+    # the work near the edge)
+    seg0 = rows * K + tb.start  # flat index of each ray's first search sample
+    cross = _seg_windows(flat, seg0, k0, _CROSS_WINDOW, n_seg)
+    # the outside level of the first pass, just past the leaving point, lies in that window
+    win, win_start = cross, k0
     k_ref = k1
     for p in range(2):
-        idx = k_ref[:, None] + tb.outer_win
-        np.minimum(idx, tb.n_seg - 1, out=idx)
-        idx += row_off
-        outside = np.add.reduce(flat.take(idx), axis=1)
+        outside = _window_sums(
+            win, win_start, k_ref + tb.outer_win[0, 0], tb.outer_win.size, flat, seg0, n_seg
+        )
         np.true_divide(outside, tb.n_outer, out=outside, casting="unsafe")
         half = 0.5 * (dark_r + outside)
-        above = seg >= half[:, None]
-        above &= from_k0
-        k = above.argmax(axis=1)
-        has2 = above.reshape(-1).take(row_seg + k)
+        above = cross >= half[:, None]
+        j = above.argmax(axis=1)
+        has2 = above.reshape(-1).take(rows * _CROSS_WINDOW + j)
+        k = k0 + j
+        rest = np.flatnonzero(~has2 & (k0 + _CROSS_WINDOW < n_seg))
+        if rest.size:
+            far = seg[rest] >= half[rest, None]
+            far &= tb.cols >= (k0[rest] + _CROSS_WINDOW)[:, None]
+            jf = far.argmax(axis=1)
+            has2[rest] = far.reshape(-1).take(np.arange(rest.size) * n_seg + jf)
+            k[rest] = jf
+        k[~has2] = 0  # no crossing: argmax's 0, as the whole-row search gives
         np.maximum(k, 1, out=k)
         kk = row_off[:, 0] + k
         v0 = flat.take(kk - 1)
@@ -296,7 +295,8 @@ def _edge_points_batch(prof, rays: RayGeometry, dark, noise, radius_px: float, B
         np.minimum(frac, 1.0, out=frac)
         r_edge = tb.radii[0] + (k - 1 + frac) * step
         ok = has & has2
-        clean, width = _clean_edges_batch(flat, tb, row_off, k, dark_r, outside, noise_r, ok, B)
+        near = _seg_windows(flat, seg0, k - span, 2 * span, n_seg)  # k - span .. k + span - 1
+        clean, width = _clean_edges_batch(near, tb, dark_r, outside, noise_r, ok, B)
         if p == 1:
             break
         good = (ok & clean).reshape(B, N)
@@ -306,25 +306,70 @@ def _edge_points_batch(prof, rays: RayGeometry, dark, noise, radius_px: float, B
         w_med = _masked_median(width.reshape(B, N), good)
         shift = np.maximum(0, np.round((np.nan_to_num(w_med) - outer_px[0]) / step)).astype(int)
         k_ref = k + np.repeat(shift, N)
+        win, win_start = near, k - span
     ok &= clean
+    if nan_rays is not None and nan_rays.any():
+        # a NaN before the crossing means the ray left the frame: the edge there is not seen
+        rr = np.flatnonzero(nan_rays)
+        isnan = np.isnan(seg[rr])
+        last = np.minimum(k[rr] + max(2, round(outer_px[1] / step)), n_seg - 1)
+        first_nan = np.where(isnan.any(axis=1), isnan.argmax(axis=1), n_seg)
+        ok[rr] &= first_nan > last
     ok &= np.isfinite(r_edge) & (np.abs(r_edge - radius_px) < 0.3 * radius_px)
     return r_edge, ok, enough
 
 
-def _clean_edges_batch(flat, tb: _RayTables, row_off, k, dark_r, outside, noise_r, usable, B):
+def _seg_windows(flat, seg0, s, width: int, n_seg: int) -> np.ndarray:
+    """(B N, width) samples ``s .. s + width - 1`` (B N,) of each ray's search segment, the
+    indices clipped to the segment (its end samples repeated, as the index tables of
+    :func:`_edge_points` clip them). ``flat``: the ray profiles flattened; ``seg0``: the flat
+    index of each segment's first sample. Each window is one strided row of the flat profiles
+    (one copy per ray, not an index per sample); the few that cross a segment end are gathered
+    again by clipped indices."""
+    pos = seg0 + s
+    cut = np.flatnonzero((s < 0) | (s + width > n_seg))
+    if cut.size:
+        pos[cut] = seg0[cut]  # any window in the array; replaced below
+    out = sliding_window_view(flat, width)[pos]
+    if cut.size:
+        idx = np.clip(s[cut, None] + np.arange(width), 0, n_seg - 1)
+        out[cut] = flat.take(idx + seg0[cut, None])
+    return out
+
+
+def _window_sums(win, win_start, s, width: int, flat, seg0, n_seg: int) -> np.ndarray:
+    """``np.add.reduce`` of the index-clipped samples ``s .. s + width - 1`` (B N,) of each ray's
+    search segment, read from its window ``win`` (B N, L) of the consecutive samples from
+    ``win_start`` (:func:`_seg_windows`) for the rays at the most common offset (a strided view,
+    no copy), gathered for the others: the same samples in the same order, the same sums."""
+    col = s - win_start
+    inside = (col >= 0) & (col + width <= win.shape[1])
+    c = int(np.bincount(col[inside]).argmax()) if inside.any() else 0
+    out = np.add.reduce(win[:, c : c + width], axis=1)
+    other = np.flatnonzero(col != c)
+    if other.size:
+        out[other] = np.add.reduce(_seg_windows(flat, seg0[other], s[other], width, n_seg), axis=1)
+    return out
+
+
+#: samples searched for the half-level crossing from 1.5 px before the leaving point before
+#: the rest of the ray (4 px at the quarter-pixel step: ~97 % of the crossings of a real frame)
+_CROSS_WINDOW = 16
+
+
+def _clean_edges_batch(near, tb: _RayTables, dark_r, outside, noise_r, usable, B):
     """:func:`_clean_edges` (default settings) with per-ray levels and the median rise width
-    taken per frame."""
+    taken per frame; ``near`` (B N, 2 span): each ray's samples ``span`` before and after its
+    crossing."""
     rise = outside - dark_r
     ok = rise > (8.0 * noise_r).astype(np.float32)
     span = tb.span
-    idx = k[:, None] + tb.around
-    np.maximum(idx, 0, out=idx)
-    np.minimum(idx, tb.n_seg - 1, out=idx)
-    idx += row_off
-    near = flat.take(idx)
-    hit = np.ones((k.size, 2 * span + 2), dtype=bool)
-    np.greater_equal(near[:, :span], (dark_r + 0.75 * rise)[:, None], out=hit[:, :span])
-    np.less_equal(near[:, span:], (dark_r + 0.25 * rise)[:, None], out=hit[:, span + 1 : -1])
+    hit = np.ones((near.shape[0], 2 * span + 2), dtype=bool)
+    np.greater_equal(near[:, span:], (dark_r + 0.75 * rise)[:, None], out=hit[:, :span])
+    # backwards from the sample before the crossing
+    np.less_equal(
+        near[:, span - 1 :: -1], (dark_r + 0.25 * rise)[:, None], out=hit[:, span + 1 : -1]
+    )
     kf = hit[:, : span + 1].argmax(axis=1)
     kb = hit[:, span + 1 :].argmax(axis=1)
     width = (kf + kb + 1) * tb.step
@@ -339,8 +384,10 @@ def _clean_edges_batch(flat, tb: _RayTables, row_off, k, dark_r, outside, noise_
 def _fit_circle_batch(z, m, c0, r_prior: float, r_sigma: float, rounds: int = 3) -> dict:
     """:func:`_fit_circle` on B point sets at once: ``z`` (B, N) complex points, ``m`` (B, N)
     the points each set holds, ``c0`` (B,) complex starts. Sums are masked sums, the 3x3 solves
-    Cramer's rule on arrays; a frame stops iterating (and rejecting outliers) when
-    :func:`_fit_circle` would. Returns per-frame arrays ``x, y, r, sigma, spread, n, fine``."""
+    Cramer's rule on arrays; a set stops iterating (and rejecting outliers) when
+    :func:`_fit_circle` would, and leaves the arrays then (most converge in two or three
+    Gauss-Newton steps: the later ones run on a few rows). Returns per-set arrays ``x, y, r,
+    sigma, spread, n, fine``."""
     B = z.shape[0]
     c = c0.astype(complex).copy()
     r = np.full(B, float(r_prior))
@@ -349,63 +396,32 @@ def _fit_circle_batch(z, m, c0, r_prior: float, r_sigma: float, rounds: int = 3)
     fine = np.count_nonzero(m, axis=1) >= 5
     rnd_active = fine.copy()
     for rnd in range(rounds):
-        w = keep.astype(float)
-        n = w.sum(axis=1)
-        wp2 = (sigma_e / r_sigma) ** 2
-        gn_active = rnd_active.copy()
-        for _ in range(6):
-            t = z - c[:, None]
-            d = np.abs(t)
-            np.maximum(d, 1e-9, out=d)
-            t /= d
-            d -= r[:, None]
-            tw = t * w
-            s1 = tw.sum(axis=1)
-            s2 = (tw * t).sum(axis=1)
-            sd = (tw * d).sum(axis=1)
-            sdd = (w * d).sum(axis=1)
-            a = 0.5 * (n + s2.real)
-            b_ = 0.5 * s2.imag
-            cc = s1.real
-            e = 0.5 * (n - s2.real)
-            f = s1.imag
-            i = n + wp2
-            u, v, ww = sd.real, sd.imag, sdd - wp2 * (r - r_prior)
-            q0 = e * i - f * f
-            q1 = cc * f - b_ * i
-            q2 = b_ * f - cc * e
-            det = a * q0 + b_ * q1 + cc * q2
-            sing = ~(np.abs(det) > 1e-12 * np.maximum(np.abs(a * e * i), 1e-300))
-            fine &= ~(sing & gn_active)
-            gn_active &= ~sing
-            det = np.where(sing, 1.0, det)
-            d0 = (q0 * u + q1 * v + q2 * ww) / det
-            d1 = (q1 * u + (a * i - cc * cc) * v + (b_ * cc - a * f) * ww) / det
-            d2 = (q2 * u + (b_ * cc - a * f) * v + (a * e - b_ * b_) * ww) / det
-            c = np.where(gn_active, c + (d0 + 1j * d1), c)
-            r = np.where(gn_active, r + d2, r)
-            gn_active &= ~(np.maximum(np.maximum(np.abs(d0), np.abs(d1)), np.abs(d2)) < 1e-3)
-            if not gn_active.any():
-                break
-        res_all = np.abs(z - c[:, None]) - r[:, None]
-        n_in = np.count_nonzero(keep, axis=1)
-        fine &= ~(rnd_active & (n_in < 5))
-        rnd_active &= n_in >= 5
-        rk = np.where(keep, res_all, 0.0)
-        sigma_new = np.maximum(np.sqrt((rk * rk).sum(axis=1) / np.maximum(n_in - 3, 1)), 0.02)
-        sigma_e = np.where(rnd_active, sigma_new, sigma_e)
-        if rnd == rounds - 1 or not rnd_active.any():
+        act = np.flatnonzero(rnd_active)
+        w = keep[act].astype(float)
+        zz = z[act]
+        wp2 = (sigma_e[act] / r_sigma) ** 2
+        c[act], r[act], sing = _gauss_newton(zz, w, c[act], r[act], wp2, r_prior)
+        fine[act[sing]] = False
+        res_all = np.abs(zz - c[act, None]) - r[act, None]
+        kk = keep[act]
+        n_in = np.count_nonzero(kk, axis=1)
+        fine[act[n_in < 5]] = False
+        go = n_in >= 5
+        rnd_active[act[~go]] = False
+        act, res_all, kk, n_in = act[go], res_all[go], kk[go], n_in[go]
+        rk = np.where(kk, res_all, 0.0)
+        sigma_e[act] = np.maximum(np.sqrt((rk * rk).sum(axis=1) / np.maximum(n_in - 3, 1)), 0.02)
+        if rnd == rounds - 1 or act.size == 0:
             break
-        med = _masked_median(res_all, keep)
-        mad = 1.4826 * _masked_median(np.abs(res_all - med[:, None]), keep)
+        med = _masked_median(res_all, kk)
+        mad = 1.4826 * _masked_median(np.abs(res_all - med[:, None]), kk)
         tol = np.maximum(3.0 * mad, 0.5)
-        new_keep = (np.abs(res_all) < tol[:, None]) & m
+        new_keep = (np.abs(res_all) < tol[:, None]) & m[act]
         n_new = np.count_nonzero(new_keep, axis=1)
-        same = (new_keep == keep).all(axis=1)
+        same = (new_keep == kk).all(axis=1)
         stop = (n_new < 5) | same
-        upd = rnd_active & ~stop
-        keep = np.where(upd[:, None], new_keep, keep)
-        rnd_active &= ~stop
+        keep[act[~stop]] = new_keep[~stop]
+        rnd_active[act[stop]] = False
     t = z - c[:, None]
     t /= np.maximum(np.abs(t), 1e-300)
     w = keep.astype(float)
@@ -432,6 +448,56 @@ def _fit_circle_batch(z, m, c0, r_prior: float, r_sigma: float, rounds: int = 3)
         "spread": spread,
         "fine": fine,
     }
+
+
+def _gauss_newton(z, w, c, r, wp2, r_prior: float, steps: int = 6):
+    """The Gauss-Newton steps of one round of :func:`_fit_circle` on the point sets ``z`` (M, N)
+    weighted by ``w`` (0 or 1), from the centres ``c`` and radii ``r`` (M,): a set stops when a
+    step moves it by less than 1e-3 px, or on a singular normal matrix (``sing``: no fit).
+    Returns the centres, radii and ``sing``."""
+    c = c.copy()
+    r = r.copy()
+    n = w.sum(axis=1)
+    sing_all = np.zeros(c.size, dtype=bool)
+    act = np.arange(c.size)
+    for _ in range(steps):
+        zz, ww, cc_, rr = z[act], w[act], c[act], r[act]
+        t = zz - cc_[:, None]
+        d = np.abs(t)
+        np.maximum(d, 1e-9, out=d)
+        t /= d
+        d -= rr[:, None]
+        tw = t * ww
+        s1 = tw.sum(axis=1)
+        s2 = (tw * t).sum(axis=1)
+        sd = (tw * d).sum(axis=1)
+        sdd = (ww * d).sum(axis=1)
+        nn = n[act]
+        a = 0.5 * (nn + s2.real)
+        b_ = 0.5 * s2.imag
+        cc = s1.real
+        e = 0.5 * (nn - s2.real)
+        f = s1.imag
+        i = nn + wp2[act]
+        u, v, wr = sd.real, sd.imag, sdd - wp2[act] * (rr - r_prior)
+        q0 = e * i - f * f
+        q1 = cc * f - b_ * i
+        q2 = b_ * f - cc * e
+        det = a * q0 + b_ * q1 + cc * q2
+        sing = ~(np.abs(det) > 1e-12 * np.maximum(np.abs(a * e * i), 1e-300))
+        sing_all[act[sing]] = True
+        det = np.where(sing, 1.0, det)
+        d0 = (q0 * u + q1 * v + q2 * wr) / det
+        d1 = (q1 * u + (a * i - cc * cc) * v + (b_ * cc - a * f) * wr) / det
+        d2 = (q2 * u + (b_ * cc - a * f) * v + (a * e - b_ * b_) * wr) / det
+        upd = ~sing
+        c[act[upd]] = (cc_ + (d0 + 1j * d1))[upd]
+        r[act[upd]] = (rr + d2)[upd]
+        more = upd & ~(np.maximum(np.maximum(np.abs(d0), np.abs(d1)), np.abs(d2)) < 1e-3)
+        act = act[more]
+        if act.size == 0:
+            break
+    return c, r, sing_all
 
 
 def _visible_fraction_batch(crops, x, y, r, threshold, edge_px: float = 1.5) -> np.ndarray:
