@@ -35,7 +35,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.spatial import cKDTree
 
 __all__ = [
     "DETECTION_COLUMNS",
@@ -176,6 +175,10 @@ def greedy_keep(points: np.ndarray, min_distance: float) -> np.ndarray:
     The close pairs come from a KD-tree (searched a hair wider, then the exact test): a dense 2D
     frame has ~700 candidates, and comparing each with every kept one in Python cost half a
     second per frame."""
+    # imported here: only --mode all and the peak search of crowded frames need it, and loading
+    # scipy.spatial is ~0.3-0.5 s of every `flume track` run's fixed cost
+    from scipy.spatial import cKDTree
+
     points = np.asarray(points)
     d2_min = min_distance**2
     pairs = cKDTree(points).query_pairs(min_distance * (1 + 1e-9), output_type="ndarray")
