@@ -88,6 +88,8 @@ def scores(u: np.ndarray, truth: np.ndarray, depth_ds: np.ndarray) -> dict[str, 
 
 #: set by --no-opyflow: the project alone (quick checks)
 SKIP_OPYFLOW = False
+#: set by --opyflow KEY=VALUE: elements of OpyFlow swapped for the project's (ablation)
+OPYFLOW_OPTIONS: dict = {}
 
 
 def opyflow_on(frames, exp, s, *, sigma_px: float, y_offset: int = 0):
@@ -113,6 +115,7 @@ def opyflow_on(frames, exp, s, *, sigma_px: float, y_offset: int = 0):
         max_deviation=fp.deviation_tolerance,
         step_px=s.grid_step_px,
         y_offset=y_offset,
+        **OPYFLOW_OPTIONS,
     )
 
 
@@ -238,9 +241,29 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--vector-position", choices=["feature", "window-centroid"], help="processing.velocity"
     )
+    ap.add_argument(
+        "--opyflow",
+        nargs="+",
+        default=[],
+        metavar="KEY=VALUE",
+        help="swap OpyFlow elements (opyflow_profile keywords: lk_eps_px, lk_iterations, "
+        "position, filters, interpolation, row_trim)",
+    )
+    ap.add_argument(
+        "--lk-eps",
+        type=float,
+        help="the project's Lucas-Kanade stop [px] (ablation; default 0.01)",
+    )
     a = ap.parse_args(argv)
-    global SKIP_OPYFLOW, OVERRIDES
+    global SKIP_OPYFLOW, OVERRIDES, OPYFLOW_OPTIONS
     SKIP_OPYFLOW = a.no_opyflow
+    OPYFLOW_OPTIONS = dict(_option(kv) for kv in a.opyflow)
+    if a.lk_eps is not None:
+        from flume.velocity import opticalflow
+
+        # ablation only: the stop is a module constant of the tracker, not a setting
+        flags, count, _ = opticalflow._LK_CRITERIA
+        opticalflow._LK_CRITERIA = (flags, count, a.lk_eps)
     OVERRIDES = {"row_trim": a.trim, "vector_position": a.vector_position, "gaps": a.gaps}
     logging.basicConfig(level=logging.ERROR)
     rows = []
@@ -270,6 +293,17 @@ def main(argv=None) -> int:
     out["t_ratio"] = out["t_ratio"].round(2)
     print(out.to_string(index=False))
     return 0
+
+
+def _option(kv: str) -> tuple[str, object]:
+    """``KEY=VALUE`` of ``--opyflow``, the value as a number when it is one."""
+    key, sep, value = kv.partition("=")
+    if not sep:
+        raise SystemExit(f"--opyflow {kv!r}: expected KEY=VALUE, e.g. row_trim=0.25")
+    for conv in (int, float):
+        with contextlib.suppress(ValueError):
+            return key, conv(value)
+    return key, value
 
 
 def _fmt(row: dict) -> str:
