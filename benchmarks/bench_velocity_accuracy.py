@@ -250,6 +250,9 @@ def main(argv=None) -> int:
         "position, filters, interpolation, row_trim)",
     )
     ap.add_argument(
+        "--min-displacement", type=float, help="processing.velocity.min_displacement_px"
+    )
+    ap.add_argument(
         "--lk-eps",
         type=float,
         help="the project's Lucas-Kanade stop [px] (ablation; default 0.01)",
@@ -264,7 +267,12 @@ def main(argv=None) -> int:
         # ablation only: the stop is a module constant of the tracker, not a setting
         flags, count, _ = opticalflow._LK_CRITERIA
         opticalflow._LK_CRITERIA = (flags, count, a.lk_eps)
-    OVERRIDES = {"row_trim": a.trim, "vector_position": a.vector_position, "gaps": a.gaps}
+    OVERRIDES = {
+        "row_trim": a.trim,
+        "vector_position": a.vector_position,
+        "gaps": a.gaps,
+        "min_displacement_px": a.min_displacement,
+    }
     logging.basicConfig(level=logging.ERROR)
     rows = []
     for n in a.presets:
