@@ -220,24 +220,25 @@ def _bead_result(
 ) -> dict:
     """The result dict of :func:`refine_bead` (and of :func:`refine_beads_batch`) from a final
     fit: centre ``x, y``, radius ``r``, ``sigma``, ``spread`` and ``n_edge`` points kept of the
-    ``n_ok`` found, interior transmission and visible fraction ``vis``; adds the flags."""
+    ``n_ok`` found, interior transmission and visible fraction ``vis``; adds the flags.
+
+    The arguments may be scalars (one bead: the flags come back as Python bools) or (B,) arrays
+    of every bead of a frame (:func:`flume.tracking.refine_frame.refine_frame`): the same
+    comparisons either way."""
     H, W = shape
     # share of the edge points found that lie on the final circle: well below one, a second
     # population (beads in front of part of the edge, dark enough to pass for it) may still bias
     # the centre by a pixel
-    on_circle = n_edge / max(n_ok, 1)
+    on_circle = n_edge / np.maximum(n_ok, 1)
     # a centre resting on less than a third of the perimeter (beads in front of most of the
     # edge) is ambiguous even with the radius known: kept, flagged
-    well_fitted = bool(
-        n_edge >= 8 and n_edge >= rays.n_rays / 3 and spread < 0.8 and abs(r - Rp) < 0.2 * Rp
+    well_fitted = (
+        (n_edge >= 8) & (n_edge >= rays.n_rays / 3) & (spread < 0.8) & (np.abs(r - Rp) < 0.2 * Rp)
     )
-    reliable = bool(
-        well_fitted
-        and on_circle >= 0.5
-        and vis >= min_visible_fraction
-        and 0 <= x < W
-        and 0 <= y < H
-    )
+    reliable = well_fitted & (on_circle >= 0.5) & (vis >= min_visible_fraction)
+    reliable = reliable & (x >= 0) & (x < W) & (y >= 0) & (y < H)
+    if np.ndim(reliable) == 0:
+        on_circle, well_fitted, reliable = float(on_circle), bool(well_fitted), bool(reliable)
     return {
         "x_px": x,
         "y_px": y,

@@ -24,7 +24,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 from flume.config import TrackSettings
 from flume.tracking.candidates import Levels
-from flume.tracking.refine import _CONSENSUS_TOL_PX, RayGeometry
+from flume.tracking.refine import _CONSENSUS_TOL_PX, RayGeometry, _bead_result
 from flume.tracking.refine_batch import _edge_points_batch, _fit_circle_batch
 
 #: the defaults of the keyword arguments below, stated once in :class:`flume.config.TrackSettings`
@@ -118,27 +118,21 @@ def refine_frame(
     n_edge = last["n"][idx].astype(int)
     n_ok = last["n_ok"][idx].astype(int)
     spread = last["spread"][idx]
-    # the flags of :func:`flume.tracking.refine._bead_result`, as arrays
-    on_circle = n_edge / np.maximum(n_ok, 1)
-    well = (
-        (n_edge >= 8) & (n_edge >= rays.n_rays / 3) & (spread < 0.8) & (np.abs(r - Rp) < 0.2 * Rp)
+    cols = _bead_result(
+        xs,
+        ys,
+        r,
+        last["sigma"][idx],
+        spread,
+        n_edge,
+        n_ok,
+        dark / max(levels.bright, 1e-9),
+        vis,
+        rays=rays,
+        Rp=Rp,
+        shape=(H, W),
+        min_visible_fraction=min_visible_fraction,
     )
-    reliable = well & (on_circle >= 0.5) & (vis >= min_visible_fraction)
-    reliable &= (xs >= 0) & (xs < W) & (ys >= 0) & (ys < H)
-    cols = {
-        "x_px": xs,
-        "y_px": ys,
-        "interior_transmission": dark / max(levels.bright, 1e-9),
-        "sigma_px": last["sigma"][idx],
-        "diameter_px": 2 * r,
-        "visible_fraction": vis,
-        "reliable": reliable,
-        "n_edge": n_edge,
-        "arc_fraction": n_edge / rays.n_rays,
-        "spread": spread,
-        "well_fitted": well,
-        "on_circle": on_circle,
-    }
     for k, v in cols.items():
         full = np.zeros(B, dtype=v.dtype)
         full[idx] = v
